@@ -1,0 +1,1 @@
+"""Subcommands of ``surge-sil`` that run on the offline core only."""

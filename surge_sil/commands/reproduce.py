@@ -1,0 +1,158 @@
+"""``surge-sil reproduce``: the paper's two tables beside our continuous and sampled results, with the
+relative differences, Monte-Carlo z-scores for noise+wave, and the inconsistencies the numbers expose."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any
+
+from surge_sil.commands.common import add_config_arguments, load_from_args
+from surge_sil.core.config import SilConfig
+from surge_sil.core.errors import SimulationError
+from surge_sil.core.metrics import METRIC_KEYS, METRIC_LABELS, summarize
+from surge_sil.core.paper import PAPER_FIGURE_INITIAL_SPEED, PAPER_NOISE_WAVE, PAPER_NOMINAL, within_paper_tolerance
+from surge_sil.core.simulate import simulate
+from surge_sil.formatting import add_format_argument, format_number, render_table, to_json
+
+#: The noise+wave means are compared at this relative tolerance (SPEC §6: "expect means within ~6 %").
+NOISE_WAVE_TOLERANCE = 0.06
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``reproduce`` subcommand."""
+    parser = subparsers.add_parser(
+        "reproduce", help="reproduce the paper's NOMINAL and NOISE+WAVE tables",
+        description="Paper values beside ours (continuous = lsim, sampled = the ROS graph) with relative "
+                    "differences; noise+wave as Monte-Carlo mean ± std with each paper value's z-score.")
+    parser.add_argument("--runs", type=int, default=100, help="Monte-Carlo seeds for noise+wave (default 100)")
+    parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    add_config_arguments(parser)
+    add_format_argument(parser)
+    parser.set_defaults(func=run)
+
+
+def relative(ours: float, paper: float) -> float:
+    """Relative difference (ours − paper)/|paper|; NaN when the paper value is 0."""
+    return (ours - paper) / abs(paper) if paper else math.nan
+
+
+def nominal_rows(config: SilConfig, seed: int) -> dict[str, dict[str, dict[str, Any]]]:
+    """preset -> metric -> {paper, continuous, sampled, rel_continuous, rel_sampled, ok_continuous}."""
+    table: dict[str, dict[str, dict[str, Any]]] = {}
+    for preset, paper in PAPER_NOMINAL.items():
+        ours = {mode: simulate(config, "nominal", preset, mode=mode, seed=seed).metrics() for mode in
+                ("continuous", "sampled")}
+        table[preset] = {}
+        for key in METRIC_KEYS:
+            c, s = float(ours["continuous"][key][0]), float(ours["sampled"][key][0])
+            table[preset][key] = {"paper": paper[key], "continuous": c, "sampled": s,
+                                  "rel_continuous": relative(c, paper[key]), "rel_sampled": relative(s, paper[key]),
+                                  "ok_continuous": within_paper_tolerance(key, c, paper[key])}
+    return table
+
+
+def noise_wave_rows(config: SilConfig, seed: int, runs: int) -> dict[str, dict[str, dict[str, Any]]]:
+    """preset -> metric -> {paper, mean, std, z, rel, sampled_mean} over seeds seed … seed+runs−1."""
+    table: dict[str, dict[str, dict[str, Any]]] = {}
+    for preset, paper in PAPER_NOISE_WAVE.items():
+        cont = summarize(simulate(config, "noise_wave", preset, mode="continuous", seed=seed, runs=runs).metrics())
+        samp = summarize(simulate(config, "noise_wave", preset, mode="sampled", seed=seed, runs=runs).metrics())
+        table[preset] = {}
+        for key in METRIC_KEYS:
+            mean, std = cont[key]["mean"], cont[key]["std"]
+            table[preset][key] = {"paper": paper[key], "mean": mean, "std": std,
+                                  "z": (paper[key] - mean) / std if std > 0 else math.nan,
+                                  "rel": relative(mean, paper[key]), "sampled_mean": samp[key]["mean"]}
+    return table
+
+
+def findings(config: SilConfig, nominal: dict, noise_wave: dict) -> list[str]:
+    """The paper's inconsistencies, each backed by a number computed in this run."""
+    pso, de = nominal["pid_pso"], nominal["pid_de"]
+    differing = [k for k in METRIC_KEYS if abs(pso[k]["continuous"] - de[k]["continuous"]) > 1e-9 * abs(de[k]["continuous"])]
+    ratios = [PAPER_NOMINAL[p]["iae"] / PAPER_NOMINAL[p]["mae"] for p in PAPER_NOMINAL]
+    wave = {p: float(simulate(config, "wave", p, mode="continuous").metrics()["itae"][0]) for p in ("mrc", "pid_woa")}
+    out_of_band = [f"{p}.{k} {100 * v['rel']:+.1f} % (z = {v['z']:+.2f})" for p, row in noise_wave.items()
+                   for k, v in row.items() if k != "settle_s" and abs(v["rel"]) > NOISE_WAVE_TOLERANCE]
+    settle = [f"{p} {row['settle_s']['mean']:.1f} ± {row['settle_s']['std']:.1f} s" for p, row in noise_wave.items()]
+    lines = [
+        "The PSO rows copy the DE rows digit for digit, yet the gains differ (Kd 0.067 vs 0, Tf 670.8 vs 571.4) and so "
+        f"do their responses here in {', '.join(differing) or 'no column'} (e.g. ∫(Δu)² "
+        f"{format_number(pso['du2']['continuous'])} vs {format_number(de['du2']['continuous'])}); the printed row is "
+        "the pid_de one.",
+        f"The NOMINAL caption says T = 50 s, but IAE/MAE = {min(ratios):.2f} … {max(ratios):.2f} in every row: "
+        "the metrics were taken over Tw = 8 s (used here).",
+        f"The paper's figure data start at y(0) ≈ {PAPER_FIGURE_INITIAL_SPEED[0]}–{PAPER_FIGURE_INITIAL_SPEED[1]} m/s, "
+        "but the tables and every design start from rest (y(0) = 0); the figures match neither.",
+        "NOISE+WAVE is one unknown MATLAB noise record, so only its distribution is reproducible. Even without noise, "
+        f"the wave alone gives ITAE {wave['mrc']:.2f} (mrc) and {wave['pid_woa']:.2f} (pid_woa), above the paper's "
+        f"noise+wave {PAPER_NOISE_WAVE['mrc']['itae']} and {PAPER_NOISE_WAVE['pid_woa']['itae']}: its record lowered "
+        "the time-weighted error by chance or by an unreported difference.",
+        "Means outside ±6 % of the paper: " + ("; ".join(out_of_band) if out_of_band else "none") + ".",
+        "Settling under noise+wave is decided by when the last noise/wave excursion leaves the ±2 % band: "
+        + "; ".join(settle) + " (not a target).",
+        "The PID gains are not optima of the stated cost under any weights we tried and MRC-R*'s (3.36, 0.09) is the "
+        "coarse-grid answer, not the fine-grid optimum: see `surge-sil tune --evaluate` and `surge-sil tune --retune mrc`.",
+    ]
+    return lines
+
+
+def _pct(value: float) -> str:
+    return "n/a" if not math.isfinite(value) else f"{100 * value:+.1f}%"
+
+
+def _difference(key: str, ours: float, record: dict[str, Any]) -> str:
+    """Relative difference, except overshoot (already a percentage): percentage points."""
+    if key == "overshoot_pct":
+        return f"{ours - record['paper']:+.2f} pp"
+    return _pct(relative(ours, record["paper"]))
+
+
+def render(nominal: dict, noise_wave: dict, notes: list[str], fmt: str, runs: int) -> str:
+    """Text/Markdown/CSV: per preset a paper row, then our rows with the relative difference in each cell."""
+    labels = [METRIC_LABELS[k] for k in METRIC_KEYS]
+    rows_nominal = [["preset", "source", *labels]]
+    for preset, row in nominal.items():
+        rows_nominal.append([preset, "paper", *(format_number(row[k]["paper"]) for k in METRIC_KEYS)])
+        for mode in ("continuous", "sampled"):
+            rows_nominal.append(["", mode, *(f"{format_number(row[k][mode])} ({_difference(k, row[k][mode], row[k])})"
+                                             for k in METRIC_KEYS)])
+    rows_nw = [["preset", "source", *labels]]
+    for preset, row in noise_wave.items():
+        rows_nw.append([preset, "paper", *(format_number(row[k]["paper"]) for k in METRIC_KEYS)])
+        rows_nw.append(["", f"mean ± std ({runs} seeds)",
+                        *(f"{format_number(row[k]['mean'])} ± {format_number(row[k]['std'])}" for k in METRIC_KEYS)])
+        rows_nw.append(["", "Δ mean / z(paper)",
+                        *(f"{_difference(k, row[k]['mean'], row[k])} / {row[k]['z']:+.2f}" if math.isfinite(row[k]["z"])
+                          else _difference(k, row[k]["mean"], row[k]) for k in METRIC_KEYS)])
+    blocks = [render_table(rows_nominal, fmt, title="NOMINAL (Tw = 8 s): paper vs continuous (lsim) and sampled "
+                                                    "(200 Hz, Tustin); cells: ours (relative difference)"),
+              render_table(rows_nw, fmt, title="NOISE+WAVE (Tw = 50 s): paper vs Monte-Carlo over seeds, continuous mode")]
+    if fmt == "csv":
+        return "\n\n".join(blocks)
+    bullet = "- " if fmt == "markdown" else "  * "
+    title = "**Inconsistencies the numbers expose**" if fmt == "markdown" else "Inconsistencies the numbers expose"
+    return "\n\n".join(blocks + [title + "\n\n" + "\n".join(bullet + n for n in notes)])
+
+
+def compact(nominal: dict, noise_wave: dict) -> dict[str, Any]:
+    """JSON shape: scenario -> preset -> metric -> comparison record."""
+    return {"nominal": nominal, "noise_wave": noise_wave}
+
+
+def run(args: argparse.Namespace) -> int:
+    """Compute both tables and print them."""
+    if args.runs < 2:
+        raise SimulationError(f"--runs must be >= 2 for a Monte-Carlo spread, got {args.runs}")
+    config = load_from_args(args)
+    nominal = nominal_rows(config, args.seed)
+    noise_wave = noise_wave_rows(config, args.seed, args.runs)
+    notes = findings(config, nominal, noise_wave)
+    if args.format == "json":
+        payload = compact(nominal, noise_wave)
+        payload["findings"] = notes
+        print(to_json(payload))
+    else:
+        print(render(nominal, noise_wave, notes, args.format, args.runs))
+    return 0

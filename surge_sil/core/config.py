@@ -1,0 +1,438 @@
+"""Load the ROS 2 parameter-file YAML in config/ into typed, validated dataclasses.
+
+The same files are passed to the nodes with ``--params-file``; this module is how the offline tools
+read them, so both sides share one source of truth. Every refusal names the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from surge_sil.core.errors import ConfigError, UnknownNameError
+
+CONFIG_FILES = ("plant.yaml", "scenarios.yaml", "controllers.yaml")
+PACKAGE_NAME = "surge_sil"
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One flattened parameter value and the file it came from (for error messages)."""
+
+    value: Any
+    source: str
+
+
+ParameterTable = dict[str, Parameter]
+
+
+def default_config_dir() -> Path:
+    """Find config/: $SURGE_SIL_CONFIG_DIR, the ament share dir, sys.prefix/share, or the source checkout."""
+    override = os.environ.get("SURGE_SIL_CONFIG_DIR")
+    candidates: list[Path] = [Path(override)] if override else []
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        try:
+            candidates.append(Path(get_package_share_directory(PACKAGE_NAME)) / "config")
+        except (PackageNotFoundError, ValueError, LookupError, OSError):
+            pass
+    except ImportError:
+        pass
+    candidates.append(Path(__file__).resolve().parents[2] / "config")
+    candidates.append(Path(sys.prefix) / "share" / PACKAGE_NAME / "config")
+    for candidate in candidates:
+        if (candidate / CONFIG_FILES[0]).is_file():
+            return candidate
+    raise ConfigError(
+        "cannot find the configuration directory; set SURGE_SIL_CONFIG_DIR",
+        source=", ".join(str(c) for c in candidates),
+    )
+
+
+def default_config_files() -> list[Path]:
+    """The package's own parameter files, in load order."""
+    directory = default_config_dir()
+    return [directory / name for name in CONFIG_FILES]
+
+
+def _flatten(prefix: str, node: Any, source: str, out: ParameterTable) -> None:
+    if isinstance(node, Mapping):
+        for key, value in node.items():
+            _flatten(f"{prefix}.{key}" if prefix else str(key), value, source, out)
+    else:
+        out[prefix] = Parameter(node, source)
+
+
+def read_parameter_file(path: Path | str, node_name: str | None = None) -> ParameterTable:
+    """Flatten one ROS 2 parameter file: the ``/**`` section, then ``node_name``'s, as dotted names."""
+    path = Path(path)
+    source = str(path)
+    try:
+        document = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError("file not found", source=source) from None
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigError(f"not a readable YAML file ({str(error).splitlines()[0]})", source=source) from None
+    if not isinstance(document, Mapping):
+        raise ConfigError("expected a ROS 2 parameter file: a mapping of node names", source=source)
+    table: ParameterTable = {}
+    sections = [key for key in ("/**", node_name, f"/{node_name}") if key and key in document]
+    if not sections:
+        raise ConfigError(f"no '/**' section (found: {', '.join(map(str, document))})", source=source)
+    for section in sections:
+        body = document[section]
+        if not isinstance(body, Mapping) or "ros__parameters" not in body:
+            raise ConfigError("section has no 'ros__parameters'", source=source, key=str(section))
+        _flatten("", body["ros__parameters"], source, table)
+    return table
+
+
+def read_parameter_files(paths: Iterable[Path | str], node_name: str | None = None) -> ParameterTable:
+    """Merge parameter files in order; a later file overrides an earlier one key by key."""
+    table: ParameterTable = {}
+    for path in paths:
+        table.update(read_parameter_file(path, node_name))
+    return table
+
+
+class _Reader:
+    """Typed, validated access to a flattened parameter table."""
+
+    def __init__(self, table: ParameterTable) -> None:
+        self.table = table
+
+    def has(self, key: str) -> bool:
+        return key in self.table
+
+    def source(self, key: str) -> str | None:
+        entry = self.table.get(key)
+        return entry.source if entry else None
+
+    def raw(self, key: str, default: Any = ...) -> Any:
+        if key in self.table:
+            return self.table[key].value
+        if default is ...:
+            sources = sorted({p.source for p in self.table.values()})
+            raise ConfigError("missing required parameter", source=", ".join(sources) or None, key=key)
+        return default
+
+    def error(self, key: str, message: str) -> ConfigError:
+        return ConfigError(message, source=self.source(key), key=key)
+
+    def number(self, key: str, default: Any = ..., *, positive: bool = False, non_negative: bool = False) -> float:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(key, f"expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(key, f"must be finite, got {value}")
+        if positive and value <= 0:
+            raise self.error(key, f"must be > 0, got {value:g}")
+        if non_negative and value < 0:
+            raise self.error(key, f"must be >= 0, got {value:g}")
+        return value
+
+    def boolean(self, key: str, default: Any = ...) -> bool:
+        value = self.raw(key, default)
+        if not isinstance(value, bool):
+            raise self.error(key, f"expected true or false, got {value!r}")
+        return value
+
+    def string(self, key: str, default: Any = ...) -> str:
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise self.error(key, f"expected a string, got {value!r}")
+        return value
+
+    def numbers(self, key: str) -> tuple[float, ...]:
+        value = self.raw(key)
+        if not isinstance(value, (list, tuple)) or not value:
+            raise self.error(key, f"expected a non-empty list of numbers, got {value!r}")
+        if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value):
+            raise self.error(key, f"expected finite numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+
+    def strings(self, key: str) -> tuple[str, ...]:
+        value = self.raw(key)
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise self.error(key, f"expected a list of names, got {value!r}")
+        return tuple(value)
+
+
+@dataclass(frozen=True)
+class NonlinearConfig:
+    """Optional nonlinear surge balance behind T(s): (m + X_udot) v' + D1 v + D2 v|v| = F."""
+
+    enabled: bool = False
+    added_mass: float = 0.0
+    linear_drag: float = 0.0
+    quadratic_drag: float = 0.0
+
+
+@dataclass(frozen=True)
+class ActuatorConfig:
+    """Optional command-side actuator limits of the plant (off in the paper presets)."""
+
+    saturation_enabled: bool = False
+    max_force: float = 51.5
+    min_force: float = -39.9
+    deadband: float = 0.0
+    rate_limit: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        """True when any limit changes the command."""
+        return self.saturation_enabled or self.deadband > 0 or self.rate_limit > 0
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """The identified plant G(s) = T(s)/(m s) and its stepping rate."""
+
+    mass: float
+    thruster_num: tuple[float, ...]
+    thruster_den: tuple[float, ...]
+    rate_hz: float = 200.0
+    nonlinear: NonlinearConfig = field(default_factory=NonlinearConfig)
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+
+    @property
+    def dt(self) -> float:
+        """Sample period [s]."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def dt_ns(self) -> int:
+        """Sample period in integer nanoseconds (the header-stamp grid)."""
+        return round(1e9 / self.rate_hz)
+
+    @property
+    def is_linear(self) -> bool:
+        """True when the plant is exactly the LTI G(s) (the paper's setting)."""
+        return not self.nonlinear.enabled and not self.actuator.active
+
+
+@dataclass(frozen=True)
+class WaveConfig:
+    """Wave force at the plant input: regular sine or a seeded JONSWAP irregular sea."""
+
+    model: str = "regular"
+    amplitude: float = 8.0
+    frequency: float = 0.03
+    phase: float = 0.0
+    jonswap_hs_force: float = 8.0
+    jonswap_peak_frequency: float = 0.03
+    jonswap_gamma: float = 3.3
+    jonswap_components: int = 64
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """One scenario: reference step, which exogenous inputs are on, duration and evaluation window."""
+
+    name: str
+    reference: float
+    duration: float
+    window: float
+    wave: WaveConfig | None
+    noise_std: float
+
+    def samples(self, dt: float) -> int:
+        """Number of samples N on the grid t_k = k dt, k = 0 … N-1 (both ends included)."""
+        return round(self.duration / dt) + 1
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A named controller preset: a law name and its parameters."""
+
+    name: str
+    law: str
+    params: Mapping[str, float]
+    source: str | None = None
+
+
+@dataclass(frozen=True)
+class SilConfig:
+    """Everything the offline tools and the nodes read from config/."""
+
+    plant: PlantConfig
+    scenarios: Mapping[str, ScenarioConfig]
+    controllers: Mapping[str, ControllerSpec]
+    files: tuple[str, ...] = ()
+
+    def scenario(self, name: str) -> ScenarioConfig:
+        """Look up a scenario; unknown names list the valid ones."""
+        if name not in self.scenarios:
+            raise UnknownNameError("scenario", name, list(self.scenarios))
+        return self.scenarios[name]
+
+    def controller(self, name: str) -> ControllerSpec:
+        """Look up a controller preset; unknown names list the valid ones."""
+        if name not in self.controllers:
+            raise UnknownNameError("controller preset", name, list(self.controllers))
+        return self.controllers[name]
+
+
+def plant_from_table(table: ParameterTable) -> PlantConfig:
+    """Build and validate the plant section (``plant.*``)."""
+    read = _Reader(table)
+    num = read.numbers("plant.thruster_num")
+    den = read.numbers("plant.thruster_den")
+    if den[0] == 0:
+        raise read.error("plant.thruster_den", "leading coefficient must be non-zero")
+    if len(num) > len(den):
+        raise read.error("plant.thruster_num", "T(s) must be proper (numerator degree <= denominator degree)")
+    nonlinear = NonlinearConfig(
+        enabled=read.boolean("plant.nonlinear.enabled", False),
+        added_mass=read.number("plant.nonlinear.added_mass", 0.0, non_negative=True),
+        linear_drag=read.number("plant.nonlinear.linear_drag", 0.0, non_negative=True),
+        quadratic_drag=read.number("plant.nonlinear.quadratic_drag", 0.0, non_negative=True),
+    )
+    actuator = ActuatorConfig(
+        saturation_enabled=read.boolean("plant.actuator.saturation_enabled", False),
+        max_force=read.number("plant.actuator.max_force", 51.5),
+        min_force=read.number("plant.actuator.min_force", -39.9),
+        deadband=read.number("plant.actuator.deadband", 0.0, non_negative=True),
+        rate_limit=read.number("plant.actuator.rate_limit", 0.0, non_negative=True),
+    )
+    if actuator.min_force >= actuator.max_force:
+        raise read.error("plant.actuator.min_force", "must be below plant.actuator.max_force")
+    return PlantConfig(
+        mass=read.number("plant.mass", positive=True),
+        thruster_num=num,
+        thruster_den=den,
+        rate_hz=read.number("plant.rate_hz", 200.0, positive=True),
+        nonlinear=nonlinear,
+        actuator=actuator,
+    )
+
+
+def wave_from_table(table: ParameterTable, prefix: str = "wave") -> WaveConfig:
+    """Build and validate the wave settings under ``prefix``."""
+    read = _Reader(table)
+    model = read.string(f"{prefix}.model", "regular")
+    if model not in ("regular", "jonswap"):
+        raise read.error(f"{prefix}.model", f"unknown wave model '{model}'; valid: jonswap, regular")
+    components = read.number(f"{prefix}.jonswap_components", 64, positive=True)
+    if components != int(components):
+        raise read.error(f"{prefix}.jonswap_components", "must be a whole number")
+    return WaveConfig(
+        model=model,
+        amplitude=read.number(f"{prefix}.amplitude", 8.0, non_negative=True),
+        frequency=read.number(f"{prefix}.frequency", 0.03, positive=True),
+        phase=read.number(f"{prefix}.phase", 0.0),
+        jonswap_hs_force=read.number(f"{prefix}.jonswap_hs_force", 8.0, non_negative=True),
+        jonswap_peak_frequency=read.number(f"{prefix}.jonswap_peak_frequency", 0.03, positive=True),
+        jonswap_gamma=read.number(f"{prefix}.jonswap_gamma", 3.3, positive=True),
+        jonswap_components=int(components),
+    )
+
+
+def scenarios_from_table(table: ParameterTable) -> dict[str, ScenarioConfig]:
+    """Build every scenario listed in ``scenario_names``."""
+    read = _Reader(table)
+    names = read.strings("scenario_names")
+    reference = read.number("reference.step")
+    wave = wave_from_table(table)
+    noise_std = read.number("noise.std", non_negative=True)
+    scenarios: dict[str, ScenarioConfig] = {}
+    for name in names:
+        key = f"scenarios.{name}"
+        if not any(k.startswith(key + ".") for k in table):
+            raise ConfigError("listed in scenario_names but not defined", source=read.source("scenario_names"), key=key)
+        duration = read.number(f"{key}.duration", positive=True)
+        window = read.number(f"{key}.window", duration, positive=True)
+        if window > duration + 1e-12:
+            raise read.error(f"{key}.window", f"evaluation window {window:g} s exceeds the duration {duration:g} s")
+        scenario_wave = wave_from_table(table, f"{key}.wave") if any(k.startswith(f"{key}.wave.") for k in table) else wave
+        scenarios[name] = ScenarioConfig(
+            name=name,
+            reference=read.number(f"{key}.reference", reference),
+            duration=duration,
+            window=window,
+            wave=scenario_wave if read.boolean(f"{key}.wave_enabled") else None,
+            noise_std=read.number(f"{key}.noise_std", noise_std, non_negative=True)
+            if read.boolean(f"{key}.noise_enabled")
+            else 0.0,
+        )
+    return scenarios
+
+
+def controllers_from_table(table: ParameterTable) -> dict[str, ControllerSpec]:
+    """Build every preset listed in ``controller_names`` (law + numeric parameters)."""
+    read = _Reader(table)
+    names: list[str] = []
+    for name in read.strings("controller_names"):
+        if name not in names:
+            names.append(name)
+    presets: dict[str, ControllerSpec] = {}
+    for name in names:
+        prefix = f"controllers.{name}."
+        keys = [k for k in table if k.startswith(prefix)]
+        if not keys:
+            raise ConfigError("listed in controller_names but not defined", source=read.source("controller_names"),
+                              key=f"controllers.{name}")
+        law = read.string(prefix + "law")
+        params = {k[len(prefix):]: read.number(k) for k in keys if k != prefix + "law"}
+        presets[name] = ControllerSpec(name=name, law=law, params=params, source=read.source(prefix + "law"))
+    return presets
+
+
+def merge_name_lists(paths: Sequence[Path | str], key: str) -> list[str]:
+    """Union of a name-list parameter over files, in order (extra preset files add to the list)."""
+    names: list[str] = []
+    for path in paths:
+        table = read_parameter_file(path)
+        if key in table:
+            value = table[key].value
+            if isinstance(value, list):
+                names += [v for v in value if isinstance(v, str) and v not in names]
+    return names
+
+
+def config_from_table(table: ParameterTable, *, validate_controllers: bool = True,
+                      files: Sequence[str] = ()) -> SilConfig:
+    """Build and validate a SilConfig from flattened parameters (controller designs checked if asked)."""
+    plant = plant_from_table(table)
+    controllers = controllers_from_table(table)
+    if validate_controllers:
+        from surge_sil.core.controllers import validate_spec
+
+        for spec in controllers.values():
+            validate_spec(spec, plant)
+    return SilConfig(plant=plant, scenarios=scenarios_from_table(table), controllers=controllers, files=tuple(files))
+
+
+def config_from_mapping(params: Mapping[str, Any], source: str = "ROS parameters", *,
+                        validate_controllers: bool = True) -> SilConfig:
+    """Build a SilConfig from a nested ``ros__parameters`` mapping (what the nodes hold as parameters).
+
+    Dotted keys (``plant.mass``) and nested mappings are both accepted.
+    """
+    table: ParameterTable = {}
+    _flatten("", params, source, table)
+    return config_from_table(table, validate_controllers=validate_controllers, files=(source,))
+
+
+def load_config(paths: Sequence[Path | str] | None = None, *, extra: Sequence[Path | str] = ()) -> SilConfig:
+    """Load and validate the package config (or ``paths``), then ``extra`` files such as tuned presets.
+
+    Later files override earlier ones key by key; ``controller_names`` and ``scenario_names`` are
+    merged so that an extra preset file adds presets instead of hiding the built-in ones.
+    """
+    files = [Path(p) for p in (paths if paths is not None else default_config_files())] + [Path(p) for p in extra]
+    table = read_parameter_files(files)
+    for key in ("controller_names", "scenario_names"):
+        merged = merge_name_lists(files, key)
+        if merged:
+            table[key] = Parameter(merged, table[key].source)
+    return config_from_table(table, files=[str(f) for f in files])

@@ -1,0 +1,97 @@
+"""``surge-sil simulate`` and ``reproduce`` as a user runs them: real subprocesses, exit codes, output shapes."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from surge_sil.core.metrics import METRIC_KEYS
+
+
+def surge_sil(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "surge_sil.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_simulate_json_single_seed_shape():
+    done = surge_sil("simulate", "--scenario", "nominal", "--controller", "all", "--mode", "continuous",
+                     "--format", "json")
+    assert done.returncode == 0, done.stderr
+    data = json.loads(done.stdout)
+    assert list(data) == ["nominal"]
+    assert list(data["nominal"]) == ["mrc", "mrc_r", "imc", "pid_pso", "pid_de", "pid_woa"]
+    assert all(list(row) == list(METRIC_KEYS) for row in data["nominal"].values())
+    assert data["nominal"]["mrc"]["rise_s"] == pytest.approx(0.583, abs=5e-3)
+
+
+def test_simulate_runs_give_mean_and_std_and_match_the_core():
+    done = surge_sil("simulate", "--scenario", "noise_wave", "--controller", "imc", "--seed", "3", "--runs", "4",
+                     "--format", "json")
+    assert done.returncode == 0, done.stderr
+    cell = json.loads(done.stdout)["noise_wave"]["imc"]["iae"]
+    from surge_sil.core.config import load_config
+    from surge_sil.core.simulate import simulate
+
+    expected = simulate(load_config(), "noise_wave", "imc", seed=3, runs=4).metrics()["iae"]
+    assert cell["mean"] == pytest.approx(expected.mean(), rel=1e-12)
+    assert cell["std"] == pytest.approx(expected.std(ddof=1), rel=1e-12)
+
+
+def test_simulate_csv_and_markdown():
+    done = surge_sil("simulate", "--scenario", "wave", "--controller", "mrc,pid_woa", "--format", "csv")
+    rows = list(csv.reader(io.StringIO(done.stdout)))
+    assert rows[0][:3] == ["scenario", "controller", "rise_s"] and len(rows) == 3
+    done = surge_sil("simulate", "--scenario", "wave", "--controller", "mrc", "--format", "markdown")
+    assert "| controller | rise_s |" in done.stdout
+
+
+def test_simulate_window_override_and_save(tmp_path):
+    target = tmp_path / "run.npz"
+    done = surge_sil("simulate", "--scenario", "nominal", "--controller", "mrc", "--window", "4", "--save",
+                     str(target), "--format", "json")
+    assert done.returncode == 0, done.stderr
+    eight = surge_sil("simulate", "--scenario", "nominal", "--controller", "mrc", "--format", "json")
+    assert json.loads(done.stdout)["nominal"]["mrc"]["mae"] > json.loads(eight.stdout)["nominal"]["mrc"]["mae"]
+    with np.load(target) as saved:
+        assert saved["nominal/mrc/y"].shape == (1, 10001) and saved["nominal/mrc/t"][-1] == pytest.approx(50.0)
+    again = surge_sil("simulate", "--scenario", "nominal", "--controller", "mrc", "--save", str(target))
+    assert again.returncode != 0 and "exists" in again.stderr
+
+
+@pytest.mark.parametrize(("args", "fragment"), [
+    (["--controller", "pid_xyz"], "unknown controller preset 'pid_xyz'; valid: imc, mrc, mrc_r, pid_de, pid_pso, pid_woa"),
+    (["--scenario", "storm"], "unknown scenario 'storm'; valid: noise, noise_wave, nominal, wave"),
+    (["--runs", "0"], "--runs must be >= 1"),
+    (["--window", "80"], "longer than scenario"),
+])
+def test_user_errors_exit_2_in_one_line(args, fragment):
+    done = surge_sil("simulate", *args)
+    assert done.returncode == 2
+    assert fragment in done.stderr
+    assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_bad_config_file_names_file_and_key(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    plant:\n      mass: -2.0\n")
+    done = surge_sil("simulate", "--params-file", str(bad))
+    assert done.returncode == 2
+    assert f"{bad}, key 'plant.mass': must be > 0" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_reproduce_json_and_text():
+    done = surge_sil("reproduce", "--runs", "5", "--format", "json")
+    assert done.returncode == 0, done.stderr
+    data = json.loads(done.stdout)
+    assert set(data) == {"nominal", "noise_wave", "findings"}
+    record = data["nominal"]["mrc"]["rise_s"]
+    assert record["paper"] == 0.58 and record["ok_continuous"] is True
+    assert set(data["noise_wave"]["imc"]["itae"]) == {"paper", "mean", "std", "z", "rel", "sampled_mean"}
+    assert any("PSO rows copy the DE rows" in line for line in data["findings"])
+    text = surge_sil("reproduce", "--runs", "5")
+    assert "NOMINAL (Tw = 8 s)" in text.stdout and "Inconsistencies the numbers expose" in text.stdout
