@@ -41,8 +41,10 @@ def main() -> None:
             simulate(config, "noise_wave", preset, mode="continuous", seed=0, runs=100).metrics()
 
     mc = best_of(monte_carlo, 3)
-    print(f"Monte Carlo 600 runs x 10,001 samples (continuous, metrics included): {mc:.2f} s "
-          f"(target <= 10 s: {'OK' if mc <= 10 else 'MISSED'}; {mc / 600 * 1e3:.2f} ms per run)")
+    print(
+        f"Monte Carlo 600 runs x 10,001 samples (continuous, metrics included): {mc:.2f} s "
+        f"(target <= 10 s: {'OK' if mc <= 10 else 'MISSED'}; {mc / 600 * 1e3:.2f} ms per run)"
+    )
 
     spec = config.controller("mrc")
     ctrl = design(spec, config.plant)
@@ -73,14 +75,21 @@ def main() -> None:
     deviation = np.max(np.abs(reference.outputs[0] - result.y[0])) / np.ptp(result.y[0])
     ours_time, loop_time = best_of(ours, 25), best_of(ours_given_loop, 25)
     theirs_time, theirs_single = best_of(theirs, 7), best_of(theirs_single_thread, 7)
-    print(f"python-control forced_response on the continuous closed loop (its own input interpolation; "
-          f"max |dy| / range vs ours = {deviation:.1e}): {theirs_time * 1e3:.1f} ms with default BLAS threads, "
-          f"{theirs_single * 1e3:.1f} ms single-threaded")
-    for label, mine in (("whole simulate() call (design, discretise, signals, simulate)", ours_time),
-                        ("simulation of the same closed loop alone (what forced_response does)", loop_time)):
+    print(
+        f"python-control forced_response on the continuous closed loop (its own input interpolation; "
+        f"max |dy| / range vs ours = {deviation:.1e}): {theirs_time * 1e3:.1f} ms with default BLAS threads, "
+        f"{theirs_single * 1e3:.1f} ms single-threaded"
+    )
+    for label, mine in (
+        ("whole simulate() call (design, discretise, signals, simulate)", ours_time),
+        ("simulation of the same closed loop alone (what forced_response does)", loop_time),
+    ):
         strict = theirs_single / mine
-        print(f"ours, {label}: {mine * 1e3:.2f} ms -> {theirs_time / mine:.1f}x (default threads), "
-              f"{strict:.1f}x vs single-threaded baseline (target >= 20x: {'OK' if strict >= 20 else 'MISSED'})")
+        print(
+            f"ours, {label}: {mine * 1e3:.2f} ms -> {theirs_time / mine:.1f}x (default threads), "
+            f"{strict:.1f}x vs single-threaded baseline (target >= 20x: {'OK' if strict >= 20 else 'MISSED'})"
+        )
+
 
 if __name__ == "__main__":
     main()

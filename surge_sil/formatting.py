@@ -92,7 +92,10 @@ def render_results(results: Results, fmt: str, *, row_label: str = "controller")
             for name, metrics in rows.items():
                 cells: list[Any] = [scenario, name]
                 for column in columns:
-                    cells += [repr(float(c)) if isinstance(c, float) else c for c in _flat_cells(metrics.get(column))]
+                    cells += [
+                        repr(float(c)) if isinstance(c, float) else c
+                        for c in _flat_cells(metrics.get(column))
+                    ]
                 writer.writerow(cells)
         return buffer.getvalue().rstrip("\n")
     blocks = []
@@ -118,7 +121,12 @@ def render_table(table: Sequence[Sequence[str]], fmt: str, *, title: str | None 
     widths = [max(len(row[i]) for row in table) for i in range(len(table[0]))]
     lines = [title] if title else []
     for index, row in enumerate(table):
-        lines.append("  ".join(cell.ljust(w) if i == 0 else cell.rjust(w) for i, (cell, w) in enumerate(zip(row, widths))))
+        lines.append(
+            "  ".join(
+                cell.ljust(w) if i == 0 else cell.rjust(w)
+                for i, (cell, w) in enumerate(zip(row, widths, strict=True))
+            )
+        )
         if index == 0:
             lines.append("  ".join("-" * w for w in widths))
     return "\n".join(lines)

@@ -12,12 +12,26 @@ from surge_sil.core.errors import SurgeSilError, UnknownNameError
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     """``--config-dir`` / ``--params-file``: where the plant, scenarios and presets come from."""
-    parser.add_argument("--config-dir", type=Path, default=None,
-                        help="directory with plant.yaml, scenarios.yaml, controllers.yaml (default: the package's)")
-    parser.add_argument("--params-file", type=Path, action="append", default=[], metavar="FILE",
-                        help="extra ROS 2 parameter file loaded last (e.g. a tuned preset); repeatable")
-    parser.add_argument("--discretization", choices=METHODS, default="tustin",
-                        help="controller discretisation in sampled mode (default: tustin)")
+    parser.add_argument(
+        "--config-dir",
+        type=Path,
+        default=None,
+        help="directory with plant.yaml, scenarios.yaml, controllers.yaml (default: the package's)",
+    )
+    parser.add_argument(
+        "--params-file",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="extra ROS 2 parameter file loaded last (e.g. a tuned preset); repeatable",
+    )
+    parser.add_argument(
+        "--discretization",
+        choices=METHODS,
+        default="tustin",
+        help="controller discretisation in sampled mode (default: tustin)",
+    )
 
 
 def load_from_args(args: argparse.Namespace) -> SilConfig:

@@ -1,5 +1,7 @@
-"""``surge-sil reproduce``: the paper's two tables beside our continuous and sampled results, with the
-relative differences, Monte-Carlo z-scores for noise+wave, and the inconsistencies the numbers expose."""
+"""``surge-sil reproduce``: the paper's two tables beside our continuous and sampled results.
+
+Relative differences, Monte-Carlo z-scores for noise+wave, and the inconsistencies the numbers expose.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +13,12 @@ from surge_sil.commands.common import add_config_arguments, load_from_args
 from surge_sil.core.config import SilConfig
 from surge_sil.core.errors import SimulationError
 from surge_sil.core.metrics import METRIC_KEYS, METRIC_LABELS, summarize
-from surge_sil.core.paper import PAPER_FIGURE_INITIAL_SPEED, PAPER_NOISE_WAVE, PAPER_NOMINAL, within_paper_tolerance
+from surge_sil.core.paper import (
+    PAPER_FIGURE_INITIAL_SPEED,
+    PAPER_NOISE_WAVE,
+    PAPER_NOMINAL,
+    within_paper_tolerance,
+)
 from surge_sil.core.simulate import simulate
 from surge_sil.formatting import add_format_argument, format_number, render_table, to_json
 
@@ -22,10 +29,14 @@ NOISE_WAVE_TOLERANCE = 0.06
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``reproduce`` subcommand."""
     parser = subparsers.add_parser(
-        "reproduce", help="reproduce the paper's NOMINAL and NOISE+WAVE tables",
+        "reproduce",
+        help="reproduce the paper's NOMINAL and NOISE+WAVE tables",
         description="Paper values beside ours (continuous = lsim, sampled = the ROS graph) with relative "
-                    "differences; noise+wave as Monte-Carlo mean ± std with each paper value's z-score.")
-    parser.add_argument("--runs", type=int, default=100, help="Monte-Carlo seeds for noise+wave (default 100)")
+        "differences; noise+wave as Monte-Carlo mean ± std with each paper value's z-score.",
+    )
+    parser.add_argument(
+        "--runs", type=int, default=100, help="Monte-Carlo seeds for noise+wave (default 100)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     add_config_arguments(parser)
     add_format_argument(parser)
@@ -38,62 +49,95 @@ def relative(ours: float, paper: float) -> float:
 
 
 def nominal_rows(config: SilConfig, seed: int) -> dict[str, dict[str, dict[str, Any]]]:
-    """preset -> metric -> {paper, continuous, sampled, rel_continuous, rel_sampled, ok_continuous}."""
+    """Preset -> metric -> {paper, continuous, sampled, rel_continuous, rel_sampled, ok_continuous}."""
     table: dict[str, dict[str, dict[str, Any]]] = {}
     for preset, paper in PAPER_NOMINAL.items():
-        ours = {mode: simulate(config, "nominal", preset, mode=mode, seed=seed).metrics() for mode in
-                ("continuous", "sampled")}
+        ours = {
+            mode: simulate(config, "nominal", preset, mode=mode, seed=seed).metrics()
+            for mode in ("continuous", "sampled")
+        }
         table[preset] = {}
         for key in METRIC_KEYS:
             c, s = float(ours["continuous"][key][0]), float(ours["sampled"][key][0])
-            table[preset][key] = {"paper": paper[key], "continuous": c, "sampled": s,
-                                  "rel_continuous": relative(c, paper[key]), "rel_sampled": relative(s, paper[key]),
-                                  "ok_continuous": within_paper_tolerance(key, c, paper[key])}
+            table[preset][key] = {
+                "paper": paper[key],
+                "continuous": c,
+                "sampled": s,
+                "rel_continuous": relative(c, paper[key]),
+                "rel_sampled": relative(s, paper[key]),
+                "ok_continuous": within_paper_tolerance(key, c, paper[key]),
+            }
     return table
 
 
 def noise_wave_rows(config: SilConfig, seed: int, runs: int) -> dict[str, dict[str, dict[str, Any]]]:
-    """preset -> metric -> {paper, mean, std, z, rel, sampled_mean} over seeds seed … seed+runs−1."""
+    """Preset -> metric -> {paper, mean, std, z, rel, sampled_mean} over seeds seed … seed+runs−1."""
     table: dict[str, dict[str, dict[str, Any]]] = {}
     for preset, paper in PAPER_NOISE_WAVE.items():
-        cont = summarize(simulate(config, "noise_wave", preset, mode="continuous", seed=seed, runs=runs).metrics())
-        samp = summarize(simulate(config, "noise_wave", preset, mode="sampled", seed=seed, runs=runs).metrics())
+        cont = summarize(
+            simulate(config, "noise_wave", preset, mode="continuous", seed=seed, runs=runs).metrics()
+        )
+        samp = summarize(
+            simulate(config, "noise_wave", preset, mode="sampled", seed=seed, runs=runs).metrics()
+        )
         table[preset] = {}
         for key in METRIC_KEYS:
             mean, std = cont[key]["mean"], cont[key]["std"]
-            table[preset][key] = {"paper": paper[key], "mean": mean, "std": std,
-                                  "z": (paper[key] - mean) / std if std > 0 else math.nan,
-                                  "rel": relative(mean, paper[key]), "sampled_mean": samp[key]["mean"]}
+            table[preset][key] = {
+                "paper": paper[key],
+                "mean": mean,
+                "std": std,
+                "z": (paper[key] - mean) / std if std > 0 else math.nan,
+                "rel": relative(mean, paper[key]),
+                "sampled_mean": samp[key]["mean"],
+            }
     return table
 
 
 def findings(config: SilConfig, nominal: dict, noise_wave: dict) -> list[str]:
     """The paper's inconsistencies, each backed by a number computed in this run."""
     pso, de = nominal["pid_pso"], nominal["pid_de"]
-    differing = [k for k in METRIC_KEYS if abs(pso[k]["continuous"] - de[k]["continuous"]) > 1e-9 * abs(de[k]["continuous"])]
+    differing = [
+        k
+        for k in METRIC_KEYS
+        if abs(pso[k]["continuous"] - de[k]["continuous"]) > 1e-9 * abs(de[k]["continuous"])
+    ]
     ratios = [PAPER_NOMINAL[p]["iae"] / PAPER_NOMINAL[p]["mae"] for p in PAPER_NOMINAL]
-    wave = {p: float(simulate(config, "wave", p, mode="continuous").metrics()["itae"][0]) for p in ("mrc", "pid_woa")}
-    out_of_band = [f"{p}.{k} {100 * v['rel']:+.1f} % (z = {v['z']:+.2f})" for p, row in noise_wave.items()
-                   for k, v in row.items() if k != "settle_s" and abs(v["rel"]) > NOISE_WAVE_TOLERANCE]
-    settle = [f"{p} {row['settle_s']['mean']:.1f} ± {row['settle_s']['std']:.1f} s" for p, row in noise_wave.items()]
+    wave = {
+        p: float(simulate(config, "wave", p, mode="continuous").metrics()["itae"][0])
+        for p in ("mrc", "pid_woa")
+    }
+    out_of_band = [
+        f"{p}.{k} {100 * v['rel']:+.1f} % (z = {v['z']:+.2f})"
+        for p, row in noise_wave.items()
+        for k, v in row.items()
+        if k != "settle_s" and abs(v["rel"]) > NOISE_WAVE_TOLERANCE
+    ]
+    settle = [
+        f"{p} {row['settle_s']['mean']:.1f} ± {row['settle_s']['std']:.1f} s" for p, row in noise_wave.items()
+    ]
     lines = [
-        "The PSO rows copy the DE rows digit for digit, yet the gains differ (Kd 0.067 vs 0, Tf 670.8 vs 571.4) and so "
-        f"do their responses here in {', '.join(differing) or 'no column'} (e.g. ∫(Δu)² "
-        f"{format_number(pso['du2']['continuous'])} vs {format_number(de['du2']['continuous'])}); the printed row is "
-        "the pid_de one.",
-        f"The NOMINAL caption says T = 50 s, but IAE/MAE = {min(ratios):.2f} … {max(ratios):.2f} in every row: "
-        "the metrics were taken over Tw = 8 s (used here).",
-        f"The paper's figure data start at y(0) ≈ {PAPER_FIGURE_INITIAL_SPEED[0]}–{PAPER_FIGURE_INITIAL_SPEED[1]} m/s, "
-        "but the tables and every design start from rest (y(0) = 0); the figures match neither.",
-        "NOISE+WAVE is one unknown MATLAB noise record, so only its distribution is reproducible. Even without noise, "
-        f"the wave alone gives ITAE {wave['mrc']:.2f} (mrc) and {wave['pid_woa']:.2f} (pid_woa), above the paper's "
-        f"noise+wave {PAPER_NOISE_WAVE['mrc']['itae']} and {PAPER_NOISE_WAVE['pid_woa']['itae']}: its record lowered "
-        "the time-weighted error by chance or by an unreported difference.",
+        "The PSO rows copy the DE rows digit for digit, yet the gains differ (Kd 0.067 vs 0, Tf 670.8 vs "
+        f"571.4) and so do their responses here in {', '.join(differing) or 'no column'} (e.g. ∫(Δu)² "
+        f"{format_number(pso['du2']['continuous'])} vs {format_number(de['du2']['continuous'])}); "
+        "the printed row is the pid_de one.",
+        f"The NOMINAL caption says T = 50 s, but IAE/MAE = {min(ratios):.2f} … {max(ratios):.2f} in every "
+        "row: the metrics were taken over Tw = 8 s (used here).",
+        f"The paper's figure data start at y(0) ≈ {PAPER_FIGURE_INITIAL_SPEED[0]}–"
+        f"{PAPER_FIGURE_INITIAL_SPEED[1]} m/s, but the tables and every design start from rest "
+        "(y(0) = 0); the figures match neither.",
+        "NOISE+WAVE is one unknown MATLAB noise record, so only its distribution is reproducible. Even "
+        f"without noise, the wave alone gives ITAE {wave['mrc']:.2f} (mrc) and {wave['pid_woa']:.2f} "
+        f"(pid_woa), above the paper's noise+wave {PAPER_NOISE_WAVE['mrc']['itae']} and "
+        f"{PAPER_NOISE_WAVE['pid_woa']['itae']}: its record lowered the time-weighted error by chance or "
+        "by an unreported difference.",
         "Means outside ±6 % of the paper: " + ("; ".join(out_of_band) if out_of_band else "none") + ".",
         "Settling under noise+wave is decided by when the last noise/wave excursion leaves the ±2 % band: "
-        + "; ".join(settle) + " (not a target).",
-        "The PID gains are not optima of the stated cost under any weights we tried and MRC-R*'s (3.36, 0.09) is the "
-        "coarse-grid answer, not the fine-grid optimum: see `surge-sil tune --evaluate` and `surge-sil tune --retune mrc`.",
+        + "; ".join(settle)
+        + " (not a target).",
+        "The PID gains are not optima of the stated cost under any weights we tried, and MRC-R*'s "
+        "(3.36, 0.09) is the coarse-grid answer, not the fine-grid optimum: see "
+        "`surge-sil tune --evaluate` and `surge-sil tune --retune mrc`.",
     ]
     return lines
 
@@ -116,23 +160,57 @@ def render(nominal: dict, noise_wave: dict, notes: list[str], fmt: str, runs: in
     for preset, row in nominal.items():
         rows_nominal.append([preset, "paper", *(format_number(row[k]["paper"]) for k in METRIC_KEYS)])
         for mode in ("continuous", "sampled"):
-            rows_nominal.append(["", mode, *(f"{format_number(row[k][mode])} ({_difference(k, row[k][mode], row[k])})"
-                                             for k in METRIC_KEYS)])
+            rows_nominal.append(
+                [
+                    "",
+                    mode,
+                    *(
+                        f"{format_number(row[k][mode])} ({_difference(k, row[k][mode], row[k])})"
+                        for k in METRIC_KEYS
+                    ),
+                ]
+            )
     rows_nw = [["preset", "source", *labels]]
     for preset, row in noise_wave.items():
         rows_nw.append([preset, "paper", *(format_number(row[k]["paper"]) for k in METRIC_KEYS)])
-        rows_nw.append(["", f"mean ± std ({runs} seeds)",
-                        *(f"{format_number(row[k]['mean'])} ± {format_number(row[k]['std'])}" for k in METRIC_KEYS)])
-        rows_nw.append(["", "Δ mean / z(paper)",
-                        *(f"{_difference(k, row[k]['mean'], row[k])} / {row[k]['z']:+.2f}" if math.isfinite(row[k]["z"])
-                          else _difference(k, row[k]["mean"], row[k]) for k in METRIC_KEYS)])
-    blocks = [render_table(rows_nominal, fmt, title="NOMINAL (Tw = 8 s): paper vs continuous (lsim) and sampled "
-                                                    "(200 Hz, Tustin); cells: ours (relative difference)"),
-              render_table(rows_nw, fmt, title="NOISE+WAVE (Tw = 50 s): paper vs Monte-Carlo over seeds, continuous mode")]
+        rows_nw.append(
+            [
+                "",
+                f"mean ± std ({runs} seeds)",
+                *(f"{format_number(row[k]['mean'])} ± {format_number(row[k]['std'])}" for k in METRIC_KEYS),
+            ]
+        )
+        rows_nw.append(
+            [
+                "",
+                "Δ mean / z(paper)",
+                *(
+                    f"{_difference(k, row[k]['mean'], row[k])} / {row[k]['z']:+.2f}"
+                    if math.isfinite(row[k]["z"])
+                    else _difference(k, row[k]["mean"], row[k])
+                    for k in METRIC_KEYS
+                ),
+            ]
+        )
+    blocks = [
+        render_table(
+            rows_nominal,
+            fmt,
+            title="NOMINAL (Tw = 8 s): paper vs continuous (lsim) and sampled "
+            "(200 Hz, Tustin); cells: ours (relative difference)",
+        ),
+        render_table(
+            rows_nw, fmt, title="NOISE+WAVE (Tw = 50 s): paper vs Monte-Carlo over seeds, continuous mode"
+        ),
+    ]
     if fmt == "csv":
         return "\n\n".join(blocks)
     bullet = "- " if fmt == "markdown" else "  * "
-    title = "**Inconsistencies the numbers expose**" if fmt == "markdown" else "Inconsistencies the numbers expose"
+    title = (
+        "**Inconsistencies the numbers expose**"
+        if fmt == "markdown"
+        else "Inconsistencies the numbers expose"
+    )
     return "\n\n".join(blocks + [title + "\n\n" + "\n".join(bullet + n for n in notes)])
 
 

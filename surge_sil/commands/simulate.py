@@ -1,4 +1,4 @@
-"""``surge-sil simulate``: the offline reference simulator (continuous or sampled), one seed or Monte Carlo."""
+"""``surge-sil simulate``: the offline reference simulator (continuous or sampled), one seed or many."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from surge_sil.commands.common import add_config_arguments, load_from_args, refuse_existing, select
+from surge_sil.commands.common import add_config_arguments, load_from_args, select
 from surge_sil.core.errors import SimulationError
 from surge_sil.core.metrics import summarize
 from surge_sil.core.simulate import MODES, SimResult, simulate
@@ -17,18 +17,29 @@ from surge_sil.formatting import add_format_argument, render_results
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``simulate`` subcommand."""
     parser = subparsers.add_parser(
-        "simulate", help="offline reference simulation of a scenario and controller preset(s)",
+        "simulate",
+        help="offline reference simulation of a scenario and controller preset(s)",
         description="Simulate scenario(s) with preset(s) offline and print the study's metrics. "
-                    "continuous = the paper's lsim; sampled = exactly what the ROS graph computes.")
+        "continuous = the paper's lsim; sampled = exactly what the ROS graph computes.",
+    )
     parser.add_argument("--scenario", default="noise_wave", help="scenario name, comma list or 'all'")
     parser.add_argument("--controller", default="all", help="preset name, comma list or 'all' (default)")
     parser.add_argument("--mode", choices=MODES, default="sampled")
     parser.add_argument("--seed", type=int, default=0, help="noise seed: numpy.random.default_rng(seed)")
     parser.add_argument("--runs", type=int, default=1, help="Monte-Carlo runs (seeds seed … seed+runs-1)")
-    parser.add_argument("--window", type=float, default=None, help="evaluation window Tw [s] (default: the scenario's)")
-    parser.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the scenario's)")
-    parser.add_argument("--save", type=argparse.FileType("xb"), default=None, metavar="RUN.npz",
-                        help="save every signal (t, r, y, y_m, u, d, n per scenario/preset) to a new .npz file")
+    parser.add_argument(
+        "--window", type=float, default=None, help="evaluation window Tw [s] (default: the scenario's)"
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None, help="simulated time [s] (default: the scenario's)"
+    )
+    parser.add_argument(
+        "--save",
+        type=argparse.FileType("xb"),
+        default=None,
+        metavar="RUN.npz",
+        help="save every signal (t, r, y, y_m, u, d, n per scenario/preset) to a new .npz file",
+    )
     add_config_arguments(parser)
     add_format_argument(parser)
     parser.set_defaults(func=run)
@@ -59,12 +70,22 @@ def run(args: argparse.Namespace) -> int:
         if duration is not None and window > duration:
             raise SimulationError(f"--window {window:g} s is longer than --duration {duration:g} s")
         if duration is None and window > config.scenarios[scenario].duration:
-            raise SimulationError(f"--window {window:g} s is longer than scenario '{scenario}' "
-                                  f"({config.scenarios[scenario].duration:g} s); pass --duration too")
+            raise SimulationError(
+                f"--window {window:g} s is longer than scenario '{scenario}' "
+                f"({config.scenarios[scenario].duration:g} s); pass --duration too"
+            )
         results[scenario] = {}
         for preset in presets:
-            result = simulate(config, scenario, preset, mode=args.mode, seed=args.seed, runs=args.runs,
-                              method=args.discretization, duration=duration)
+            result = simulate(
+                config,
+                scenario,
+                preset,
+                mode=args.mode,
+                seed=args.seed,
+                runs=args.runs,
+                method=args.discretization,
+                duration=duration,
+            )
             results[scenario][preset] = metrics_of(result, window)
             if args.save:
                 for name in ("y", "y_m", "u", "d", "n", "r"):

@@ -127,7 +127,9 @@ class _Reader:
     def error(self, key: str, message: str) -> ConfigError:
         return ConfigError(message, source=self.source(key), key=key)
 
-    def number(self, key: str, default: Any = ..., *, positive: bool = False, non_negative: bool = False) -> float:
+    def number(
+        self, key: str, default: Any = ..., *, positive: bool = False, non_negative: bool = False
+    ) -> float:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(key, f"expected a number, got {value!r}")
@@ -348,12 +350,20 @@ def scenarios_from_table(table: ParameterTable) -> dict[str, ScenarioConfig]:
     for name in names:
         key = f"scenarios.{name}"
         if not any(k.startswith(key + ".") for k in table):
-            raise ConfigError("listed in scenario_names but not defined", source=read.source("scenario_names"), key=key)
+            raise ConfigError(
+                "listed in scenario_names but not defined", source=read.source("scenario_names"), key=key
+            )
         duration = read.number(f"{key}.duration", positive=True)
         window = read.number(f"{key}.window", duration, positive=True)
         if window > duration + 1e-12:
-            raise read.error(f"{key}.window", f"evaluation window {window:g} s exceeds the duration {duration:g} s")
-        scenario_wave = wave_from_table(table, f"{key}.wave") if any(k.startswith(f"{key}.wave.") for k in table) else wave
+            raise read.error(
+                f"{key}.window", f"evaluation window {window:g} s exceeds the duration {duration:g} s"
+            )
+        scenario_wave = (
+            wave_from_table(table, f"{key}.wave")
+            if any(k.startswith(f"{key}.wave.") for k in table)
+            else wave
+        )
         scenarios[name] = ScenarioConfig(
             name=name,
             reference=read.number(f"{key}.reference", reference),
@@ -379,10 +389,13 @@ def controllers_from_table(table: ParameterTable) -> dict[str, ControllerSpec]:
         prefix = f"controllers.{name}."
         keys = [k for k in table if k.startswith(prefix)]
         if not keys:
-            raise ConfigError("listed in controller_names but not defined", source=read.source("controller_names"),
-                              key=f"controllers.{name}")
+            raise ConfigError(
+                "listed in controller_names but not defined",
+                source=read.source("controller_names"),
+                key=f"controllers.{name}",
+            )
         law = read.string(prefix + "law")
-        params = {k[len(prefix):]: read.number(k) for k in keys if k != prefix + "law"}
+        params = {k[len(prefix) :]: read.number(k) for k in keys if k != prefix + "law"}
         presets[name] = ControllerSpec(name=name, law=law, params=params, source=read.source(prefix + "law"))
     return presets
 
@@ -399,8 +412,9 @@ def merge_name_lists(paths: Sequence[Path | str], key: str) -> list[str]:
     return names
 
 
-def config_from_table(table: ParameterTable, *, validate_controllers: bool = True,
-                      files: Sequence[str] = ()) -> SilConfig:
+def config_from_table(
+    table: ParameterTable, *, validate_controllers: bool = True, files: Sequence[str] = ()
+) -> SilConfig:
     """Build and validate a SilConfig from flattened parameters (controller designs checked if asked)."""
     plant = plant_from_table(table)
     controllers = controllers_from_table(table)
@@ -409,11 +423,14 @@ def config_from_table(table: ParameterTable, *, validate_controllers: bool = Tru
 
         for spec in controllers.values():
             validate_spec(spec, plant)
-    return SilConfig(plant=plant, scenarios=scenarios_from_table(table), controllers=controllers, files=tuple(files))
+    return SilConfig(
+        plant=plant, scenarios=scenarios_from_table(table), controllers=controllers, files=tuple(files)
+    )
 
 
-def config_from_mapping(params: Mapping[str, Any], source: str = "ROS parameters", *,
-                        validate_controllers: bool = True) -> SilConfig:
+def config_from_mapping(
+    params: Mapping[str, Any], source: str = "ROS parameters", *, validate_controllers: bool = True
+) -> SilConfig:
     """Build a SilConfig from a nested ``ros__parameters`` mapping (what the nodes hold as parameters).
 
     Dotted keys (``plant.mass``) and nested mappings are both accepted.
@@ -429,7 +446,9 @@ def load_config(paths: Sequence[Path | str] | None = None, *, extra: Sequence[Pa
     Later files override earlier ones key by key; ``controller_names`` and ``scenario_names`` are
     merged so that an extra preset file adds presets instead of hiding the built-in ones.
     """
-    files = [Path(p) for p in (paths if paths is not None else default_config_files())] + [Path(p) for p in extra]
+    files = [Path(p) for p in (paths if paths is not None else default_config_files())] + [
+        Path(p) for p in extra
+    ]
     table = read_parameter_files(files)
     for key in ("controller_names", "scenario_names"):
         merged = merge_name_lists(files, key)

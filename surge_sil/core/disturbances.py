@@ -6,7 +6,6 @@ import numpy as np
 
 from surge_sil.core.config import WaveConfig
 
-
 #: Extra seed word so a JONSWAP sea's phases never share a stream with the sensor noise of the same seed.
 WAVE_STREAM = 0x57A7E
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 
 class SurgeSilError(Exception):
-    """Base of every error that is the user's to fix; the CLI prints it in one line and exits ``exit_code``."""
+    """Base of every error that is the user's to fix; the CLI prints it in one line, exits ``exit_code``."""
 
     exit_code: int = 2
 

@@ -14,8 +14,15 @@ from surge_sil.core.errors import MetricsError
 
 METRIC_KEYS = ("rise_s", "settle_s", "overshoot_pct", "rms", "mae", "iae", "itae", "u2", "du2")
 METRIC_LABELS = {
-    "rise_s": "rise [s]", "settle_s": "settle [s]", "overshoot_pct": "OS [%]", "rms": "RMS", "mae": "MAE",
-    "iae": "IAE", "itae": "ITAE", "u2": "∫u²dt", "du2": "∫(Δu)²dt",
+    "rise_s": "rise [s]",
+    "settle_s": "settle [s]",
+    "overshoot_pct": "OS [%]",
+    "rms": "RMS",
+    "mae": "MAE",
+    "iae": "IAE",
+    "itae": "ITAE",
+    "u2": "∫u²dt",
+    "du2": "∫(Δu)²dt",
 }
 #: Half-width of the settling band as a fraction of the reference.
 SETTLING_BAND = 0.02
@@ -40,8 +47,15 @@ def _crossing_time(y: np.ndarray, t: np.ndarray, level: np.ndarray) -> np.ndarra
     return np.where(ever, crossing, np.nan)
 
 
-def compute_metrics(t: np.ndarray, y: np.ndarray, u: np.ndarray, reference: float | np.ndarray,
-                    window: float | None = None, *, step_time: float = 0.0) -> dict[str, np.ndarray | float]:
+def compute_metrics(
+    t: np.ndarray,
+    y: np.ndarray,
+    u: np.ndarray,
+    reference: float | np.ndarray,
+    window: float | None = None,
+    *,
+    step_time: float = 0.0,
+) -> dict[str, np.ndarray | float]:
     """All SPEC §5 metrics of y (…, N) and u (…, N) on grid t (N,), over [step_time, step_time + window].
 
     ``reference`` is the step level (scalar) or a reference signal (…, N) whose final value is the level.
@@ -54,7 +68,9 @@ def compute_metrics(t: np.ndarray, y: np.ndarray, u: np.ndarray, reference: floa
     if t.ndim != 1 or t.size < 2:
         raise MetricsError(f"need a 1-D time grid of at least 2 samples, got shape {t.shape}")
     if y.shape[-1] != t.size or u.shape[-1] != t.size:
-        raise MetricsError(f"signal lengths differ from the time grid: t {t.size}, y {y.shape[-1]}, u {u.shape[-1]}")
+        raise MetricsError(
+            f"signal lengths differ from the time grid: t {t.size}, y {y.shape[-1]}, u {u.shape[-1]}"
+        )
     steps = np.diff(t)
     dt = float(steps.mean())
     if not np.allclose(steps, dt, rtol=1e-6, atol=1e-12):
@@ -80,7 +96,8 @@ def compute_metrics(t: np.ndarray, y: np.ndarray, u: np.ndarray, reference: floa
     abs_error = np.abs(error)
     normalised = y / level[..., None]
     rise = _crossing_time(normalised, tw, np.full(level.shape, 0.9)) - _crossing_time(
-        normalised, tw, np.full(level.shape, 0.1))
+        normalised, tw, np.full(level.shape, 0.1)
+    )
     outside = np.abs(y - level[..., None]) > SETTLING_BAND * np.abs(level[..., None])
     last = outside.shape[-1] - 1 - outside[..., ::-1].argmax(axis=-1)
     settle = np.where(outside.any(axis=-1), tw[np.minimum(last + 1, tw.size - 1)], 0.0)
@@ -106,5 +123,8 @@ def summarize(batched: Mapping[str, np.ndarray]) -> dict[str, dict[str, float]]:
     out = {}
     for key, values in batched.items():
         values = np.asarray(values, dtype=float).ravel()
-        out[key] = {"mean": float(np.mean(values)), "std": float(np.std(values, ddof=1)) if values.size > 1 else 0.0}
+        out[key] = {
+            "mean": float(np.mean(values)),
+            "std": float(np.std(values, ddof=1)) if values.size > 1 else 0.0,
+        }
     return out

@@ -21,13 +21,26 @@ _NOISE_WAVE_ROWS = {
     "pid_woa": (1.00, 46.35, 4.68, 0.154, 0.064, 3.18, 52.03, 29091.9, 8.686e8),
 }
 #: Printed value strings, to derive "half a unit of the last printed digit" tolerances.
-_PRINTED_DECIMALS = {"rise_s": 2, "settle_s": 2, "overshoot_pct": 2, "rms": 3, "mae": 3, "iae": 2, "itae": 2,
-                     "u2": 1, "du2": 1}
+_PRINTED_DECIMALS = {
+    "rise_s": 2,
+    "settle_s": 2,
+    "overshoot_pct": 2,
+    "rms": 3,
+    "mae": 3,
+    "iae": 2,
+    "itae": 2,
+    "u2": 1,
+    "du2": 1,
+}
 
-PAPER_NOMINAL: dict[str, dict[str, float]] = {p: dict(zip(METRIC_KEYS, row)) for p, row in _NOMINAL_ROWS.items()}
-PAPER_NOISE_WAVE: dict[str, dict[str, float]] = {p: dict(zip(METRIC_KEYS, row)) for p, row in _NOISE_WAVE_ROWS.items()}
+PAPER_NOMINAL: dict[str, dict[str, float]] = {
+    p: dict(zip(METRIC_KEYS, row, strict=True)) for p, row in _NOMINAL_ROWS.items()
+}
+PAPER_NOISE_WAVE: dict[str, dict[str, float]] = {
+    p: dict(zip(METRIC_KEYS, row, strict=True)) for p, row in _NOISE_WAVE_ROWS.items()
+}
 PAPER_TABLES = {"nominal": PAPER_NOMINAL, "noise_wave": PAPER_NOISE_WAVE}
-#: First point of every y(t) curve in the paper's figure data (pgfplots tables), m/s; the model starts at rest.
+#: First point of the y(t) curves in the paper's figure data (pgfplots), m/s; the model starts at rest.
 PAPER_FIGURE_INITIAL_SPEED = (1.7, 1.8)
 
 

@@ -141,7 +141,9 @@ class Plant:
         dx = a @ x + b * u_tot
         v = x[-1]
         thrust = dx[-1] * self.config.mass  # T(s) output force from the linear model's last row
-        dx[-1] = (thrust - nl.linear_drag * v - nl.quadratic_drag * v * abs(v)) / (self.config.mass + nl.added_mass)
+        dx[-1] = (thrust - nl.linear_drag * v - nl.quadratic_drag * v * abs(v)) / (
+            self.config.mass + nl.added_mass
+        )
         return dx
 
     def _rk4(self, x: np.ndarray, u_tot: float) -> np.ndarray:

@@ -26,7 +26,9 @@ def time_grid(samples: int, dt: float) -> np.ndarray:
     return np.arange(samples) * dt
 
 
-def exogenous(scenario: ScenarioConfig, dt: float, seeds: Sequence[int], samples: int | None = None) -> Exogenous:
+def exogenous(
+    scenario: ScenarioConfig, dt: float, seeds: Sequence[int], samples: int | None = None
+) -> Exogenous:
     """Reference step, wave force and sensor noise for each seed (noise n = σ·default_rng(seed) draws)."""
     samples = samples if samples is not None else scenario.samples(dt)
     t = time_grid(samples, dt)

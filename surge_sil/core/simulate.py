@@ -1,4 +1,4 @@
-"""Offline reference simulator (SPEC §6), modes ``continuous`` (the paper's lsim) and ``sampled`` (the ROS graph).
+"""Offline reference simulator (SPEC §6): modes ``continuous`` (the paper's lsim) and ``sampled`` (the graph).
 
 Both reduce the unity-feedback loop with inputs w = [r, d, n] to one discrete LTI system
 x_{k+1} = Φ x_k + Γ w_k, [y_k, u_k] = H x_k + J w_k, which is simulated in blocks ("lifted"):
@@ -54,7 +54,9 @@ class SimResult:
             raise SimulationError(f"error must be 'true' or 'measured', got '{error}'")
         speed = self.y if error == "true" else self.y_m
         window = self.scenario.window if window is None else window
-        return compute_metrics(self.t, np.atleast_2d(speed), np.atleast_2d(self.u), self.scenario.reference, window)
+        return compute_metrics(
+            self.t, np.atleast_2d(speed), np.atleast_2d(self.u), self.scenario.reference, window
+        )
 
 
 def interconnect(plant: StateSpace, ctrl: StateSpace) -> StateSpace:
@@ -84,7 +86,9 @@ def interconnect(plant: StateSpace, ctrl: StateSpace) -> StateSpace:
     return StateSpace(a, b, c, d, plant.dt)
 
 
-def closed_loop(plant: PlantConfig, ctrl: ContinuousController, mode: str, method: str = "tustin") -> StateSpace:
+def closed_loop(
+    plant: PlantConfig, ctrl: ContinuousController, mode: str, method: str = "tustin"
+) -> StateSpace:
     """The discrete closed loop on the plant's sample grid for ``mode``."""
     dt = plant.dt
     if mode == "sampled":
@@ -119,7 +123,9 @@ def lifted_response(system: StateSpace, inputs: np.ndarray, block: int = BLOCK) 
     w = padded.reshape(batch * blocks, block * m)  # 2-D, contiguous operands: BLAS's fast path
     forced = w @ np.ascontiguousarray(toeplitz.T)  # (B·blocks, L p)
     pushed = (w @ np.ascontiguousarray(reach.T)).reshape(batch, blocks, n)
-    forced += _block_states(a_block, pushed).reshape(batch * blocks, n) @ np.ascontiguousarray(observability.T)
+    forced += _block_states(a_block, pushed).reshape(batch * blocks, n) @ np.ascontiguousarray(
+        observability.T
+    )
     return forced.reshape(batch, blocks * block, p)[:, :samples]
 
 
@@ -131,7 +137,9 @@ def _block_states(a_block: np.ndarray, pushed: np.ndarray) -> np.ndarray:
     batch, blocks, n = pushed.shape
     if blocks > 4 * BLOCK:
         identity = np.eye(n)
-        return lifted_response(StateSpace(a_block, identity, identity, np.zeros((n, n)), 1.0), pushed, BLOCK // 2)
+        return lifted_response(
+            StateSpace(a_block, identity, identity, np.zeros((n, n)), 1.0), pushed, BLOCK // 2
+        )
     states = np.empty((blocks, batch, n))
     x = np.zeros((batch, n))
     a_block_t = np.ascontiguousarray(a_block.T)
@@ -141,7 +149,9 @@ def _block_states(a_block: np.ndarray, pushed: np.ndarray) -> np.ndarray:
     return states.transpose(1, 0, 2)
 
 
-def stepwise_response(plant: Plant, law: DiscreteController, ex: Exogenous, run: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def stepwise_response(
+    plant: Plant, law: DiscreteController, ex: Exogenous, run: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """Step the node objects one sample at a time, exactly as the lockstep graph does; returns (y, u)."""
     plant.reset()
     law.reset()
@@ -156,17 +166,45 @@ def stepwise_response(plant: Plant, law: DiscreteController, ex: Exogenous, run:
     return y, u
 
 
-def simulate(config: SilConfig, scenario: str | ScenarioConfig, controller: str | ControllerSpec, *,
-             mode: str = "sampled", seed: int = 0, runs: int = 1, method: str = "tustin",
-             seeds: Sequence[int] | None = None, duration: float | None = None) -> SimResult:
+def simulate(
+    config: SilConfig,
+    scenario: str | ScenarioConfig,
+    controller: str | ControllerSpec,
+    *,
+    mode: str = "sampled",
+    seed: int = 0,
+    runs: int = 1,
+    method: str = "tustin",
+    seeds: Sequence[int] | None = None,
+    duration: float | None = None,
+) -> SimResult:
     """Simulate a scenario with a preset for seeds ``seed … seed+runs−1`` (or explicit ``seeds``)."""
     with _BLAS.limit(limits=1, user_api="blas"):
-        return _simulate(config, scenario, controller, mode=mode, seed=seed, runs=runs, method=method, seeds=seeds,
-                         duration=duration)
+        return _simulate(
+            config,
+            scenario,
+            controller,
+            mode=mode,
+            seed=seed,
+            runs=runs,
+            method=method,
+            seeds=seeds,
+            duration=duration,
+        )
 
 
-def _simulate(config: SilConfig, scenario: str | ScenarioConfig, controller: str | ControllerSpec, *, mode: str,
-              seed: int, runs: int, method: str, seeds: Sequence[int] | None, duration: float | None) -> SimResult:
+def _simulate(
+    config: SilConfig,
+    scenario: str | ScenarioConfig,
+    controller: str | ControllerSpec,
+    *,
+    mode: str,
+    seed: int,
+    runs: int,
+    method: str,
+    seeds: Sequence[int] | None,
+    duration: float | None,
+) -> SimResult:
     if mode not in MODES:
         raise UnknownNameError("simulation mode", mode, MODES)
     scen = config.scenario(scenario) if isinstance(scenario, str) else scenario
@@ -184,7 +222,9 @@ def _simulate(config: SilConfig, scenario: str | ScenarioConfig, controller: str
         out = lifted_response(system, w)
         y, u = out[..., 0], out[..., 1]
     elif mode == "continuous":
-        raise SimulationError("continuous mode needs the linear plant; disable plant.nonlinear and plant.actuator")
+        raise SimulationError(
+            "continuous mode needs the linear plant; disable plant.nonlinear and plant.actuator"
+        )
     else:
         plant = Plant(config.plant)
         law = discretize(ctrl, dt, method)
@@ -193,5 +233,18 @@ def _simulate(config: SilConfig, scenario: str | ScenarioConfig, controller: str
         u = np.stack([p[1] for p in pairs])
     if not (np.all(np.isfinite(y)) and np.all(np.isfinite(u))):
         raise SimulationError(f"{spec.name}: the simulation diverged (non-finite signals)")
-    return SimResult(scenario=scen, controller=spec.name, mode=mode, method=method, dt=dt, seeds=seed_list, t=ex.t,
-                     r=np.broadcast_to(ex.r, y.shape), y=y, y_m=y + ex.n, u=u, d=ex.d, n=ex.n)
+    return SimResult(
+        scenario=scen,
+        controller=spec.name,
+        mode=mode,
+        method=method,
+        dt=dt,
+        seeds=seed_list,
+        t=ex.t,
+        r=np.broadcast_to(ex.r, y.shape),
+        y=y,
+        y_m=y + ex.n,
+        u=u,
+        d=ex.d,
+        n=ex.n,
+    )

@@ -1,4 +1,4 @@
-"""``surge-sil simulate`` and ``reproduce`` as a user runs them: real subprocesses, exit codes, output shapes."""
+"""``surge-sil simulate`` and ``reproduce`` as a user runs them: real subprocesses, exit codes, shapes."""
 
 from __future__ import annotations
 
@@ -15,12 +15,15 @@ from surge_sil.core.metrics import METRIC_KEYS
 
 
 def surge_sil(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "surge_sil.cli", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "surge_sil.cli", *args], capture_output=True, text=True, timeout=300
+    )
 
 
 def test_simulate_json_single_seed_shape():
-    done = surge_sil("simulate", "--scenario", "nominal", "--controller", "all", "--mode", "continuous",
-                     "--format", "json")
+    done = surge_sil(
+        "simulate", "--scenario", "nominal", "--controller", "all", "--mode", "continuous", "--format", "json"
+    )
     assert done.returncode == 0, done.stderr
     data = json.loads(done.stdout)
     assert list(data) == ["nominal"]
@@ -30,8 +33,19 @@ def test_simulate_json_single_seed_shape():
 
 
 def test_simulate_runs_give_mean_and_std_and_match_the_core():
-    done = surge_sil("simulate", "--scenario", "noise_wave", "--controller", "imc", "--seed", "3", "--runs", "4",
-                     "--format", "json")
+    done = surge_sil(
+        "simulate",
+        "--scenario",
+        "noise_wave",
+        "--controller",
+        "imc",
+        "--seed",
+        "3",
+        "--runs",
+        "4",
+        "--format",
+        "json",
+    )
     assert done.returncode == 0, done.stderr
     cell = json.loads(done.stdout)["noise_wave"]["imc"]["iae"]
     from surge_sil.core.config import load_config
@@ -52,23 +66,44 @@ def test_simulate_csv_and_markdown():
 
 def test_simulate_window_override_and_save(tmp_path):
     target = tmp_path / "run.npz"
-    done = surge_sil("simulate", "--scenario", "nominal", "--controller", "mrc", "--window", "4", "--save",
-                     str(target), "--format", "json")
+    done = surge_sil(
+        "simulate",
+        "--scenario",
+        "nominal",
+        "--controller",
+        "mrc",
+        "--window",
+        "4",
+        "--save",
+        str(target),
+        "--format",
+        "json",
+    )
     assert done.returncode == 0, done.stderr
     eight = surge_sil("simulate", "--scenario", "nominal", "--controller", "mrc", "--format", "json")
-    assert json.loads(done.stdout)["nominal"]["mrc"]["mae"] > json.loads(eight.stdout)["nominal"]["mrc"]["mae"]
+    assert (
+        json.loads(done.stdout)["nominal"]["mrc"]["mae"] > json.loads(eight.stdout)["nominal"]["mrc"]["mae"]
+    )
     with np.load(target) as saved:
-        assert saved["nominal/mrc/y"].shape == (1, 10001) and saved["nominal/mrc/t"][-1] == pytest.approx(50.0)
+        assert saved["nominal/mrc/y"].shape == (1, 10001) and saved["nominal/mrc/t"][-1] == pytest.approx(
+            50.0
+        )
     again = surge_sil("simulate", "--scenario", "nominal", "--controller", "mrc", "--save", str(target))
     assert again.returncode != 0 and "exists" in again.stderr
 
 
-@pytest.mark.parametrize(("args", "fragment"), [
-    (["--controller", "pid_xyz"], "unknown controller preset 'pid_xyz'; valid: imc, mrc, mrc_r, pid_de, pid_pso, pid_woa"),
-    (["--scenario", "storm"], "unknown scenario 'storm'; valid: noise, noise_wave, nominal, wave"),
-    (["--runs", "0"], "--runs must be >= 1"),
-    (["--window", "80"], "longer than scenario"),
-])
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (
+            ["--controller", "pid_xyz"],
+            "unknown controller preset 'pid_xyz'; valid: imc, mrc, mrc_r, pid_de, pid_pso, pid_woa",
+        ),
+        (["--scenario", "storm"], "unknown scenario 'storm'; valid: noise, noise_wave, nominal, wave"),
+        (["--runs", "0"], "--runs must be >= 1"),
+        (["--window", "80"], "longer than scenario"),
+    ],
+)
 def test_user_errors_exit_2_in_one_line(args, fragment):
     done = surge_sil("simulate", *args)
     assert done.returncode == 2

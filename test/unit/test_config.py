@@ -40,20 +40,30 @@ def _set(file, path, value):
             for key in path[:-1]:
                 node = node[key]
             node[path[-1]] = value
+
     return edit
 
 
-@pytest.mark.parametrize(("file", "path", "value", "key", "fragment"), [
-    ("plant.yaml", ("plant", "mass"), -2.0, "plant.mass", "must be > 0"),
-    ("plant.yaml", ("plant", "rate_hz"), 0.0, "plant.rate_hz", "must be > 0"),
-    ("plant.yaml", ("plant", "thruster_num"), "abc", "plant.thruster_num", "list of numbers"),
-    ("controllers.yaml", ("controllers", "mrc", "tau_f"), 0.0, "controllers.mrc", "tau_f must be > 0"),
-    ("controllers.yaml", ("controllers", "imc", "lambda"), -0.2, "controllers.imc", "lambda must be > 0"),
-    ("controllers.yaml", ("controllers", "pid_de", "kd"), 1000.0, "controllers.pid_de", "unstable"),
-    ("controllers.yaml", ("controllers", "pid_de", "law"), "lqr", "controllers.pid_de", "unknown controller law"),
-    ("scenarios.yaml", ("scenarios", "nominal", "window"), 80.0, "scenarios.nominal.window", "exceeds"),
-    ("scenarios.yaml", ("noise", "std"), -1.0, "noise.std", "must be >= 0"),
-])
+@pytest.mark.parametrize(
+    ("file", "path", "value", "key", "fragment"),
+    [
+        ("plant.yaml", ("plant", "mass"), -2.0, "plant.mass", "must be > 0"),
+        ("plant.yaml", ("plant", "rate_hz"), 0.0, "plant.rate_hz", "must be > 0"),
+        ("plant.yaml", ("plant", "thruster_num"), "abc", "plant.thruster_num", "list of numbers"),
+        ("controllers.yaml", ("controllers", "mrc", "tau_f"), 0.0, "controllers.mrc", "tau_f must be > 0"),
+        ("controllers.yaml", ("controllers", "imc", "lambda"), -0.2, "controllers.imc", "lambda must be > 0"),
+        ("controllers.yaml", ("controllers", "pid_de", "kd"), 1000.0, "controllers.pid_de", "unstable"),
+        (
+            "controllers.yaml",
+            ("controllers", "pid_de", "law"),
+            "lqr",
+            "controllers.pid_de",
+            "unknown controller law",
+        ),
+        ("scenarios.yaml", ("scenarios", "nominal", "window"), 80.0, "scenarios.nominal.window", "exceeds"),
+        ("scenarios.yaml", ("noise", "std"), -1.0, "noise.std", "must be >= 0"),
+    ],
+)
 def test_impossible_values_name_file_and_key(tmp_path, file, path, value, key, fragment):
     if path[-1] == "kd":
         edit = _set(file, ("controllers", "pid_de", "tf"), 0.005)
@@ -77,9 +87,20 @@ def test_not_yaml_and_missing_file(tmp_path):
 
 def test_extra_preset_file_adds_a_preset(tmp_path):
     extra = tmp_path / "tuned.yaml"
-    extra.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-        "controller_names": ["pid_tuned"],
-        "controllers": {"pid_tuned": {"law": "pid", "kp": 100.0, "ki": 50.0, "kd": 0.0, "tf": 1.0}}}}}))
+    extra.write_text(
+        yaml.safe_dump(
+            {
+                "/**": {
+                    "ros__parameters": {
+                        "controller_names": ["pid_tuned"],
+                        "controllers": {
+                            "pid_tuned": {"law": "pid", "kp": 100.0, "ki": 50.0, "kd": 0.0, "tf": 1.0}
+                        },
+                    }
+                }
+            }
+        )
+    )
     config = load_config(extra=[extra])
     assert "pid_tuned" in config.controllers and "mrc" in config.controllers
 

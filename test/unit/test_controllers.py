@@ -52,10 +52,16 @@ def test_imc_closed_loop_is_the_filter(config):
 def test_mrc_poles_zeros_and_feedthrough(config):
     ctrl = design(config.controller("mrc"), config.plant)
     zeta, wn, tau = 0.9, 5.5, 0.1
-    expected_poles = np.concatenate([np.roots(config.plant.thruster_num),
-                                     np.roots([tau, 1 + 2 * zeta * wn * tau, 2 * zeta * wn + wn**2 * tau])])
+    expected_poles = np.concatenate(
+        [
+            np.roots(config.plant.thruster_num),
+            np.roots([tau, 1 + 2 * zeta * wn * tau, 2 * zeta * wn + wn**2 * tau]),
+        ]
+    )
     assert np.allclose(np.sort_complex(ctrl.poles), np.sort_complex(expected_poles), rtol=1e-9)
-    assert np.allclose(np.sort_complex(ctrl.zeros), np.sort_complex(np.roots(config.plant.thruster_den)), rtol=1e-9)
+    assert np.allclose(
+        np.sort_complex(ctrl.zeros), np.sort_complex(np.roots(config.plant.thruster_den)), rtol=1e-9
+    )
     assert ctrl.high_frequency_gain == pytest.approx(2 * wn**2 / (330.8 * tau), rel=1e-12)
     assert ctrl.high_frequency_gain == pytest.approx(1.829, abs=5e-4)
 
@@ -91,7 +97,9 @@ def test_tustin_converges_to_continuous_as_rate_rises(config, preset):
     for dt in (0.02, 0.005, 0.00125):
         law = discretize(ctrl, dt, "tustin").system
         z = np.exp(1j * omega * dt)
-        discrete = np.array([(law.c @ np.linalg.solve(zz * np.eye(law.order) - law.a, law.b) + law.d)[0, 0] for zz in z])
+        discrete = np.array(
+            [(law.c @ np.linalg.solve(zz * np.eye(law.order) - law.a, law.b) + law.d)[0, 0] for zz in z]
+        )
         errors.append(np.max(np.abs(discrete - ctrl(1j * omega)) / np.abs(ctrl(1j * omega))))
     assert errors[0] > errors[1] > errors[2]
     assert errors[1] / errors[2] == pytest.approx(16, rel=0.25)  # second order in dt
@@ -136,14 +144,17 @@ def test_compute_does_not_change_state_and_hold_freezes_it(config):
     assert np.array_equal(before, law.state)
 
 
-@pytest.mark.parametrize(("law", "params", "fragment"), [
-    ("mrc", {"zeta": 0.9, "wn": -1.0, "tau_f": 0.1}, "wn must be > 0"),
-    ("mrc", {"zeta": 0.9, "wn": 5.5, "tau_f": 0.0}, "tau_f must be > 0"),
-    ("imc", {"lambda": 0.0, "order": 3}, "lambda must be > 0"),
-    ("imc", {"lambda": 0.2, "order": 2}, "improper"),
-    ("pid", {"kp": 1.0, "ki": 0.0, "kd": 0.0, "tf": -1.0}, "tf must be > 0"),
-    ("pid", {"kp": 1.0, "bogus": 1.0}, "unknown parameter"),
-])
+@pytest.mark.parametrize(
+    ("law", "params", "fragment"),
+    [
+        ("mrc", {"zeta": 0.9, "wn": -1.0, "tau_f": 0.1}, "wn must be > 0"),
+        ("mrc", {"zeta": 0.9, "wn": 5.5, "tau_f": 0.0}, "tau_f must be > 0"),
+        ("imc", {"lambda": 0.0, "order": 3}, "lambda must be > 0"),
+        ("imc", {"lambda": 0.2, "order": 2}, "improper"),
+        ("pid", {"kp": 1.0, "ki": 0.0, "kd": 0.0, "tf": -1.0}, "tf must be > 0"),
+        ("pid", {"kp": 1.0, "bogus": 1.0}, "unknown parameter"),
+    ],
+)
 def test_bad_designs_are_refused(config, law, params, fragment):
     with pytest.raises(DesignError, match=fragment):
         design_law(law, params, config.plant)
@@ -170,16 +181,18 @@ def test_unknown_law_lists_valid_ones(config):
 def test_third_party_law_plugs_in_by_entry_point(tmp_path, monkeypatch, config):
     """A real installed distribution (dist-info on sys.path) registering a law in surge_sil.controllers."""
     package = tmp_path / "gain_law.py"
-    package.write_text(textwrap.dedent('''
+    package.write_text(
+        textwrap.dedent("""
         import numpy as np
         from surge_sil.core.controllers.base import ContinuousController
         from surge_sil.core.plant import StateSpace
         PARAMETERS = {"k": "pure gain"}
         def design(params, plant):
             k = float(params["k"])
-            return ContinuousController("gain", {"k": k}, np.array([k]), np.array([1.0]),
-                                        StateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[k]])))
-    '''))
+            empty = StateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[k]]))
+            return ContinuousController("gain", {"k": k}, np.array([k]), np.array([1.0]), empty)
+    """)
+    )
     info = tmp_path / "gain_law-1.0.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: gain-law\nVersion: 1.0\n")

@@ -38,7 +38,9 @@ def test_second_order_overshoot():
     phi = math.acos(zeta)
     y = r * (1 - np.exp(-zeta * wn * T) * np.sin(wd * T + phi) / math.sqrt(1 - zeta**2))
     m = compute_metrics(T, y, np.zeros_like(T), r, window=10.0)
-    assert m["overshoot_pct"] == pytest.approx(100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2)), rel=1e-6)
+    assert m["overshoot_pct"] == pytest.approx(
+        100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2)), rel=1e-6
+    )
 
 
 def test_effort_metrics():
@@ -84,12 +86,15 @@ def test_batched_equals_row_by_row():
     assert summary["iae"]["std"] == pytest.approx(np.std(batched["iae"], ddof=1))
 
 
-@pytest.mark.parametrize(("kwargs", "fragment"), [
-    ({"y": np.full(10, np.nan)}, "NaN"),
-    ({"y": np.zeros(5)}, "lengths differ"),
-    ({"window": 20.0}, "window ends"),
-    ({"reference": 0.0}, "reference level is 0"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"),
+    [
+        ({"y": np.full(10, np.nan)}, "NaN"),
+        ({"y": np.zeros(5)}, "lengths differ"),
+        ({"window": 20.0}, "window ends"),
+        ({"reference": 0.0}, "reference level is 0"),
+    ],
+)
 def test_bad_input_is_refused(kwargs, fragment):
     t = np.arange(10) * 0.1
     args = {"y": np.linspace(0, 2, 10), "u": np.zeros(10), "reference": 2.0, "window": 0.9} | kwargs

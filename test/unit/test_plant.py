@@ -44,8 +44,14 @@ def test_zoh_step_is_exact_against_ode_solution(plant_config):
     x = np.zeros(ss.order)
     for k, u in enumerate(inputs):
         plant.step(float(u))
-        sol = solve_ivp(lambda _t, z, u=u: ss.a @ z + ss.b[:, 0] * u, (0, plant.dt), x, rtol=1e-12, atol=1e-14,
-                        method="DOP853")
+        sol = solve_ivp(
+            lambda _t, z, u=u: ss.a @ z + ss.b[:, 0] * u,
+            (0, plant.dt),
+            x,
+            rtol=1e-12,
+            atol=1e-14,
+            method="DOP853",
+        )
         x = sol.y[:, -1]
         assert plant.output() == pytest.approx(x[-1], rel=1e-8, abs=1e-12), f"sample {k}"
 

@@ -41,7 +41,9 @@ def test_sampled_mode_at_200_hz_is_within_three_percent(config, preset):
         if key == "overshoot_pct":
             assert abs(ours - paper) <= 0.1, f"{preset}.{key}: {ours} vs {paper}"
         else:
-            assert within_paper_tolerance(key, ours, paper, relative=0.03), f"{preset}.{key}: {ours} vs {paper}"
+            assert within_paper_tolerance(key, ours, paper, relative=0.03), (
+                f"{preset}.{key}: {ours} vs {paper}"
+            )
 
 
 def test_noise_wave_monte_carlo_matches_the_paper_statistically(config):

@@ -1,4 +1,4 @@
-"""Controller laws: a registry of designers (built-in pid, mrc, imc, plus entry points), design and discretisation.
+"""Controller laws: a registry of designers (pid, mrc, imc, entry points), design and discretisation.
 
 Third parties add a law by exposing, in the entry-point group ``surge_sil.controllers``, a callable
 ``design(params, plant) -> ContinuousController`` (optionally with a ``PARAMETERS`` dict on its module).
@@ -19,8 +19,17 @@ from surge_sil.core.controllers.pid import design_pid
 from surge_sil.core.errors import ConfigError, DesignError, UnknownNameError
 from surge_sil.core.plant import plant_transfer_function
 
-__all__ = ["METHODS", "ContinuousController", "DiscreteController", "available_laws", "design", "design_law",
-           "discretize", "law_parameters", "validate_spec"]
+__all__ = [
+    "METHODS",
+    "ContinuousController",
+    "DiscreteController",
+    "available_laws",
+    "design",
+    "design_law",
+    "discretize",
+    "law_parameters",
+    "validate_spec",
+]
 
 ENTRY_POINT_GROUP = "surge_sil.controllers"
 Designer = Callable[[Mapping[str, float], PlantConfig], ContinuousController]
@@ -52,18 +61,30 @@ def _designer(law: str) -> Designer:
     return laws[law]
 
 
-def design_law(law: str, params: Mapping[str, float], plant: PlantConfig, name: str = "") -> ContinuousController:
+def design_law(
+    law: str, params: Mapping[str, float], plant: PlantConfig, name: str = ""
+) -> ContinuousController:
     """Design a law for the plant and check controller and closed-loop stability."""
     designer = _designer(law)
     accepted = law_parameters(law)
     unknown = sorted(set(params) - set(accepted)) if accepted else []
     if unknown:
-        raise DesignError(f"{name or law}: unknown parameter(s) {', '.join(unknown)} for law '{law}'; "
-                          f"valid: {', '.join(accepted)}")
+        raise DesignError(
+            f"{name or law}: unknown parameter(s) {', '.join(unknown)} for law '{law}'; "
+            f"valid: {', '.join(accepted)}"
+        )
     ctrl = designer(params, plant)
     if name:
-        ctrl = ContinuousController(ctrl.law, ctrl.params, ctrl.num, ctrl.den, ctrl.realisation,
-                                    ctrl.integrator_state, name, ctrl.notes)
+        ctrl = ContinuousController(
+            ctrl.law,
+            ctrl.params,
+            ctrl.num,
+            ctrl.den,
+            ctrl.realisation,
+            ctrl.integrator_state,
+            name,
+            ctrl.notes,
+        )
     check_design(ctrl, *plant_transfer_function(plant))
     return ctrl
 

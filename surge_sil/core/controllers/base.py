@@ -19,7 +19,7 @@ def trim_polynomial(p: np.ndarray) -> np.ndarray:
     """Drop exact leading zeros of a polynomial (highest power first)."""
     p = np.atleast_1d(np.asarray(p, dtype=float))
     nonzero = np.flatnonzero(p)
-    return p[nonzero[0]:] if nonzero.size else np.zeros(1)
+    return p[nonzero[0] :] if nonzero.size else np.zeros(1)
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,9 @@ class ContinuousController:
         return float(self.num[0] / self.den[0])
 
 
-def closed_loop_characteristic(ctrl: ContinuousController, plant_num: np.ndarray, plant_den: np.ndarray) -> np.ndarray:
+def closed_loop_characteristic(
+    ctrl: ContinuousController, plant_num: np.ndarray, plant_den: np.ndarray
+) -> np.ndarray:
     """den_C·den_G + num_C·num_G: its roots are the closed-loop poles of the unity-feedback loop."""
     return np.polyadd(np.polymul(ctrl.den, plant_den), np.polymul(ctrl.num, plant_num))
 
@@ -96,8 +98,16 @@ class DiscreteController:
     actually applied (the hook for limits and anti-windup); ``step`` does both.
     """
 
-    def __init__(self, system: StateSpace, *, law: str, method: str, name: str = "",
-                 params: Mapping[str, float] | None = None, integrator_state: int | None = None) -> None:
+    def __init__(
+        self,
+        system: StateSpace,
+        *,
+        law: str,
+        method: str,
+        name: str = "",
+        params: Mapping[str, float] | None = None,
+        integrator_state: int | None = None,
+    ) -> None:
         self.system = system
         self.law = law
         self.method = method
@@ -131,7 +141,7 @@ class DiscreteController:
             self.state = self._a @ self.state + self._b * error
 
     def step(self, error: float) -> float:
-        """compute + commit: the plain linear law."""
+        """Compute + commit: the plain linear law."""
         u = self.compute(error)
         self.commit(error, u)
         return u

@@ -34,9 +34,12 @@ def discretize(ctrl: ContinuousController, dt: float, method: str = "tustin") ->
     if system.order:
         radius = np.abs(np.linalg.eigvals(system.a))
         if np.any(radius > 1 + 1e-9):
-            raise DesignError(f"{ctrl.name or ctrl.law}: discrete controller is unstable at dt={dt:g} s ({method})")
-    return DiscreteController(system, law=ctrl.law, method=method, name=ctrl.name, params=ctrl.params,
-                              integrator_state=integrator)
+            raise DesignError(
+                f"{ctrl.name or ctrl.law}: discrete controller is unstable at dt={dt:g} s ({method})"
+            )
+    return DiscreteController(
+        system, law=ctrl.law, method=method, name=ctrl.name, params=ctrl.params, integrator_state=integrator
+    )
 
 
 def _matched(ctrl: ContinuousController, dt: float) -> StateSpace:
@@ -54,7 +57,9 @@ def _matched(ctrl: ContinuousController, dt: float) -> StateSpace:
             c_den, d_den = np.polydiv(c_den, [1.0, 0.0])[0], np.polydiv(d_den, [1.0, -1.0])[0] * dt
         else:
             c_num, d_num = np.polydiv(c_num, [1.0, 0.0])[0], np.polydiv(d_num, [1.0, -1.0])[0] * dt
-    gain = (np.polyval(c_num, 0.0) / np.polyval(c_den, 0.0)) / (np.polyval(d_num, 1.0) / np.polyval(d_den, 1.0))
+    gain = (np.polyval(c_num, 0.0) / np.polyval(c_den, 0.0)) / (
+        np.polyval(d_num, 1.0) / np.polyval(d_den, 1.0)
+    )
     from scipy import signal
 
     a, b, c, d = signal.tf2ss(gain * num_d, den_d)

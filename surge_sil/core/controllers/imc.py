@@ -15,7 +15,10 @@ from surge_sil.core.controllers.base import ContinuousController
 from surge_sil.core.controllers.mrc import _from_polynomials, require_minimum_phase
 from surge_sil.core.errors import DesignError
 
-PARAMETERS = {"lambda": "IMC filter time constant [s] (> 0)", "order": "IMC filter order n (whole number >= 1)"}
+PARAMETERS = {
+    "lambda": "IMC filter time constant [s] (> 0)",
+    "order": "IMC filter order n (whole number >= 1)",
+}
 
 
 def imc_filter(lam: float, order: int) -> tuple[np.ndarray, np.ndarray]:
@@ -45,6 +48,8 @@ def design_imc(params: Mapping[str, float], plant: PlantConfig) -> ContinuousCon
     num = plant.mass * np.asarray(plant.thruster_den)
     den = np.polymul(np.asarray(plant.thruster_num), p)
     if num.size > den.size:
-        raise DesignError(f"imc: order {n} makes the controller improper; need order >= "
-                          f"{len(plant.thruster_den) - len(plant.thruster_num) + 1}")
+        raise DesignError(
+            f"imc: order {n} makes the controller improper; need order >= "
+            f"{len(plant.thruster_den) - len(plant.thruster_num) + 1}"
+        )
     return _from_polynomials("imc", {"lambda": lam, "order": float(n)}, num, den)

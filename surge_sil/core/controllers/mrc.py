@@ -16,8 +16,11 @@ from surge_sil.core.controllers.base import ContinuousController, trim_polynomia
 from surge_sil.core.errors import DesignError
 from surge_sil.core.plant import StateSpace
 
-PARAMETERS = {"zeta": "reference-model damping ratio (> 0)", "wn": "reference-model natural frequency [rad/s] (> 0)",
-              "tau_f": "properness roll-off time constant [s] (> 0)"}
+PARAMETERS = {
+    "zeta": "reference-model damping ratio (> 0)",
+    "wn": "reference-model natural frequency [rad/s] (> 0)",
+    "tau_f": "properness roll-off time constant [s] (> 0)",
+}
 
 
 def reference_model(zeta: float, wn: float, tau_f: float) -> tuple[np.ndarray, np.ndarray]:
@@ -29,7 +32,9 @@ def require_minimum_phase(plant: PlantConfig, law: str) -> None:
     """Plant inversion needs num_T with all zeros in the open left half-plane."""
     zeros = np.roots(plant.thruster_num) if len(plant.thruster_num) > 1 else np.zeros(0)
     if np.any(zeros.real >= 0):
-        raise DesignError(f"{law}: the plant has zeros {zeros} not in the left half-plane; it cannot be inverted")
+        raise DesignError(
+            f"{law}: the plant has zeros {zeros} not in the left half-plane; it cannot be inverted"
+        )
 
 
 def design_mrc(params: Mapping[str, float], plant: PlantConfig) -> ContinuousController:
@@ -47,7 +52,9 @@ def design_mrc(params: Mapping[str, float], plant: PlantConfig) -> ContinuousCon
     return _from_polynomials("mrc", {"zeta": zeta, "wn": wn, "tau_f": tau_f}, num, den)
 
 
-def _from_polynomials(law: str, params: dict[str, float], num: np.ndarray, den: np.ndarray) -> ContinuousController:
+def _from_polynomials(
+    law: str, params: dict[str, float], num: np.ndarray, den: np.ndarray
+) -> ContinuousController:
     from scipy import signal  # lazy: keeps node start-up fast
 
     num, den = trim_polynomial(num), trim_polynomial(den)

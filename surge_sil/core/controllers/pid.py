@@ -11,8 +11,12 @@ from surge_sil.core.controllers.base import ContinuousController, trim_polynomia
 from surge_sil.core.errors import DesignError
 from surge_sil.core.plant import StateSpace
 
-PARAMETERS = {"kp": "proportional gain", "ki": "integral gain [1/s]", "kd": "derivative gain [s]",
-              "tf": "derivative filter time constant [s] (> 0)"}
+PARAMETERS = {
+    "kp": "proportional gain",
+    "ki": "integral gain [1/s]",
+    "kd": "derivative gain [s]",
+    "tf": "derivative filter time constant [s] (> 0)",
+}
 
 
 def design_pid(params: Mapping[str, float], plant: PlantConfig | None = None) -> ContinuousController:
@@ -48,6 +52,10 @@ def design_pid(params: Mapping[str, float], plant: PlantConfig | None = None) ->
         d=np.array([[kp + (kd / tf if kd != 0 else 0.0)]]),
     )
     return ContinuousController(
-        law="pid", params={"kp": kp, "ki": ki, "kd": kd, "tf": tf},
-        num=trim_polynomial(num), den=trim_polynomial(den), realisation=realisation, integrator_state=integrator,
+        law="pid",
+        params={"kp": kp, "ki": ki, "kd": kd, "tf": tf},
+        num=trim_polynomial(num),
+        den=trim_polynomial(den),
+        realisation=realisation,
+        integrator_state=integrator,
     )
