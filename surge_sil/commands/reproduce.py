@@ -9,7 +9,12 @@ import argparse
 import math
 from typing import Any
 
-from surge_sil.commands.common import add_config_arguments, load_from_args
+from surge_sil.commands.common import (
+    add_config_arguments,
+    add_parallel_arguments,
+    load_from_args,
+    monte_carlo,
+)
 from surge_sil.core.config import SilConfig
 from surge_sil.core.errors import SimulationError
 from surge_sil.core.metrics import METRIC_KEYS, METRIC_LABELS, summarize
@@ -21,6 +26,7 @@ from surge_sil.core.paper import (
 )
 from surge_sil.core.simulate import simulate
 from surge_sil.formatting import add_format_argument, format_number, render_table, to_json
+from surge_sil.parallel import ParallelMap
 
 #: The noise+wave means are compared at this relative tolerance (SPEC §6: "expect means within ~6 %").
 NOISE_WAVE_TOLERANCE = 0.06
@@ -39,6 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     add_config_arguments(parser)
+    add_parallel_arguments(parser)
     add_format_argument(parser)
     parser.set_defaults(func=run)
 
@@ -70,16 +77,17 @@ def nominal_rows(config: SilConfig, seed: int) -> dict[str, dict[str, dict[str, 
     return table
 
 
-def noise_wave_rows(config: SilConfig, seed: int, runs: int) -> dict[str, dict[str, dict[str, Any]]]:
+def noise_wave_rows(
+    config: SilConfig, seed: int, runs: int, mapper: ParallelMap
+) -> dict[str, dict[str, dict[str, Any]]]:
     """Preset -> metric -> {paper, mean, std, z, rel, sampled_mean} over seeds seed … seed+runs−1."""
+    seeds = list(range(seed, seed + runs))
+    presets = list(PAPER_NOISE_WAVE)
+    continuous = monte_carlo(mapper, config, "noise_wave", presets, seeds, mode="continuous")
+    sampled = monte_carlo(mapper, config, "noise_wave", presets, seeds, mode="sampled")
     table: dict[str, dict[str, dict[str, Any]]] = {}
     for preset, paper in PAPER_NOISE_WAVE.items():
-        cont = summarize(
-            simulate(config, "noise_wave", preset, mode="continuous", seed=seed, runs=runs).metrics()
-        )
-        samp = summarize(
-            simulate(config, "noise_wave", preset, mode="sampled", seed=seed, runs=runs).metrics()
-        )
+        cont, samp = summarize(continuous[preset]), summarize(sampled[preset])
         table[preset] = {}
         for key in METRIC_KEYS:
             mean, std = cont[key]["mean"], cont[key]["std"]
@@ -146,6 +154,11 @@ def _pct(value: float) -> str:
     return "n/a" if not math.isfinite(value) else f"{100 * value:+.1f}%"
 
 
+def _printed(value: float) -> str:
+    """A paper value as the paper prints it (no invented digits)."""
+    return f"{value:.4g}" if abs(value) >= 1e6 else f"{value:g}"
+
+
 def _difference(key: str, ours: float, record: dict[str, Any]) -> str:
     """Relative difference, except overshoot (already a percentage): percentage points."""
     if key == "overshoot_pct":
@@ -158,7 +171,7 @@ def render(nominal: dict, noise_wave: dict, notes: list[str], fmt: str, runs: in
     labels = [METRIC_LABELS[k] for k in METRIC_KEYS]
     rows_nominal = [["preset", "source", *labels]]
     for preset, row in nominal.items():
-        rows_nominal.append([preset, "paper", *(format_number(row[k]["paper"]) for k in METRIC_KEYS)])
+        rows_nominal.append([preset, "paper", *(_printed(row[k]["paper"]) for k in METRIC_KEYS)])
         for mode in ("continuous", "sampled"):
             rows_nominal.append(
                 [
@@ -172,7 +185,7 @@ def render(nominal: dict, noise_wave: dict, notes: list[str], fmt: str, runs: in
             )
     rows_nw = [["preset", "source", *labels]]
     for preset, row in noise_wave.items():
-        rows_nw.append([preset, "paper", *(format_number(row[k]["paper"]) for k in METRIC_KEYS)])
+        rows_nw.append([preset, "paper", *(_printed(row[k]["paper"]) for k in METRIC_KEYS)])
         rows_nw.append(
             [
                 "",
@@ -225,7 +238,8 @@ def run(args: argparse.Namespace) -> int:
         raise SimulationError(f"--runs must be >= 2 for a Monte-Carlo spread, got {args.runs}")
     config = load_from_args(args)
     nominal = nominal_rows(config, args.seed)
-    noise_wave = noise_wave_rows(config, args.seed, args.runs)
+    with ParallelMap(args.workers, args.scheduler) as mapper:
+        noise_wave = noise_wave_rows(config, args.seed, args.runs, mapper)
     notes = findings(config, nominal, noise_wave)
     if args.format == "json":
         payload = compact(nominal, noise_wave)

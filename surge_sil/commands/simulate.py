@@ -7,11 +7,18 @@ from typing import Any
 
 import numpy as np
 
-from surge_sil.commands.common import add_config_arguments, load_from_args, select
+from surge_sil.commands.common import (
+    add_config_arguments,
+    add_parallel_arguments,
+    load_from_args,
+    monte_carlo,
+    select,
+)
 from surge_sil.core.errors import SimulationError
 from surge_sil.core.metrics import summarize
-from surge_sil.core.simulate import MODES, SimResult, simulate
+from surge_sil.core.simulate import MODES, simulate
 from surge_sil.formatting import add_format_argument, render_results
+from surge_sil.parallel import ParallelMap
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -41,16 +48,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="save every signal (t, r, y, y_m, u, d, n per scenario/preset) to a new .npz file",
     )
     add_config_arguments(parser)
+    add_parallel_arguments(parser)
     add_format_argument(parser)
     parser.set_defaults(func=run)
 
 
-def metrics_of(result: SimResult, window: float | None) -> dict[str, Any]:
+def summarise_runs(values: dict[str, np.ndarray]) -> dict[str, Any]:
     """One run's metrics as floats, several runs' as mean/std pairs."""
-    batched = result.metrics(window)
-    if len(result.seeds) == 1:
-        return {key: float(np.asarray(value)[0]) for key, value in batched.items()}
-    return summarize(batched)
+    if next(iter(values.values())).size == 1:
+        return {key: float(np.asarray(value)[0]) for key, value in values.items()}
+    return summarize(values)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,35 +69,43 @@ def run(args: argparse.Namespace) -> int:
     config = load_from_args(args)
     scenarios = select(args.scenario, list(config.scenarios), "scenario")
     presets = select(args.controller, list(config.controllers), "controller preset")
+    seeds = list(range(args.seed, args.seed + args.runs))
     results: dict[str, dict[str, Any]] = {}
     arrays: dict[str, np.ndarray] = {}
-    for scenario in scenarios:
-        duration = args.duration
-        window = args.window if args.window is not None else config.scenarios[scenario].window
-        if duration is not None and window > duration:
-            raise SimulationError(f"--window {window:g} s is longer than --duration {duration:g} s")
-        if duration is None and window > config.scenarios[scenario].duration:
-            raise SimulationError(
-                f"--window {window:g} s is longer than scenario '{scenario}' "
-                f"({config.scenarios[scenario].duration:g} s); pass --duration too"
-            )
-        results[scenario] = {}
-        for preset in presets:
-            result = simulate(
+    with ParallelMap(args.workers, args.scheduler) as mapper:
+        for scenario in scenarios:
+            window = args.window if args.window is not None else config.scenarios[scenario].window
+            limit = args.duration if args.duration is not None else config.scenarios[scenario].duration
+            if window > limit:
+                raise SimulationError(
+                    f"--window {window:g} s is longer than the simulated {limit:g} s of '{scenario}'"
+                    + ("" if args.duration is not None else "; pass --duration too")
+                )
+            values = monte_carlo(
+                mapper,
                 config,
                 scenario,
-                preset,
+                presets,
+                seeds,
                 mode=args.mode,
-                seed=args.seed,
-                runs=args.runs,
                 method=args.discretization,
-                duration=duration,
+                duration=args.duration,
+                window=window,
             )
-            results[scenario][preset] = metrics_of(result, window)
+            results[scenario] = {preset: summarise_runs(values[preset]) for preset in presets}
             if args.save:
-                for name in ("y", "y_m", "u", "d", "n", "r"):
-                    arrays[f"{scenario}/{preset}/{name}"] = getattr(result, name)
-                arrays[f"{scenario}/{preset}/t"] = result.t
+                for preset in presets:
+                    signals = simulate(
+                        config,
+                        scenario,
+                        preset,
+                        mode=args.mode,
+                        seeds=seeds,
+                        method=args.discretization,
+                        duration=args.duration,
+                    )
+                    for name in ("t", "r", "y", "y_m", "u", "d", "n"):
+                        arrays[f"{scenario}/{preset}/{name}"] = getattr(signals, name)
     if args.save:
         np.savez_compressed(args.save, **arrays)
         args.save.close()

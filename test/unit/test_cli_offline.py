@@ -101,7 +101,7 @@ def test_simulate_window_override_and_save(tmp_path):
         ),
         (["--scenario", "storm"], "unknown scenario 'storm'; valid: noise, noise_wave, nominal, wave"),
         (["--runs", "0"], "--runs must be >= 1"),
-        (["--window", "80"], "longer than scenario"),
+        (["--window", "80"], "longer than the simulated 50 s"),
     ],
 )
 def test_user_errors_exit_2_in_one_line(args, fragment):
@@ -130,3 +130,32 @@ def test_reproduce_json_and_text():
     assert any("PSO rows copy the DE rows" in line for line in data["findings"])
     text = surge_sil("reproduce", "--runs", "5")
     assert "NOMINAL (Tw = 8 s)" in text.stdout and "Inconsistencies the numbers expose" in text.stdout
+
+
+def test_simulate_results_do_not_depend_on_workers():
+    args = (
+        "simulate",
+        "--scenario",
+        "noise_wave",
+        "--controller",
+        "mrc,pid_woa",
+        "--runs",
+        "30",
+        "--format",
+        "json",
+    )
+    one, two = surge_sil(*args, "--workers", "1"), surge_sil(*args, "--workers", "2")
+    assert one.returncode == 0 and two.returncode == 0, one.stderr + two.stderr
+    assert one.stdout == two.stdout
+
+
+def test_simulate_on_a_dask_cluster_matches_local():
+    distributed = pytest.importorskip("distributed")
+    args = ("simulate", "--scenario", "noise_wave", "--controller", "imc", "--runs", "30", "--format", "json")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        remote = surge_sil(*args, "--scheduler", cluster.scheduler_address)
+    local = surge_sil(*args)
+    assert remote.returncode == 0, remote.stderr
+    assert remote.stdout == local.stdout
