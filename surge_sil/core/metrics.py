@@ -30,7 +30,8 @@ _TIME_SLACK = 1e-9
 
 
 def _trapezoid(values: np.ndarray, dt: float) -> np.ndarray:
-    return dt * (values[..., 1:] + values[..., :-1]).sum(axis=-1) / 2.0
+    """Trapezoid integral on a uniform grid, in one pass (no shifted copies)."""
+    return dt * (values.sum(axis=-1) - 0.5 * (values[..., 0] + values[..., -1]))
 
 
 def _crossing_time(y: np.ndarray, t: np.ndarray, level: np.ndarray) -> np.ndarray:

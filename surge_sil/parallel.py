@@ -1,0 +1,118 @@
+"""Scale-out for batch work: the same ordered map in-process, on local processes, or on a Dask cluster.
+
+``parallel_map(fn, items, workers=N, scheduler=ADDRESS)`` returns ``[fn(item) for item in items]``
+whatever runs it: ``scheduler`` (a dask.distributed address such as ``tcp://host:8786``) sends the
+items to that cluster, ``workers`` > 1 to a local process pool, otherwise they run in this process.
+Results come back in item order, and since each item is computed by the same code on the same
+inputs, the results do not depend on the number of workers. ``chunked`` cuts a sequence into
+contiguous pieces so callers can hand each worker a batch. ``fn`` and the items must be picklable
+(module-level functions, ``functools.partial`` of them, or picklable callables).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, TypeVar
+
+from surge_sil.core.errors import SurgeSilError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: Seconds to wait for a Dask scheduler to answer before giving up.
+CONNECT_TIMEOUT_S = 10.0
+
+
+class ParallelError(SurgeSilError):
+    """Bad worker count, unreachable scheduler or a missing Dask install."""
+
+
+def chunked(items: Sequence[T], parts: int) -> list[Sequence[T]]:
+    """Split ``items`` into at most ``parts`` contiguous, nearly equal, non-empty slices, in order."""
+    if parts < 1:
+        raise ParallelError(f"cannot split into {parts} parts")
+    parts = min(parts, len(items)) or 1
+    size, extra = divmod(len(items), parts)
+    bounds = [0]
+    for index in range(parts):
+        bounds.append(bounds[-1] + size + (1 if index < extra else 0))
+    return [items[bounds[i] : bounds[i + 1]] for i in range(parts) if bounds[i + 1] > bounds[i]]
+
+
+class ParallelMap:
+    """A reusable ordered map over one pool or cluster connection (context manager).
+
+    Keep one open across many calls (e.g. one per optimiser generation) to pay the start-up once.
+    """
+
+    def __init__(
+        self, workers: int = 1, scheduler: str | None = None, *, timeout: float = CONNECT_TIMEOUT_S
+    ) -> None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ParallelError(f"workers must be a whole number >= 1, got {workers!r}")
+        self.workers = workers
+        self.scheduler = scheduler
+        self.timeout = timeout
+        self._pool: ProcessPoolExecutor | None = None
+        self._client: Any = None
+
+    @property
+    def parallelism(self) -> int:
+        """How many items run at once: cluster threads, local workers, or 1."""
+        if self._client is not None:
+            return max(1, sum(self._client.nthreads().values()))
+        return self.workers
+
+    def __enter__(self) -> ParallelMap:
+        if self.scheduler:
+            self._client = _connect(self.scheduler, self.timeout)
+        elif self.workers > 1:
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+            )
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Shut the local pool down or disconnect from the cluster (the cluster itself keeps running)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+
+    def map(self, fn: Callable[[T], R], items: Iterable[T]) -> list[R]:
+        """``[fn(item) for item in items]``, computed wherever this map runs, in item order."""
+        items = list(items)
+        if self._client is not None:
+            futures = self._client.map(fn, items, pure=False)
+            return list(self._client.gather(futures))
+        if self._pool is not None and len(items) > 1:
+            return list(self._pool.map(fn, items))
+        return [fn(item) for item in items]
+
+
+def _connect(address: str, timeout: float) -> Any:
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ParallelError(
+            "--scheduler needs Dask: pip install 'surge_sil[dask]' (dask, distributed)"
+        ) from None
+    try:
+        return Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as error:
+        raise ParallelError(f"cannot reach the Dask scheduler at {address}: {error}") from None
+
+
+def parallel_map(
+    fn: Callable[[T], R], items: Iterable[T], *, workers: int = 1, scheduler: str | None = None
+) -> list[R]:
+    """One-shot ordered map: the Dask cluster at ``scheduler``, else ``workers`` processes, else here."""
+    with ParallelMap(workers, scheduler) as mapper:
+        return mapper.map(fn, items)

@@ -1,0 +1,13 @@
+"""Errors of the tuning subpackage: all are ``SurgeSilError`` (the CLI prints one line and exits 2)."""
+
+from __future__ import annotations
+
+from surge_sil.core.errors import SurgeSilError, UnknownNameError
+
+
+class TuningError(SurgeSilError):
+    """A tuning request that cannot be carried out: bad bounds, weights, budget, grid or preset."""
+
+
+class TuningNameError(TuningError, UnknownNameError):
+    """An unknown method, scenario or mode name; the message lists the valid ones."""

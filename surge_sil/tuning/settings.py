@@ -1,0 +1,199 @@
+"""Tuning settings from config/tuning.yaml (ROS 2 parameter-file format), validated with clear refusals."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from surge_sil.core.config import ParameterTable, default_config_dir, read_parameter_files
+from surge_sil.core.errors import ConfigError
+from surge_sil.core.simulate import MODES
+from surge_sil.tuning.errors import TuningError, TuningNameError
+
+SETTINGS_FILE = "tuning.yaml"
+METHODS = ("pso", "de", "woa")
+PARAMETER_NAMES = ("kp", "ki", "kd", "tf")
+WEIGHT_KEYS = ("itae", "iae", "u2", "du2")
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Per-scenario weights of J's terms: w_T (ITAE), w_I (IAE), w_U (∫u²), w_D (∫u̇²)."""
+
+    itae: float
+    iae: float
+    u2: float
+    du2: float
+
+
+@dataclass(frozen=True)
+class RetuneSettings:
+    """The MRC-R* grid search: minimise ∫u² on ``scenario`` subject to OS ≤ ``overshoot_max``."""
+
+    scenario: str = "wave"
+    zeta: float = 0.9
+    overshoot_max: float = 5.0
+    grid_wn: tuple[float, float, int] = (2.75, 8.25, 10)
+    grid_tau: tuple[float, float, float] = (0.05, 0.15, 0.01)
+    fine_grid_wn: tuple[float, float, int] = (2.75, 8.25, 111)
+    fine_grid_tau: tuple[float, float, float] = (0.05, 0.15, 0.005)
+
+
+@dataclass(frozen=True)
+class TuningSettings:
+    """Everything that defines J and the search: scenarios, weights, soft overshoot limit, bounds, budget."""
+
+    scenarios: tuple[str, ...]
+    mode: str
+    noise_seed: int
+    weights: Weights
+    overshoot_ref: float
+    overshoot_weight: float
+    unstable_cost: float
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    budget: int
+    seed: int
+    population: int
+    method_options: dict[str, dict[str, Any]] = field(default_factory=dict)
+    retune: RetuneSettings = field(default_factory=RetuneSettings)
+    sources: tuple[str, ...] = ()
+
+    def with_overrides(self, **changes: Any) -> TuningSettings:
+        """A copy with some fields replaced (CLI flags), validated again."""
+        updated = replace(self, **{k: v for k, v in changes.items() if v is not None})
+        validate(updated)
+        return updated
+
+
+def default_settings_file() -> Path:
+    """config/tuning.yaml next to the package's other parameter files."""
+    return default_config_dir() / SETTINGS_FILE
+
+
+class _Table:
+    """Typed access to ``tuning.*`` entries of a flattened parameter table."""
+
+    def __init__(self, table: ParameterTable) -> None:
+        self.table = table
+
+    def raw(self, key: str) -> Any:
+        full = f"tuning.{key}"
+        if full not in self.table:
+            raise ConfigError("missing tuning parameter", source=", ".join(self.sources()) or None, key=full)
+        return self.table[full].value
+
+    def sources(self) -> list[str]:
+        return sorted({entry.source for entry in self.table.values()})
+
+    def error(self, key: str, message: str) -> TuningError:
+        entry = self.table.get(f"tuning.{key}")
+        where = f"{entry.source}: " if entry else ""
+        return TuningError(f"{where}key 'tuning.{key}': {message}")
+
+    def number(self, key: str) -> float:
+        value = self.raw(key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.error(key, f"expected a finite number, got {value!r}")
+        return float(value)
+
+    def integer(self, key: str) -> int:
+        value = self.number(key)
+        if value != int(value):
+            raise self.error(key, f"expected a whole number, got {value:g}")
+        return int(value)
+
+    def numbers(self, key: str, length: int | None = None) -> tuple[float, ...]:
+        value = self.raw(key)
+        if not isinstance(value, (list, tuple)) or any(
+            isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value
+        ):
+            raise self.error(key, f"expected a list of finite numbers, got {value!r}")
+        if length is not None and len(value) != length:
+            raise self.error(key, f"expected {length} numbers, got {len(value)}")
+        return tuple(float(v) for v in value)
+
+    def options(self, key: str) -> dict[str, Any]:
+        prefix = f"tuning.{key}."
+        return {k[len(prefix) :]: entry.value for k, entry in self.table.items() if k.startswith(prefix)}
+
+
+def load_settings(
+    paths: Sequence[Path | str] | None = None, *, extra: Sequence[Path | str] = ()
+) -> TuningSettings:
+    """Read config/tuning.yaml (or ``paths``), then ``extra`` files (``--weights``) merged key by key."""
+    files = [Path(p) for p in (paths if paths is not None else [default_settings_file()])] + [
+        Path(p) for p in extra
+    ]
+    table = read_parameter_files(files)
+    read = _Table(table)
+    scenarios = read.raw("scenarios")
+    if not isinstance(scenarios, list) or not scenarios or not all(isinstance(s, str) for s in scenarios):
+        raise read.error("scenarios", f"expected a non-empty list of scenario names, got {scenarios!r}")
+    wn, tau, fine_wn, fine_tau = (
+        read.numbers(f"retune.{k}", 3) for k in ("grid_wn", "grid_tau", "fine_grid_wn", "fine_grid_tau")
+    )
+    retune = RetuneSettings(
+        scenario=str(read.raw("retune.scenario")),
+        zeta=read.number("retune.zeta"),
+        overshoot_max=read.number("retune.overshoot_max"),
+        grid_wn=(wn[0], wn[1], int(wn[2])),
+        grid_tau=tau,
+        fine_grid_wn=(fine_wn[0], fine_wn[1], int(fine_wn[2])),
+        fine_grid_tau=fine_tau,
+    )
+    settings = TuningSettings(
+        scenarios=tuple(scenarios),
+        mode=str(read.raw("mode")),
+        noise_seed=read.integer("noise_seed"),
+        weights=Weights(*(read.number(f"weights.{k}") for k in WEIGHT_KEYS)),
+        overshoot_ref=read.number("overshoot_ref"),
+        overshoot_weight=read.number("overshoot_weight"),
+        unstable_cost=read.number("unstable_cost"),
+        lower=read.numbers("bounds.lower", len(PARAMETER_NAMES)),
+        upper=read.numbers("bounds.upper", len(PARAMETER_NAMES)),
+        budget=read.integer("budget"),
+        seed=read.integer("seed"),
+        population=read.integer("population"),
+        method_options={method: read.options(method) for method in METHODS},
+        retune=retune,
+        sources=tuple(str(f) for f in files),
+    )
+    validate(settings)
+    return settings
+
+
+def validate(settings: TuningSettings) -> None:
+    """Refuse settings no search can use: bad bounds, negative weights, empty budget, unknown mode."""
+    if settings.mode not in MODES:
+        raise TuningNameError("simulation mode", settings.mode, MODES)
+    for name, lo, hi in zip(PARAMETER_NAMES, settings.lower, settings.upper, strict=True):
+        if not lo < hi:
+            raise TuningError(f"bounds: lower {name} = {lo:g} must be below upper {name} = {hi:g}")
+        if lo < 0:
+            raise TuningError(f"bounds: lower {name} = {lo:g} must be >= 0 (PID gains are non-negative)")
+    tf_index = PARAMETER_NAMES.index("tf")
+    if settings.lower[tf_index] <= 0:
+        raise TuningError(f"bounds: lower tf = {settings.lower[tf_index]:g} must be > 0 (derivative filter)")
+    for key in WEIGHT_KEYS:
+        value = getattr(settings.weights, key)
+        if not (math.isfinite(value) and value >= 0):
+            raise TuningError(f"weights: {key} = {value:g} must be a finite number >= 0")
+    if not sum(getattr(settings.weights, key) for key in WEIGHT_KEYS) > 0:
+        raise TuningError("weights: at least one weight must be > 0")
+    for label, value in (
+        ("overshoot_weight (rho)", settings.overshoot_weight),
+        ("overshoot_ref", settings.overshoot_ref),
+        ("unstable_cost", settings.unstable_cost),
+    ):
+        if not (math.isfinite(value) and value >= 0):
+            raise TuningError(f"{label} = {value:g} must be a finite number >= 0")
+    if settings.budget <= 0:
+        raise TuningError(f"budget must be > 0 evaluations, got {settings.budget}")
+    if settings.population < 4:
+        raise TuningError(f"population must be >= 4, got {settings.population}")
+    if not settings.scenarios:
+        raise TuningError("scenarios: at least one scenario is needed")

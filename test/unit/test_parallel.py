@@ -1,0 +1,85 @@
+"""parallel_map and the population cost give identical, ordered results on 1 or 2 workers and on Dask."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from surge_sil.core.config import load_config
+from surge_sil.parallel import ParallelError, ParallelMap, chunked, parallel_map
+from surge_sil.tuning.cost import Cost
+from surge_sil.tuning.run import PopulationCost, tune
+from surge_sil.tuning.settings import load_settings
+
+
+@pytest.fixture(scope="module")
+def config():
+    return load_config()
+
+
+@pytest.fixture(scope="module")
+def settings():
+    return load_settings().with_overrides(budget=40, population=10)
+
+
+@pytest.fixture(scope="module")
+def population():
+    return np.random.default_rng(5).uniform([0, 0, 0, 0.005], [300, 100, 5, 10], size=(30, 4))
+
+
+@pytest.fixture(scope="module")
+def serial(config, settings, population):
+    cost = Cost(config, settings)
+    return cost, cost(population), tune(config, settings, "pso")
+
+
+def test_chunked_is_contiguous_ordered_and_balanced():
+    pieces = chunked(list(range(10)), 3)
+    assert pieces == [[0, 1, 2, 3], [4, 5, 6], [7, 8, 9]]
+    assert chunked([1, 2], 5) == [[1], [2]]
+    assert chunked([], 3) == []
+    with pytest.raises(ParallelError):
+        chunked([1], 0)
+
+
+def test_serial_map_keeps_order():
+    assert parallel_map(math.factorial, range(8)) == [math.factorial(i) for i in range(8)]
+
+
+@pytest.mark.timeout(120)
+def test_two_local_processes_match_one(config, settings, population, serial):
+    cost, expected, tuned = serial
+    with ParallelMap(workers=2) as mapper:
+        assert mapper.parallelism == 2
+        assert mapper.map(math.factorial, range(12)) == [math.factorial(i) for i in range(12)]
+        assert np.array_equal(PopulationCost(cost, mapper)(population), expected)
+        again = tune(config, settings, "pso", mapper=mapper)
+    assert again.gains == tuned.gains and again.cost == tuned.cost
+
+
+@pytest.mark.timeout(120)
+def test_dask_local_cluster_matches_serial(config, settings, population, serial):
+    distributed = pytest.importorskip("distributed")
+    cost, expected, tuned = serial
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert parallel_map(math.factorial, range(6), scheduler=address) == [
+            math.factorial(i) for i in range(6)
+        ]
+        with ParallelMap(scheduler=address) as mapper:
+            assert mapper.parallelism == 2
+            assert np.array_equal(PopulationCost(cost, mapper)(population), expected)
+            again = tune(config, settings, "pso", mapper=mapper)
+    assert again.gains == tuned.gains and again.cost == tuned.cost
+
+
+def test_refusals():
+    with pytest.raises(ParallelError, match="workers must be a whole number >= 1"):
+        ParallelMap(workers=0)
+    with pytest.raises(ParallelError, match="cannot reach the Dask scheduler"):
+        with ParallelMap(scheduler="tcp://127.0.0.1:9", timeout=1.0):
+            pass
