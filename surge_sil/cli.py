@@ -9,39 +9,35 @@ from collections.abc import Sequence
 
 from surge_sil.core.errors import SurgeSilError
 
-# Subcommand modules; each exposes ``register(subparsers)`` that adds its parser and sets ``func``.
-SUBCOMMAND_MODULES = (
-    "surge_sil.commands.simulate",
-    "surge_sil.commands.reproduce",
-    "surge_sil.graph.cli",
-    "surge_sil.analysis.cli",
-    "surge_sil.replay.cli",
-    "surge_sil.tuning.cli",
-)
+# Subcommand -> module; each module exposes ``register(subparsers)`` that adds its parser and sets ``func``.
+SUBCOMMANDS = {
+    "simulate": "surge_sil.commands.simulate",
+    "reproduce": "surge_sil.commands.reproduce",
+    "run": "surge_sil.graph.cli",
+    "analyze": "surge_sil.analysis.cli",
+    "replay": "surge_sil.replay.cli",
+    "tune": "surge_sil.tuning.cli",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the top-level parser from every subcommand module that is installed."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """Build the top-level parser; with ``only``, import just that subcommand (start-up stays fast)."""
     parser = argparse.ArgumentParser(
         prog="surge-sil",
         description="Software-in-the-loop test bench for surge-speed control of a T200-driven vehicle.",
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module_name in SUBCOMMAND_MODULES:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as error:
-            if error.name is not None and module_name.startswith(error.name):
-                continue
-            raise
-        module.register(subparsers)
+    for name, module_name in SUBCOMMANDS.items():
+        if only is None or name == only:
+            importlib.import_module(module_name).register(subparsers)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one subcommand; user errors print one line on stderr and return their exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    chosen = words[0] if words and words[0] in SUBCOMMANDS else None
+    args = build_parser(chosen).parse_args(words)
     try:
         return int(args.func(args) or 0)
     except SurgeSilError as error:

@@ -26,7 +26,7 @@ def format_number(value: Any) -> str:
         return f"{format_number(value['mean'])} ± {format_number(value['std'])}"
     if value is None:
         return "-"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or isinstance(value, int):
         return str(value)
     if not math.isfinite(value):
         return str(value)

@@ -13,7 +13,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 from threadpoolctl import ThreadpoolController
 
 from surge_sil.core.config import ControllerSpec, PlantConfig, ScenarioConfig, SilConfig
@@ -90,6 +89,8 @@ def closed_loop(
     plant: PlantConfig, ctrl: ContinuousController, mode: str, method: str = "tustin"
 ) -> StateSpace:
     """The discrete closed loop on the plant's sample grid for ``mode``."""
+    from scipy import signal  # lazy: `surge-sil analyze`/`replay` never need scipy
+
     dt = plant.dt
     if mode == "sampled":
         law = discretize(ctrl, dt, method).system

@@ -1,0 +1,1 @@
+"""Offline analysis of recorded bags: metrics, figures and an HTML report."""

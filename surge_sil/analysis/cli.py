@@ -1,0 +1,192 @@
+"""``surge-sil analyze BAG [BAG ...]``: the study's metrics, plots and an HTML report from recorded bags."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from surge_sil.analysis.analyzer import (
+    AnalysisOptions,
+    OutputExistsError,
+    Run,
+    analyze_bags,
+    best_entries,
+    results_table,
+)
+from surge_sil.bags.reader import MCAP_MAGIC
+from surge_sil.formatting import add_format_argument, format_number, render_results
+
+EXIT_CODES = """exit codes:
+  0  success (also for a bag cut short: analysed up to its last complete message, with a warning)
+  2  bad option or value, or signals that cannot be scored (e.g. window outside the run)
+  3  not a bag: no such path, or neither a rosbag2 directory nor an MCAP file
+  4  empty bag, or the topic asked for has no messages
+  5  the speed, command or reference topic/field is not in the bag (the message lists its topics)
+  6  an output file exists already (use --force to replace it)
+
+With several BAG arguments, plain files that are not bags (no .mcap/.db3 name, no MCAP content, e.g. the
+README.md that `bags/*` matches) are skipped with a note; every other bad BAG is an error."""
+
+BEST_MARK = "*"
+BAG_SUFFIXES = (".mcap", ".db3")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``analyze`` subcommand."""
+    parser = subparsers.add_parser(
+        "analyze",
+        help="metrics, plots and an HTML report from recorded bags",
+        description="Compute the study's metrics (SPEC §5) for each bag (a rosbag2 directory or a bare "
+        ".mcap), one row per bag labelled by its recorded controller and scenario; the best entry of each "
+        "column is marked. Foreign bags (e.g. a real BlueROV2 run) work with the topic/field options.",
+        epilog=EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 directory or .mcap file")
+    parser.add_argument(
+        "--window",
+        type=float,
+        metavar="T",
+        help="evaluation window Tw [s] (default: the recorded surge_sil.window, else the run)",
+    )
+    parser.add_argument(
+        "--step-time",
+        type=float,
+        default=0.0,
+        metavar="T",
+        help="time of the reference step after the first speed sample [s] (default 0)",
+    )
+    parser.add_argument(
+        "--reference",
+        metavar="VALUE|TOPIC",
+        help="step level [m/s] or reference topic (default: /surge/reference, else metadata)",
+    )
+    parser.add_argument(
+        "--error",
+        choices=("true", "measured"),
+        default="true",
+        help="compute the error on the true or the measured speed (default: true)",
+    )
+    parser.add_argument(
+        "--speed-topic",
+        metavar="TOPIC",
+        help="speed topic (default: /surge/true_speed or /surge/measured_speed per --error)",
+    )
+    parser.add_argument(
+        "--speed-field",
+        metavar="FIELD",
+        help="field of the speed message, e.g. twist.twist.linear.x (default: per type)",
+    )
+    parser.add_argument("--command-topic", metavar="TOPIC", help="command topic (default: /surge/thrust_cmd)")
+    parser.add_argument(
+        "--command-field",
+        metavar="FIELD",
+        help="field of the command message, e.g. wrench.force.x or data (default: per type)",
+    )
+    parser.add_argument("--plots", type=Path, metavar="DIR", help="write PNG figures into DIR")
+    parser.add_argument("--report", type=Path, metavar="FILE.html", help="write a self-contained HTML report")
+    parser.add_argument("--force", action="store_true", help="replace existing output files")
+    add_format_argument(parser)
+    parser.set_defaults(func=run_analyze)
+
+
+def _check_outputs(args: argparse.Namespace, figure_names: Sequence[str]) -> None:
+    """Refuse, before any work, to write over existing outputs unless --force."""
+    if args.force:
+        return
+    targets = [args.report] if args.report else []
+    if args.plots:
+        if args.plots.exists() and not args.plots.is_dir():
+            raise OutputExistsError(f"{args.plots}: exists and is not a directory")
+        targets += [args.plots / f"{name}.png" for name in figure_names]
+    for target in targets:
+        if target.exists():
+            raise OutputExistsError(f"{target}: exists already; refusing to overwrite it (use --force)")
+
+
+def render_marked(runs: Sequence[Run], fmt: str) -> str:
+    """The metrics table; in text/markdown the best entry of each column is marked (JSON/CSV stay numeric)."""
+    table = results_table(runs)
+    if fmt in ("json", "csv"):
+        return render_results(table, fmt)
+    best = best_entries(table)
+    marked = {
+        scenario: {
+            label: {
+                key: (f"**{format_number(v)}**" if fmt == "markdown" else f"{format_number(v)}{BEST_MARK}")
+                if label in best[scenario].get(key, set())
+                else format_number(v)
+                for key, v in metrics.items()
+            }
+            for label, metrics in rows.items()
+        }
+        for scenario, rows in table.items()
+    }
+    dts = sorted({f"{run.dt:g}" for run in runs})
+    windows = sorted({f"{run.window:g}" for run in runs})
+    mark = "bold" if fmt == "markdown" else f"'{BEST_MARK}'"
+    note = (
+        f"best (lowest) entry of each column in {mark}; window {', '.join(windows)} s; "
+        f"dt = {', '.join(dts)} s (du2 scales as 1/dt²)"
+    )
+    return render_results(marked, fmt) + "\n\n" + note
+
+
+def _looks_like_a_stray_file(path: Path) -> bool:
+    """A regular file that cannot be a bag by name or content (e.g. the README.md that ``bags/*`` matches)."""
+    if not path.is_file() or path.suffix in BAG_SUFFIXES:
+        return False
+    with path.open("rb") as stream:
+        return stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC
+
+
+def _bag_arguments(paths: list[str]) -> list[str]:
+    """The BAG arguments to analyse: with several, stray non-bag files are skipped with a note."""
+    if len(paths) < 2:
+        return paths
+    kept = []
+    for path in paths:
+        if _looks_like_a_stray_file(Path(path)):
+            print(f"surge-sil analyze: note: skipping {path}: not a bag", file=sys.stderr)
+        else:
+            kept.append(path)
+    return kept or paths
+
+
+def run_analyze(args: argparse.Namespace) -> int:
+    """Handler of ``surge-sil analyze``."""
+    from surge_sil.analysis.plots import FIGURE_NAMES
+
+    _check_outputs(args, FIGURE_NAMES)
+    options = AnalysisOptions(
+        window=args.window,
+        step_time=args.step_time,
+        reference=args.reference,
+        error=args.error,
+        speed_topic=args.speed_topic,
+        speed_field=args.speed_field,
+        command_topic=args.command_topic,
+        command_field=args.command_field,
+    )
+    runs = analyze_bags(_bag_arguments(args.bags), options)
+    for run in runs:
+        for note in run.warnings:
+            print(f"surge-sil analyze: warning: {note}", file=sys.stderr)
+    figures: dict[str, bytes] = {}
+    if args.plots or args.report:
+        from surge_sil.analysis.plots import make_figures
+
+        figures = make_figures(runs)
+    if args.plots:
+        args.plots.mkdir(parents=True, exist_ok=True)
+        for name, png in figures.items():
+            (args.plots / f"{name}.png").write_bytes(png)
+    if args.report:
+        from surge_sil.analysis.report import build_report
+
+        args.report.parent.mkdir(parents=True, exist_ok=True)
+        args.report.write_text(build_report(runs, figures), encoding="utf-8")
+    print(render_marked(runs, args.format))
+    return 0

@@ -1,0 +1,119 @@
+"""Figures like the study's: speed vs reference, |e(t)|, u(t) and d(t), all runs overlaid, with a zoom panel.
+
+Matplotlib with the Agg backend (no display needed); figures are returned as PNG bytes so the HTML
+report can embed them and ``--plots DIR`` can write them.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+
+import numpy as np
+
+from surge_sil.analysis.analyzer import Run
+
+MAX_POINTS = 20000  # full-run panels are decimated to at most this many points per line
+ZOOM_SECONDS = 3.0
+LINE_STYLES = ("-", "--", "-.")
+FIGURE_NAMES = ("speed", "error", "command", "disturbance")
+
+
+def _decimate(t: np.ndarray, values: np.ndarray, limit: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """Min/max decimation so that noise envelopes survive in long runs."""
+    if t.size <= limit:
+        return t, values
+    bins = limit // 2
+    usable = (t.size // bins) * bins
+    tb = t[:usable].reshape(bins, -1)
+    vb = values[:usable].reshape(bins, -1)
+    lo, hi = vb.argmin(axis=1), vb.argmax(axis=1)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    rows = np.arange(bins)
+    times = np.column_stack((tb[rows, first], tb[rows, second])).ravel()
+    kept = np.column_stack((vb[rows, first], vb[rows, second])).ravel()
+    return times, kept
+
+
+def _zoom_seconds(runs: Sequence[Run]) -> float:
+    duration = min(float(run.t[-1] - run.step_time) for run in runs)
+    return min(ZOOM_SECONDS, duration)
+
+
+def _figure(runs: Sequence[Run], title: str, ylabel: str, signal, reference: bool = False) -> bytes:
+    """A two-panel figure: the whole run on top, the first seconds after the step below."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    zoom = _zoom_seconds(runs)
+    figure, (full, detail) = plt.subplots(
+        2, 1, figsize=(10, 7.5), gridspec_kw={"height_ratios": [3, 2]}, constrained_layout=True
+    )
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    # the smoothest command is drawn on top, so noisy runs do not hide it; styles tell identical runs apart
+    roughness = sorted(range(len(runs)), key=lambda i: -runs[i].metrics["du2"])
+    for index, run in enumerate(runs):
+        values = signal(run)
+        if values is None:
+            continue
+        style = {
+            "color": colours[index % len(colours)],
+            "linestyle": LINE_STYLES[index % len(LINE_STYLES)],
+            "zorder": 2 + roughness.index(index),
+            "alpha": 0.9,
+            "label": run.label,
+        }
+        t = run.t - run.step_time
+        full.plot(*_decimate(t, values), linewidth=0.9, **style)
+        shown = (t >= -0.05 * zoom) & (t <= zoom)
+        detail.plot(t[shown], values[shown], linewidth=1.3, **style)
+    if reference:
+        run = runs[0]
+        t = run.t - run.step_time
+        for axes, limit in ((full, None), (detail, zoom)):
+            shown = np.ones(t.size, bool) if limit is None else (t >= -0.05 * zoom) & (t <= limit)
+            axes.plot(
+                t[shown], run.r[shown], color="black", linestyle="--", linewidth=1.2, label="reference r"
+            )
+    full.set_title(title)
+    detail.set_title(f"first {zoom:g} s")
+    for axes in (full, detail):
+        axes.set_xlabel("time since step t [s]")
+        axes.set_ylabel(ylabel)
+        axes.grid(True, alpha=0.3)
+    detail.set_xlim(-0.05 * zoom, zoom)
+    full.legend(loc="best", fontsize="small", ncols=2 if len(runs) > 3 else 1)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110)
+    plt.close(figure)
+    return buffer.getvalue()
+
+
+def make_figures(runs: Sequence[Run]) -> dict[str, bytes]:
+    """PNG bytes per figure: ``speed``, ``error``, ``command`` and, if recorded, ``disturbance``."""
+    speed_label = runs[0].speed_topic
+    figures = {
+        "speed": _figure(
+            runs,
+            f"Surge speed y(t) vs reference ({speed_label})",
+            "speed [m/s]",
+            lambda run: run.y,
+            reference=True,
+        ),
+        "error": _figure(
+            runs, "Absolute tracking error |e(t)| = |r − y|", "|e| [m/s]", lambda run: np.abs(run.r - run.y)
+        ),
+        "command": _figure(
+            runs,
+            f"Controller output u(t) ({runs[0].command_topic})",
+            "thrust command u [N]",
+            lambda run: run.u,
+        ),
+    }
+    if any(run.d is not None for run in runs):
+        figures["disturbance"] = _figure(
+            runs, "Wave disturbance d(t) (/surge/disturbance)", "force d [N]", lambda run: run.d
+        )
+    return figures

@@ -1,0 +1,1 @@
+"""rosbag2 MCAP bags: writing (``writer``), message schemas (``schemas``) and reading (``reader``)."""

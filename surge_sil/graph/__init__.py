@@ -1,0 +1,1 @@
+"""Running the node graph: `surge-sil run` (one OS process per node, or composed in one process)."""

@@ -1,0 +1,312 @@
+"""Run one scenario × preset on the node graph and return the metrics of the bag it recorded.
+
+Every node gets the same parameter files as the offline tools (plant, scenarios, controllers, plus any
+extra preset file) and one generated ``run.yaml`` with a section per node (seed, mode, expected readers,
+bag path, run metadata). ``run_processes`` starts each node as its own OS process; ``run_composed``
+builds the very same node classes in this process on one spin loop (what a component container does).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+import surge_sil
+from surge_sil.core.config import SilConfig
+from surge_sil.core.metrics import compute_metrics
+from surge_sil.graph.errors import BagExistsError, GraphError
+from surge_sil.graph.processes import ProcessGroup, group_members, node_command
+
+MODES = ("lockstep", "realtime")
+#: The graph's nodes, in start order (the recorder first, so its readers exist when the others look).
+NODES = ("recorder_node", "controller_node", "sensor_node", "reference_node", "wave_node", "plant_node")
+SOURCES = ("controller_node", "sensor_node", "reference_node", "wave_node")
+#: Seconds the recorder gets to see the final sample on every topic after the plant is done.
+RECORDER_FINISH_S = 10.0
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What to run: one scenario with one preset, and how."""
+
+    config: SilConfig
+    config_files: tuple[Path, ...]
+    scenario: str
+    controller: str
+    bag: Path
+    seed: int = 0
+    mode: str = "lockstep"
+    duration: float | None = None
+    discretization: str = "tustin"
+    real_time_factor: float = 0.0
+    step_timeout: float = 5.0
+    connect_timeout: float = 20.0
+    nodes: tuple[str, ...] = NODES
+    log_dir: Path | None = None
+
+    @property
+    def samples(self) -> int:
+        """N = round(T/dt) + 1."""
+        duration = self.duration if self.duration is not None else self.config.scenario(self.scenario).duration
+        return round(duration / self.config.plant.dt) + 1
+
+
+@dataclass
+class RunOutcome:
+    """Result of one run: metrics of the recorded bag, the plant's summary, timing and the process group."""
+
+    spec: RunSpec
+    metrics: dict[str, float]
+    plant_report: dict[str, Any]
+    wall_s: float
+    pids: list[int] = field(default_factory=list)
+    pgid: int | None = None
+
+
+def node_parameters(spec: RunSpec, report_file: Path) -> dict[str, dict[str, Any]]:
+    """Parameters of a run on top of the config files: ``**`` (every node) and one section per node."""
+    recording = "recorder_node" in spec.nodes
+    readers = 1 + int(recording)
+    scenario = spec.config.scenario(spec.scenario)
+    preset = spec.config.controller(spec.controller)
+    shared = {"use_sim_time": True, "scenario": spec.scenario,
+              "controller_names": list(spec.config.controllers), "scenario_names": list(spec.config.scenarios)}
+    plant: dict[str, Any] = {
+        "mode": spec.mode, "step_timeout": float(spec.step_timeout), "connect_timeout": float(spec.connect_timeout),
+        "real_time_factor": float(spec.real_time_factor), "expected_subscribers": readers,
+        "expected_clock_subscribers": 2 + int(recording), "report_file": str(report_file),
+    }
+    if spec.duration is not None:
+        plant["duration"] = float(spec.duration)
+    window = min(scenario.window, (spec.samples - 1) * spec.config.plant.dt)
+    recorder = {
+        "bag_path": str(spec.bag.resolve()), "expected_samples": spec.samples if spec.mode == "lockstep" else 0,
+        "scenario": spec.scenario, "controller": spec.controller,
+        "controller_params": json.dumps({"law": preset.law, **preset.params}), "seed": str(spec.seed),
+        "dt": spec.config.plant.dt, "mode": spec.mode, "discretization": spec.discretization,
+        "reference": repr(scenario.reference), "window": repr(window), "version": surge_sil.__version__,
+    }
+    sections = {
+        "plant_node": plant,
+        "wave_node": {"seed": spec.seed, "expected_subscribers": readers},
+        "sensor_node": {"seed": spec.seed, "expected_subscribers": readers},
+        "reference_node": {"expected_subscribers": readers},
+        "controller_node": {"controller": spec.controller, "discretization": spec.discretization,
+                            "expected_subscribers": readers},
+        "recorder_node": recorder,
+    }
+    return {"**": shared, **{name: sections[name] for name in spec.nodes}}
+
+
+def write_run_parameters(spec: RunSpec, directory: Path) -> tuple[list[str], Path]:
+    """Write ``run.yaml`` into ``directory``; return the ``--ros-args`` every node gets, and the report path."""
+    report_file = directory.resolve() / "plant_report.json"
+    sections = node_parameters(spec, report_file)
+    run_file = directory / "run.yaml"
+    run_file.write_text(yaml.safe_dump({f"/{name}": {"ros__parameters": params} for name, params in sections.items()},
+                                       sort_keys=False))
+    args = ["--ros-args"]
+    for path in (*spec.config_files, run_file):
+        args += ["--params-file", str(path)]
+    return args, report_file
+
+
+def check_new_bag(bag: Path) -> None:
+    """Refuse to overwrite: the bag directory must not exist yet (its parent is created)."""
+    if bag.exists():
+        raise BagExistsError(f"{bag}: already exists; runs never overwrite a bag, choose another --bag")
+    bag.parent.mkdir(parents=True, exist_ok=True)
+
+
+def default_run_dir(scenario: str, controller: str, root: Path = Path("runs")) -> Path:
+    """A new ``runs/<timestamp>_<scenario>_<controller>`` directory name (suffixed if taken)."""
+    stem = f"{datetime.now().strftime('%Y%m%d-%H%M%S')}_{scenario}_{controller}"
+    candidate, index = root / stem, 1
+    while candidate.exists():
+        candidate, index = root / f"{stem}-{index}", index + 1
+    return candidate
+
+
+def bag_metrics(spec: RunSpec) -> dict[str, float]:
+    """The study's metrics of the recorded true speed and command (same keys as ``simulate``)."""
+    from surge_sil.bags.reader import open_bag
+
+    scenario = spec.config.scenario(spec.scenario)
+    series = open_bag(spec.bag).series({"y": ("/surge/true_speed", None), "u": ("/surge/thrust_cmd", None)})
+    y, u = series["y"], series["u"]
+    if not (len(y.values) == len(u.values) == spec.samples) and spec.mode == "lockstep":
+        raise GraphError(f"{spec.bag}: expected {spec.samples} samples, the bag has {len(y.values)} true speeds "
+                         f"and {len(u.values)} commands")
+    count = min(len(y.values), len(u.values))
+    t = y.stamps_ns[:count] / 1e9
+    window = min(scenario.window, float(t[-1] - t[0]))
+    metrics = compute_metrics(t - t[0], y.values[:count], u.values[:count], scenario.reference, window)
+    return {key: float(value) for key, value in metrics.items()}
+
+
+def _read_report(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _logs(spec: RunSpec) -> tuple[Path, bool]:
+    """(log directory, whether it is temporary and may be removed after a successful run)."""
+    if spec.log_dir is not None:
+        spec.log_dir.mkdir(parents=True, exist_ok=True)
+        return spec.log_dir, False
+    return Path(tempfile.mkdtemp(prefix="surge_sil_run_")), True
+
+
+def run_processes(spec: RunSpec) -> RunOutcome:
+    """Run the graph with one OS process per node; raise GraphError naming the node/topic that failed."""
+    check_new_bag(spec.bag)
+    started = time.monotonic()
+    log_dir, temporary = _logs(spec)
+    ros_args, report_file = write_run_parameters(spec, log_dir)
+    group = ProcessGroup(log_dir)
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    failure: str | None = None
+    try:
+        for name in spec.nodes:
+            group.start(name, [*node_command(name), *ros_args], env=env)
+        failure = _supervise(group, spec)
+        if failure is None:
+            group.stop(SOURCES)
+            if "recorder_node" in group.nodes and not group.wait(["recorder_node"], RECORDER_FINISH_S):
+                group.stop(["recorder_node"])
+            recorder = group.nodes.get("recorder_node")
+            if recorder is not None and recorder.returncode != 0:
+                failure = f"recorder_node exited with code {recorder.returncode}: {recorder.last_line()}"
+    finally:
+        pids = [node.process.pid for node in group.nodes.values()]
+        group.close()
+    report = _read_report(report_file)
+    if failure is not None:
+        if temporary:
+            failure += f" (node logs in {log_dir})"
+        raise GraphError(failure)
+    metrics = bag_metrics(spec) if "recorder_node" in spec.nodes else {}
+    if temporary:
+        shutil.rmtree(log_dir, ignore_errors=True)
+    return RunOutcome(spec, metrics, report, time.monotonic() - started, pids, group.pgid)
+
+
+def _supervise(group: ProcessGroup, spec: RunSpec) -> str | None:
+    """Wait for the plant to finish; the reason for stopping early (a node died or the plant failed)."""
+    plant = group.nodes.get("plant_node")
+    while True:
+        for node in group.exited():
+            if node is plant:
+                if node.returncode == 0:
+                    return None
+                report = _read_report(group.log_dir / "plant_report.json")
+                return f"plant_node failed: {report.get('reason') or node.last_line()}"
+            if node.name == "recorder_node" and node.returncode == 0:
+                continue  # finished recording (it stops by itself after the final sample)
+            return f"{node.name} exited with code {node.returncode} before the run ended: {node.last_line()}"
+        if plant is None:
+            return "no plant_node in the graph"
+        time.sleep(0.01)
+
+
+def leftover_processes(outcome: RunOutcome) -> list[int]:
+    """PIDs of the run's processes still alive (there should be none once a run has returned)."""
+    alive = [pid for pid in outcome.pids if Path(f"/proc/{pid}").exists() and not _zombie(pid)]
+    if outcome.pgid is not None:
+        alive += [pid for pid in group_members(outcome.pgid) if pid not in alive]
+    return alive
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat[stat.rfind(")") + 2:].startswith("Z")
+
+
+def run_composed(spec: RunSpec) -> RunOutcome:
+    """Run the same node classes in this process on one spin loop; the bag equals the multi-process one."""
+    import rclpy
+    from rclpy.context import Context
+
+    from surge_sil.nodes.common import Spinner
+
+    check_new_bag(spec.bag)
+    started = time.monotonic()
+    log_dir, temporary = _logs(spec)
+    ros_args, report_file = write_run_parameters(spec, log_dir)
+    context = Context()
+    rclpy.init(args=ros_args, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    nodes: list[Any] = []
+    failure: str | None = None
+    try:
+        for name in spec.nodes:
+            nodes.append(_node_class(name)(context=context))
+        plant = next((n for n in nodes if n.get_name() == "plant_node"), None)
+        recorder = next((n for n in nodes if n.get_name() == "recorder_node"), None)
+        if plant is None:
+            raise GraphError("no plant_node in the graph")
+        spinner = Spinner(nodes)
+        bench = [n for n in nodes if hasattr(n, "finished")]
+        spinner.spin_until(lambda: plant.finished or any(n.finished for n in bench if n is not plant))
+        if not plant.finished or plant.exit_code:
+            culprit = plant if plant.failure else next(n for n in bench if n.finished)
+            failure = f"{culprit.get_name()} failed: {culprit.failure}"
+        elif recorder is not None:
+            deadline = time.monotonic() + RECORDER_FINISH_S
+            spinner.spin_until(lambda: recorder.complete or time.monotonic() > deadline)
+            spinner.drain_idle()
+        for node in bench:
+            node.wait_for_acks(0.5)
+        plant.close()
+        spinner.shutdown()
+    finally:
+        for node in nodes:
+            finish = getattr(node, "finish", None)
+            if finish is not None:
+                finish()
+            node.destroy_node()
+        context.try_shutdown()
+    report = _read_report(report_file)
+    if failure is not None:
+        raise GraphError(failure)
+    metrics = bag_metrics(spec) if "recorder_node" in spec.nodes else {}
+    if temporary:
+        shutil.rmtree(log_dir, ignore_errors=True)
+    return RunOutcome(spec, metrics, report, time.monotonic() - started, [os.getpid()], None)
+
+
+def _node_class(name: str) -> type:
+    import importlib
+
+    module = importlib.import_module(f"surge_sil.nodes.{name}")
+    class_name = "".join(part.capitalize() for part in name.split("_")[:-1]) + "Node"
+    return getattr(module, class_name)
+
+
+def run(spec: RunSpec, *, compose: bool = False) -> RunOutcome:
+    """Run one scenario × preset, multi-process or composed."""
+    if spec.mode not in MODES:
+        raise GraphError(f"unknown mode '{spec.mode}'; valid: {', '.join(MODES)}")
+    return run_composed(spec) if compose else run_processes(spec)
+
+
+def presets_to_run(config: SilConfig, controller: str) -> Sequence[str]:
+    """``all`` or one preset name (refusing unknown names with the valid ones)."""
+    if controller == "all":
+        return list(config.controllers)
+    config.controller(controller)
+    return [controller]

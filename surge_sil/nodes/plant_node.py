@@ -1,0 +1,350 @@
+"""plant_node: the plant G(s) = T(s)/(m s) stepped with the exact ZOH; owns simulated time on /clock.
+
+Lockstep (default): publishes /clock and y_k on /surge/true_speed stamped t_k = k·dt, then waits for the
+command u_k and the disturbance d_k stamped t_k (buffered by stamp, never by arrival order) before it
+steps to t_{k+1}; after ``step_timeout`` s of waiting it names the missing topic(s) and exits non-zero.
+The last sample N-1 still gets its command; the plant does not step after it. Before k = 0 it waits
+until its readers and writers are matched (``expected_subscribers``, ``expected_clock_subscribers``).
+
+Real time: a wall-clock schedule at rate_hz steps the plant with the last command and disturbance
+received (held, as on hardware), and measures the step-period jitter and the sensor-to-command latency
+(time from publishing y_k to receiving u_k), logged and written to ``report_file`` at shutdown.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import TwistStamped, WrenchStamped
+from rclpy.parameter import Parameter
+from rclpy.qos import ReliabilityPolicy
+from rcl_interfaces.msg import SetParametersResult
+from rosgraph_msgs.msg import Clock
+
+from surge_sil.core.plant import Plant
+from surge_sil.nodes.common import (
+    BENCH_QOS,
+    NS_PER_S,
+    TOPIC_CLOCK,
+    TOPIC_DISTURBANCE,
+    TOPIC_THRUST_CMD,
+    TOPIC_TRUE_SPEED,
+    BenchNode,
+    SampleGrid,
+    StampedCodec,
+    accept,
+    check_finite,
+    declare,
+    declare_config,
+    encode_clock,
+    refuse,
+    run_node,
+)
+
+MODES = ("lockstep", "realtime")
+CONNECT_POLL_NS = 2_000_000
+
+
+def percentiles_us(values_ns: Sequence[float] | np.ndarray) -> dict[str, float]:
+    """p50/p99/max of a sample of durations, in microseconds (NaN when empty)."""
+    data = np.asarray(values_ns, dtype=float) / 1e3
+    if data.size == 0:
+        return {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
+    return {"p50": float(np.percentile(data, 50)), "p99": float(np.percentile(data, 99)), "max": float(data.max())}
+
+
+class PlantNode(BenchNode):
+    """Steps the core Plant on the sample grid in lockstep with the other nodes, or against the wall clock."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("plant_node", **node_kwargs)
+        self.config = declare_config(self)
+        scenario_name = declare(self, "scenario", "noise_wave", "scenario whose duration the run has",
+                                read_only=True)
+        scenario = self.config.scenario(scenario_name)
+        self.mode = declare(self, "mode", "lockstep", "lockstep (deterministic, as fast as possible) or realtime",
+                            read_only=True, choices=MODES)
+        duration = declare(self, "duration", 0.0, "simulated time [s]; 0 = the scenario's", read_only=True,
+                           floating=(0.0, 1e7))
+        self.step_timeout = declare(self, "step_timeout", 5.0,
+                                    "wall seconds to wait for u_k and d_k before giving up", floating=(1e-3, 3600.0))
+        self.connect_timeout = declare(self, "connect_timeout", 30.0,
+                                       "wall seconds to wait for the graph to connect before k = 0",
+                                       floating=(1e-3, 3600.0))
+        self.real_time_factor = declare(self, "real_time_factor", 0.0,
+                                        "lockstep pacing: simulated s per wall s; 0 = as fast as possible",
+                                        floating=(0.0, 1e6))
+        self.expected_subscribers = declare(self, "expected_subscribers", 1,
+                                            "matched readers /surge/true_speed needs before k = 0 (sensor, recorder)",
+                                            read_only=True, integer=(0, 1000))
+        self.expected_clock_subscribers = declare(
+            self, "expected_clock_subscribers", 2,
+            "reliable /clock readers needed before k = 0 (wave, reference, recorder; use_sim_time clocks aside)",
+            read_only=True, integer=(0, 1000))
+        self.report_file = declare(self, "report_file", "", "write the run summary (JSON) here at shutdown",
+                                   read_only=True)
+        self.grid = SampleGrid(self.config)
+        self.samples = round((duration or scenario.duration) / self.grid.dt) + 1
+        self.plant = Plant(self.config.plant)
+        self.codec = StampedCodec()
+        self.clock_publisher = self.create_publisher(Clock, TOPIC_CLOCK, BENCH_QOS)
+        self.speed_publisher = self.create_publisher(TwistStamped, TOPIC_TRUE_SPEED, BENCH_QOS)
+        self.command_subscription = self.create_subscription(
+            WrenchStamped, TOPIC_THRUST_CMD, self._on_command, BENCH_QOS, raw=True)
+        self.disturbance_subscription = self.create_subscription(
+            WrenchStamped, TOPIC_DISTURBANCE, self._on_disturbance, BENCH_QOS, raw=True)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.k = -1  # last sample published; -1 while connecting
+        self.commands: dict[int, float] = {}
+        self.disturbances: dict[int, float] = {}
+        self.last_command = (-1, 0.0)  # (sample, value) of the newest command: what real time holds
+        self.last_disturbance = (-1, 0.0)
+        self.connect_deadline = time.monotonic_ns() + int(self.connect_timeout * NS_PER_S)
+        self.next_event: int | None = time.monotonic_ns()  # connect poll, paced publish or real-time tick
+        self.k_pending = 0  # sample a paced lockstep run publishes at next_event
+        self.start_ns = 0
+        self.end_ns = 0
+        self.waiting_since = 0
+        self.publish_ns = np.zeros(self.samples, dtype=np.int64)  # wall time each y_k left
+        self.command_latency_ns: list[int] = []
+        self.late_steps = 0
+        self.stale_messages = 0
+        self.get_logger().info(
+            f"{self.mode}: scenario {scenario_name}, {self.samples} samples at {self.config.plant.rate_hz:g} Hz")
+
+    # --- parameters ------------------------------------------------------------------------------
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name == "step_timeout":
+                reason = check_finite(parameter, minimum=1e-3)
+            elif parameter.name == "real_time_factor":
+                reason = check_finite(parameter, minimum=0.0)
+            else:
+                continue
+            if reason:
+                return refuse(reason)
+        for parameter in parameters:
+            if parameter.name in ("step_timeout", "real_time_factor"):
+                setattr(self, parameter.name, float(parameter.value))
+        return accept()
+
+    # --- inputs ----------------------------------------------------------------------------------
+    def _sample_of(self, payload: bytes, topic: str) -> tuple[int, float] | None:
+        stamp, value = self.codec.decode(payload)
+        k = self.grid.index(stamp)
+        if k is None or (self.mode == "lockstep" and k < max(self.k, 0)):
+            self.stale_messages += 1
+            self.get_logger().warning(f"ignoring {topic} stamped {stamp} ns (off the grid or already used)",
+                                      throttle_duration_sec=1.0)
+            return None
+        return k, value
+
+    def _on_command(self, payload: bytes) -> None:
+        sample = self._sample_of(payload, TOPIC_THRUST_CMD)
+        if sample is None:
+            return
+        k, value = sample
+        if self.mode == "realtime":
+            if k > self.last_command[0]:
+                self.last_command = sample
+            if 0 <= k < self.samples and self.publish_ns[k]:
+                self.command_latency_ns.append(time.monotonic_ns() - int(self.publish_ns[k]))
+            if k >= self.samples - 1 and self.k >= self.samples - 1:
+                self._finish()
+            return
+        self.commands[k] = value
+        self._advance()
+
+    def _on_disturbance(self, payload: bytes) -> None:
+        sample = self._sample_of(payload, TOPIC_DISTURBANCE)
+        if sample is None:
+            return
+        if self.mode == "realtime":
+            if sample[0] > self.last_disturbance[0]:
+                self.last_disturbance = sample
+            return
+        self.disturbances[sample[0]] = sample[1]
+        self._advance()
+
+    # --- lockstep --------------------------------------------------------------------------------
+    def _publish(self, k: int) -> None:
+        stamp = self.grid.stamp(k)
+        # y_k first: the sensor -> controller chain is the critical path; /clock feeds the parallel ones.
+        self.speed_publisher.publish(self.codec.encode(stamp, self.plant.output()))
+        self.clock_publisher.publish(encode_clock(stamp))
+        self.k = k
+        now = time.monotonic_ns()
+        self.publish_ns[k] = now
+        self.waiting_since = now
+
+    def _paced_due(self, k: int) -> int:
+        """Wall time sample k is due under real_time_factor pacing (0 = now)."""
+        if self.real_time_factor <= 0:
+            return 0
+        return self.start_ns + int(self.grid.time(k) / self.real_time_factor * NS_PER_S)
+
+    def _advance(self) -> None:
+        """Step while the command and disturbance of the current sample are both in."""
+        while self.k >= 0 and not self.finished and self.next_event is None:
+            k = self.k
+            if k not in self.commands or k not in self.disturbances:
+                return
+            command = self.commands.pop(k)
+            disturbance = self.disturbances.pop(k)
+            if k == self.samples - 1:
+                self._finish()
+                return
+            self.plant.step(command, disturbance)
+            due = self._paced_due(k + 1)
+            if due and time.monotonic_ns() < due:
+                self.next_event = due  # publish k+1 from on_deadline
+                self.k_pending = k + 1
+                return
+            self._publish(k + 1)
+
+    # --- time-driven work ------------------------------------------------------------------------
+    def deadline_ns(self) -> int | None:
+        """Connection polling, pacing, the real-time schedule, or the step timeout."""
+        gate = super().deadline_ns()
+        if self.finished:
+            return gate
+        own = self.next_event
+        if own is None and self.k >= 0:
+            own = self.waiting_since + int(self.step_timeout * NS_PER_S)
+        return own if gate is None else min(gate, own if own is not None else gate)
+
+    def on_deadline(self, now_ns: int) -> None:
+        """Act on whichever deadline is due."""
+        super().on_deadline(now_ns)
+        if self.finished:
+            return
+        if self.k < 0:
+            if now_ns >= (self.next_event or 0):
+                self._try_start(now_ns)
+            return
+        if self.next_event is not None and now_ns >= self.next_event:
+            if self.mode == "realtime":
+                self._tick(now_ns)
+            else:
+                self.next_event = None
+                self._publish(self.k_pending)
+                self._advance()
+            return
+        if self.next_event is None and now_ns - self.waiting_since >= int(self.step_timeout * NS_PER_S):
+            self._time_out()
+
+    def connection_gaps(self) -> list[str]:
+        """What is not connected yet (empty once k = 0 may be published)."""
+        gaps = []
+        readers = self.speed_publisher.get_subscription_count()
+        if readers < self.expected_subscribers:
+            gaps.append(f"{self.speed_publisher.topic_name}: {readers} of {self.expected_subscribers} readers")
+        clock_topic = self.clock_publisher.topic_name
+        endpoints = self.get_subscriptions_info_by_topic(clock_topic)
+        reliable = sum(1 for e in endpoints if e.qos_profile.reliability == ReliabilityPolicy.RELIABLE)
+        matched = self.clock_publisher.get_subscription_count()
+        if reliable < self.expected_clock_subscribers or matched < len(endpoints):
+            gaps.append(f"{clock_topic}: {reliable} of {self.expected_clock_subscribers} reliable readers "
+                        f"({matched} of {len(endpoints)} matched)")
+        for subscription in (self.command_subscription, self.disturbance_subscription):
+            if subscription.get_publisher_count() < 1:
+                gaps.append(f"{subscription.topic_name}: no publisher")
+        return gaps
+
+    def _try_start(self, now_ns: int) -> None:
+        gaps = self.connection_gaps()
+        if not gaps:
+            self.start_ns = time.monotonic_ns()
+            self.get_logger().info("graph connected; starting at t = 0")
+            if self.mode == "realtime":
+                self.next_event = self.start_ns
+                self._tick(self.start_ns)
+            else:
+                self.next_event = None
+                self._publish(0)
+                self._advance()
+        elif now_ns >= self.connect_deadline:
+            self.fail(f"graph not connected after {self.connect_timeout:g} s: {'; '.join(gaps)}")
+        else:
+            self.next_event = now_ns + CONNECT_POLL_NS
+
+    def _time_out(self) -> None:
+        k = self.k
+        missing = [topic for topic, buffer in ((self.command_subscription.topic_name, self.commands),
+                                               (self.disturbance_subscription.topic_name, self.disturbances))
+                   if k not in buffer]
+        self.fail(f"step timeout: waited {self.step_timeout:g} s for {' and '.join(missing)} stamped "
+                  f"t = {self.grid.time(k):.3f} s (sample {k} of {self.samples}); is its node running?")
+
+    # --- real time -------------------------------------------------------------------------------
+    def _tick(self, now_ns: int) -> None:
+        """One wall-clock period: step with the held command and disturbance, publish the next sample."""
+        if self.k >= self.samples - 1:
+            if now_ns - int(self.publish_ns[self.k]) >= int(self.step_timeout * NS_PER_S):
+                self.get_logger().warning("no command for the final sample; ending without it")
+                self._finish()
+            else:
+                self.next_event = now_ns + CONNECT_POLL_NS
+            return
+        if self.k >= 0:
+            if self.last_command[0] < self.k:
+                self.late_steps += 1
+            self.plant.step(self.last_command[1], self.last_disturbance[1])
+        self._publish(self.k + 1)
+        self.next_event = self.start_ns + (self.k + 1) * self.grid.dt_ns
+
+    # --- end -------------------------------------------------------------------------------------
+    def _finish(self) -> None:
+        self.end_ns = time.monotonic_ns()
+        self.finished = True
+        self.get_logger().info(f"run complete: {self.samples} samples in {(self.end_ns - self.start_ns) / 1e9:.3f} s")
+
+    def report(self) -> dict[str, Any]:
+        """Run summary: status, samples, wall time, and in real time the jitter and latency statistics."""
+        steps_done = self.k + 1
+        wall = (self.end_ns or time.monotonic_ns()) - self.start_ns if self.start_ns else 0
+        summary: dict[str, Any] = {
+            "status": "ok" if self.exit_code == 0 and self.finished else "failed",
+            "reason": self.failure or ("" if self.finished else "stopped before the end of the run"),
+            "mode": self.mode,
+            "samples": self.samples,
+            "published": steps_done,
+            "wall_s": wall / 1e9,
+            "steps_per_s": steps_done / (wall / 1e9) if wall else 0.0,
+            "stale_messages": self.stale_messages,
+        }
+        if self.mode == "realtime" and steps_done > 1:
+            periods = np.diff(self.publish_ns[:steps_done]).astype(float)
+            summary["period_us"] = percentiles_us(periods)
+            summary["jitter_us"] = percentiles_us(np.abs(periods - self.grid.dt_ns))
+            summary["latency_us"] = percentiles_us(self.command_latency_ns)
+            summary["late_steps"] = self.late_steps
+        return summary
+
+    def close(self) -> None:
+        """Log the summary and write it to ``report_file``."""
+        summary = self.report()
+        if self.mode == "realtime" and "jitter_us" in summary:
+            jitter, latency = summary["jitter_us"], summary["latency_us"]
+            self.get_logger().info(
+                f"step-period jitter p50 {jitter['p50']:.1f} us, p99 {jitter['p99']:.1f} us; sensor-to-command "
+                f"latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us; "
+                f"{summary['late_steps']} steps held an older command")
+        if self.report_file:
+            Path(self.report_file).write_text(json.dumps(summary, indent=2))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``plant_node``."""
+    return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

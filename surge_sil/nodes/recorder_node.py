@@ -1,0 +1,284 @@
+"""recorder_node: records every /surge/* topic and /clock, bytes unchanged, into a rosbag2 MCAP bag.
+
+Subscriptions are raw (the CDR bytes rclpy receives are written through, never deserialized), reliable
+and keep-all, and all exist from start-up, so a plant that waits for its subscribers to match loses none.
+
+Log time: a message whose first field is a Header or a Time (every bench topic, and /clock) is logged at
+that stamp, i.e. at its simulated sample time t_k; other types at the node clock's receive time. Bags
+then have identical log times run to run, free of receive-time jitter and sim-time lag.
+
+Stopping: SIGINT/SIGTERM end recording; the node keeps taking messages until none has arrived for
+``drain_quiet`` seconds and the stamped topics' latest stamps lie within one ``dt`` (equal without ``dt``),
+at most ``drain_timeout`` seconds. (DDS repairs a dropped sample only at the writer's next heartbeat,
+seconds later, so a quiet moment alone does not prove a topic's tail has arrived.) Then it finalises the
+bag (MCAP summary + footer, metadata.yaml) and logs the per-topic counts; a second signal skips the drain.
+With ``expected_samples`` > 0 the node stops by itself once every stamped topic has delivered sample N-1
+(stamp (N-1)*dt): reliable DDS delivers each writer's samples in order, so nothing earlier is missing.
+After SIGKILL there is no metadata.yaml and no MCAP footer, but a streaming MCAP reader reads the .mcap up
+to its last chunk; lost are at most ``chunk_messages`` - 1 taken messages, all taken within the last
+``chunk_period`` (the chunk is flushed by age after every spin pass), plus what DDS had not yet delivered.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+import time
+from collections.abc import Callable
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+import surge_sil
+from surge_sil.bags.errors import BagError
+from surge_sil.bags.schemas import TOPIC_TYPES, cdr_stamp_ns, is_stamped
+from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S, BagWriter
+from surge_sil.core.errors import SurgeSilError
+from surge_sil.nodes.common import Spinner, StopRequests
+
+#: Run-metadata parameters, stored in metadata.yaml custom_data as ``surge_sil.<name>`` (strings).
+METADATA_PARAMETERS = (
+    "scenario",
+    "controller",
+    "controller_params",
+    "seed",
+    "dt",
+    "mode",
+    "discretization",
+    "reference",
+    "window",
+    "version",
+)
+CUSTOM_DATA_PREFIX = "surge_sil."
+
+RECORDER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=10_000,  # DDS ignores depth with KEEP_ALL; rclpy requires one
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+class RecorderParameterError(BagError):
+    """A recorder parameter is missing or invalid."""
+
+
+def _message_class(msgtype: str) -> type:
+    """The rclpy message class of ``pkg/msg/Name`` (needed to create a subscription, even a raw one)."""
+    package, _, name = msgtype.partition("/msg/")
+    try:
+        return getattr(importlib.import_module(f"{package}.msg"), name)
+    except (ImportError, AttributeError, ValueError):
+        raise RecorderParameterError(
+            f"message type '{msgtype}' is not installed (expected pkg/msg/Name)"
+        ) from None
+
+
+def _metadata_text(value: object) -> str:
+    """Parameter value as the custom_data string: numbers in shortest round-trip form."""
+    return value if isinstance(value, str) else repr(value)
+
+
+class RecorderNode(Node):
+    """Subscribes to the bench topics and writes each message, unchanged, to a rosbag2 MCAP bag."""
+
+    def __init__(self, **node_kwargs: object) -> None:
+        super().__init__("recorder_node", **node_kwargs)
+        declare = self._declare
+        topics = declare("topics", list(TOPIC_TYPES), "topics to record (before remapping)")
+        topic_types = declare(
+            "topic_types",
+            Parameter.Type.STRING_ARRAY,
+            "type per topic, parallel to `topics`; unset: bench types",
+        )
+        bag_path = declare("bag_path", "", "bag directory to create (must not exist)")
+        compression = declare("compression", "zstd", "MCAP chunk compression: zstd | none")
+        chunk_messages = declare("chunk_messages", DEFAULT_CHUNK_MESSAGES, "messages per MCAP chunk, at most")
+        chunk_period = declare("chunk_period", DEFAULT_CHUNK_PERIOD_S, "seconds before a chunk is flushed")
+        self.drain_quiet = declare("drain_quiet", 0.25, "on stop, drain until no message for this many s")
+        self.drain_timeout = declare("drain_timeout", 4.0, "on stop, drain for at most this many s")
+        expected_samples = declare(
+            "expected_samples", 0, "stop after sample N-1 on all stamped topics; 0: off"
+        )
+        metadata = {
+            name: declare(name, "", f"run metadata {CUSTOM_DATA_PREFIX}{name}", dynamic_typing=True)
+            for name in METADATA_PARAMETERS
+        }
+        if not bag_path:
+            raise RecorderParameterError("recorder_node needs the parameter 'bag_path' (the bag directory)")
+        types = self._topic_types(list(topics), list(topic_types or []))
+        custom_data = self._custom_data(metadata)
+        self.final_stamp_ns = self._final_stamp_ns(int(expected_samples), metadata["dt"])
+        self.level_tolerance_ns = self._sample_period_ns(metadata["dt"]) or 0
+        classes = {topic: _message_class(msgtype) for topic, msgtype in types.items()}
+        stamped = {topic: is_stamped(msgtype) for topic, msgtype in types.items()}  # unknown types fail here
+
+        self.writer = BagWriter(
+            bag_path,
+            custom_data=custom_data,
+            compression=compression,
+            chunk_messages=int(chunk_messages),
+            chunk_period=float(chunk_period),
+        ).open()
+        self.latest_stamp_ns: dict[str, int] = {}  # per stamped topic, once it has a message
+        self.stamped_topics: set[str] = set()
+        for topic, msgtype in types.items():
+            self._subscribe(topic, msgtype, classes[topic], stamped[topic])
+        self.get_logger().info(f"recording {len(types)} topics to {bag_path}")
+
+    def _declare(
+        self, name: str, default: object, description: str, *, dynamic_typing: bool = False
+    ) -> object:
+        descriptor = ParameterDescriptor(description=description, dynamic_typing=dynamic_typing)
+        return self.declare_parameter(name, default, descriptor).value
+
+    @staticmethod
+    def _topic_types(topics: list[str], topic_types: list[str]) -> dict[str, str]:
+        if topic_types and len(topic_types) != len(topics):
+            raise RecorderParameterError(
+                f"'topic_types' has {len(topic_types)} entries for {len(topics)} 'topics'; give one per topic"
+            )
+        if topic_types:
+            return dict(zip(topics, topic_types, strict=True))
+        unknown = [topic for topic in topics if topic not in TOPIC_TYPES]
+        if unknown:
+            raise RecorderParameterError(
+                f"no known message type for {', '.join(unknown)}; set 'topic_types' (one type per topic)"
+            )
+        return {topic: TOPIC_TYPES[topic] for topic in topics}
+
+    @staticmethod
+    def _custom_data(metadata: dict[str, object]) -> dict[str, str]:
+        given = {name: value for name, value in metadata.items() if value != ""}
+        given.setdefault("version", surge_sil.__version__)
+        if "controller_params" in given:
+            try:
+                json.loads(str(given["controller_params"]))
+            except json.JSONDecodeError as error:
+                raise RecorderParameterError(f"'controller_params' must be JSON text: {error}") from None
+        return {CUSTOM_DATA_PREFIX + name: _metadata_text(value) for name, value in given.items()}
+
+    @staticmethod
+    def _sample_period_ns(dt: object) -> int | None:
+        """The ``dt`` parameter in integer ns, or None when it is not a positive number."""
+        if not isinstance(dt, float | int) or isinstance(dt, bool) or dt <= 0:
+            return None
+        return round(dt * 1e9)
+
+    def _final_stamp_ns(self, expected_samples: int, dt: object) -> int | None:
+        if expected_samples <= 0:
+            return None
+        dt_ns = self._sample_period_ns(dt)
+        if dt_ns is None:
+            raise RecorderParameterError("'expected_samples' needs the sample period 'dt' (seconds, > 0)")
+        return (expected_samples - 1) * dt_ns
+
+    def _subscribe(self, topic: str, msgtype: str, message_class: type, stamped: bool) -> None:
+        resolved = self.resolve_topic_name(topic)  # after remapping: the name the bag records
+        connection = self.writer.add_topic(resolved, msgtype)
+        write = self.writer.write
+        callback: Callable[[bytes], None]
+        if stamped:
+            self.stamped_topics.add(resolved)
+            latest_stamp_ns = self.latest_stamp_ns
+
+            def callback(payload: bytes) -> None:
+                stamp_ns = cdr_stamp_ns(payload)
+                write(connection, stamp_ns, payload)
+                latest_stamp_ns[resolved] = stamp_ns
+        else:
+            clock = self.get_clock()
+
+            def callback(payload: bytes) -> None:
+                write(connection, clock.now().nanoseconds, payload)
+
+        self.create_subscription(message_class, topic, callback, RECORDER_QOS, raw=True)
+
+    def _topics_at(self, stamp_ns: int) -> set[str]:
+        return {topic for topic, latest in self.latest_stamp_ns.items() if latest >= stamp_ns}
+
+    @property
+    def complete(self) -> bool:
+        """Whether every stamped topic has delivered the final sample (only with ``expected_samples``)."""
+        return self.final_stamp_ns is not None and self._topics_at(self.final_stamp_ns) >= self.stamped_topics
+
+    @property
+    def level(self) -> bool:
+        """Whether every stamped topic has a message and their latest stamps are within one sample ``dt``."""
+        stamps = self.latest_stamp_ns
+        if len(stamps) != len(self.stamped_topics):
+            return False
+        return max(stamps.values(), default=0) - min(stamps.values(), default=0) <= self.level_tolerance_ns
+
+    def message_total(self) -> int:
+        """Messages recorded so far, all topics."""
+        return sum(self.writer.counts.values())
+
+    def finish(self) -> dict[str, int]:
+        """Finalise the bag and log what was recorded per topic; returns the counts."""
+        self.writer.close()
+        counts = self.writer.counts
+        logger = self.get_logger()
+        for topic, count in counts.items():
+            logger.info(f"recorded {count} messages on {topic}")
+        logger.info(f"bag {self.writer.path} complete: {sum(counts.values())} messages")
+        if self.final_stamp_ns is not None and not self.complete:
+            missing = sorted(self.stamped_topics - self._topics_at(self.final_stamp_ns))
+            logger.warning(
+                f"final sample (stamp {self.final_stamp_ns} ns) not received on {', '.join(missing)}"
+            )
+        return counts
+
+
+def record(node: RecorderNode, spin_once: Callable[[], None], stops: StopRequests) -> None:
+    """Spin until a stop signal or completion, then drain until quiet and level (or the drain timeout).
+
+    ``spin_once`` handles what is waiting and then waits a bounded time (<= 50 ms) for more.
+    """
+    writer = node.writer
+    while not stops.count and not node.complete:
+        spin_once()
+        writer.flush_if_due()
+    drain_until = time.monotonic() + node.drain_timeout
+    last_total, last_change = node.message_total(), time.monotonic()
+    while stops.count < 2 and not node.complete:
+        now = time.monotonic()
+        if (now - last_change >= node.drain_quiet and node.level) or now >= drain_until:
+            break
+        spin_once()
+        writer.flush_if_due()
+        total = node.message_total()
+        if total != last_total:
+            last_total, last_change = total, time.monotonic()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``recorder_node``: record until SIGINT/SIGTERM (or completion), then finalise."""
+    stops = StopRequests().install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = RecorderNode()
+    except SurgeSilError as error:
+        print(f"recorder_node: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return error.exit_code
+    spinner = Spinner(
+        [node], stops
+    )  # raw messages taken straight from an rcl wait set, no executor per message
+    try:
+        record(node, spinner.spin_once, stops)
+    finally:
+        node.finish()
+        spinner.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

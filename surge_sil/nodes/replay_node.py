@@ -1,0 +1,158 @@
+"""replay_node: publishes a bag's messages on their topics with the recorded timing, payloads unchanged.
+
+Like ``ros2 bag play``: parameters ``bag`` (path), ``rate``, ``loop``, ``start_offset`` [s], ``topics``
+(empty: all), ``clock`` (publish /clock from bag time), ``delay``: wait up to this many seconds for every
+played topic to have a subscriber before the first message (DDS discovery takes a moment). Topics are
+renamed with ordinary ROS remapping (``--ros-args -r old:=new``).
+Serialized CDR bytes are handed to ``Publisher.publish`` directly (rclpy publishes bytes raw).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from surge_sil.bags.reader import Bag, open_bag
+from surge_sil.core.errors import SurgeSilError
+from surge_sil.replay.player import CLOCK_TOPIC, DEFAULT_DELAY_S, PlaybackOptions, playback
+
+REPLAY_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+_CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+ACK_TIMEOUT_S = 5.0
+_POLL_S = 0.05
+
+
+def message_class(msgtype: str) -> type:
+    """The rclpy message class of ``pkg/msg/Name``."""
+    package, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+def clock_payload(bag_time_ns: int) -> bytes:
+    """CDR bytes of a rosgraph_msgs/Clock at ``bag_time_ns`` (little-endian encapsulation, sec, nanosec)."""
+    seconds, nanoseconds = divmod(bag_time_ns, 1_000_000_000)
+    return (
+        b"\x00\x01\x00\x00" + seconds.to_bytes(4, "little", signed=True) + nanoseconds.to_bytes(4, "little")
+    )
+
+
+class ReplayNode(Node):
+    """Holds one raw publisher per bag topic (plus /clock) and publishes a playback plan in real time."""
+
+    def __init__(
+        self,
+        bag: Bag | None = None,
+        options: PlaybackOptions | None = None,
+        delay: float | None = None,
+        **node_kwargs: object,
+    ) -> None:
+        super().__init__("replay_node", **node_kwargs)
+        describe = ParameterDescriptor
+        bag_path = self.declare_parameter("bag", "", describe(description="bag to play")).value
+        rate = self.declare_parameter("rate", 1.0, describe(description="playback speed factor")).value
+        loop = self.declare_parameter("loop", False, describe(description="play again from the start")).value
+        start = self.declare_parameter(
+            "start_offset", 0.0, describe(description="start this far in [s]")
+        ).value
+        topics = self.declare_parameter(
+            "topics", Parameter.Type.STRING_ARRAY, describe(description="topics to play; unset: all")
+        ).value
+        clock = self.declare_parameter(
+            "clock", False, describe(description="publish /clock from bag time")
+        ).value
+        wait = self.declare_parameter(
+            "delay", DEFAULT_DELAY_S, describe(description="wait up to this long for subscribers [s]")
+        ).value
+        if bag is None:
+            if not bag_path:
+                raise SurgeSilError(
+                    "replay_node needs the parameter 'bag' (a rosbag2 directory or .mcap file)"
+                )
+            bag = open_bag(bag_path)
+        if options is None:
+            options = PlaybackOptions(float(rate), bool(loop), float(start), list(topics or []), bool(clock))
+        self.bag = bag
+        self.options = options
+        self.delay = float(wait) if delay is None else delay
+        topics_to_play = options.validate(bag)
+        self.publishers_by_topic = {
+            topic: self.create_publisher(message_class(bag.topics[topic].msgtype), topic, REPLAY_QOS)
+            for topic in topics_to_play
+        }
+        self.clock_publisher = (
+            self.create_publisher(message_class(_CLOCK_TYPE), CLOCK_TOPIC, REPLAY_QOS)
+            if options.clock
+            else None
+        )
+
+    def play(self) -> int:
+        """Publish the whole plan, sleeping to keep the recorded timing; returns the messages sent."""
+        self.wait_for_subscribers(self.delay)
+        start = time.monotonic()
+        sent = 0
+        last_clock: int | None = None
+        for item in playback(self.bag, self.options):
+            wait = start + item.wall_offset_s - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            if self.clock_publisher is not None and item.bag_time_ns != last_clock:
+                self.clock_publisher.publish(clock_payload(item.bag_time_ns))
+                last_clock = item.bag_time_ns
+            self.publishers_by_topic[item.topic].publish(item.payload)
+            sent += 1
+        self.wait_for_delivery()
+        return sent
+
+    def all_publishers(self) -> list:
+        """The topic publishers and, with ``clock``, the /clock publisher."""
+        clock = [self.clock_publisher] if self.clock_publisher is not None else []
+        return [*self.publishers_by_topic.values(), *clock]
+
+    def wait_for_subscribers(self, timeout_s: float) -> None:
+        """Wait until every publisher has matched a subscriber, or ``timeout_s`` has passed."""
+        publishers = self.all_publishers()
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and any(p.get_subscription_count() == 0 for p in publishers):
+            time.sleep(_POLL_S)
+
+    def wait_for_delivery(self, timeout_s: float = ACK_TIMEOUT_S) -> None:
+        """Block until reliable subscribers acknowledged everything, so an exit right after loses nothing."""
+        for publisher in self.all_publishers():
+            publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``replay_node``: play the bag once (or forever with loop), then exit."""
+    rclpy.init(args=args)
+    node: ReplayNode | None = None
+    try:
+        node = ReplayNode()
+        sent = node.play()
+        node.get_logger().info(f"replayed {sent} messages from {node.bag.path}")
+        return 0
+    except SurgeSilError as error:
+        print(f"replay_node: error: {error}", file=sys.stderr)
+        return error.exit_code
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,93 @@
+"""sensor_node: the speed sensor, y_m,k = y_k + n_k with seeded noise (SPEC §3).
+
+n_k comes from the core's SensorNoise(σ, seed): exactly one draw per sample, in sample order, keyed on
+the stamp of y_k (out-of-order arrivals are buffered), so a seed fixes the record exactly as in the
+offline simulator. Publishes /surge/measured_speed stamped t_k.
+
+Fault injection (off by default; ``fault_*`` parameters, surge_sil.core.safety.SensorFaults): seeded NaN
+bursts (y_m,k published as NaN) and dropouts (y_m,k not published) from a generator of their own, so the
+noise record is unchanged. Dropouts stall a lockstep run by design (the plant's step timeout names the
+topic); use them in real time.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+from geometry_msgs.msg import TwistStamped
+
+from surge_sil.core.disturbances import SensorNoise
+from surge_sil.core.errors import ConfigError
+from surge_sil.core.safety import FAULT_PARAMETERS, SensorFaults
+from surge_sil.nodes.common import (
+    BENCH_QOS,
+    TOPIC_MEASURED_SPEED,
+    TOPIC_TRUE_SPEED,
+    BenchNode,
+    NodeFailure,
+    SampleGrid,
+    StampedCodec,
+    declare,
+    declare_config,
+    run_node,
+)
+
+
+class SensorNode(BenchNode):
+    """Adds the scenario's seeded noise to the true speed, one draw per sample in stamp order."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("sensor_node", **node_kwargs)
+        config = declare_config(self)
+        scenario = config.scenario(declare(self, "scenario", "noise_wave", "scenario whose noise σ applies",
+                                           read_only=True))
+        seed = declare(self, "seed", 0, "noise seed: numpy.random.default_rng(seed)", read_only=True,
+                       integer=(0, 2**63 - 1))
+        expected = declare(self, "expected_subscribers", 1,
+                           "matched readers /surge/measured_speed needs before the sensor listens",
+                           read_only=True, integer=(0, 1000))
+        self.noise = SensorNoise(scenario.noise_std, seed)
+        faults = {name: declare(self, name, default, text, read_only=True)
+                  for name, (default, text) in FAULT_PARAMETERS.items()}
+        try:
+            self.faults = SensorFaults.from_parameters(config.plant.dt, faults)
+        except ConfigError as error:
+            raise NodeFailure(f"fault injection: {error}") from None
+        self.grid = SampleGrid(config)
+        self.codec = StampedCodec()
+        self.next_sample = 0
+        self.pending: dict[int, float] = {}
+        self.publisher = self.create_publisher(TwistStamped, TOPIC_MEASURED_SPEED, BENCH_QOS)
+        self.open_when_matched([self.publisher], expected, self._listen)
+        self.get_logger().info(f"noise σ = {scenario.noise_std:g} m/s, seed {seed}")
+
+    def _listen(self) -> None:
+        self.create_subscription(TwistStamped, TOPIC_TRUE_SPEED, self._on_speed, BENCH_QOS, raw=True)
+
+    def _on_speed(self, payload: bytes) -> None:
+        stamp, speed = self.codec.decode(payload)
+        k = self.grid.index(stamp)
+        if k is None or k < self.next_sample:
+            self.get_logger().warning(f"ignoring true speed stamped {stamp} ns (off the grid or repeated)",
+                                      throttle_duration_sec=1.0)
+            return
+        self.pending[k] = speed
+        while self.next_sample in self.pending:
+            k = self.next_sample
+            measured = self.pending.pop(k) + self.noise.next()
+            fault = self.faults.next()
+            if fault != "drop":
+                value = math.nan if fault == "nan" else measured
+                self.publisher.publish(self.codec.encode(self.grid.stamp(k), value))
+            self.next_sample = k + 1
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``sensor_node``."""
+    return run_node(SensorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Bag replay into the graph and controller-in-the-loop regression."""

@@ -1,0 +1,132 @@
+"""``surge-sil replay BAG``: play a bag into the graph, or run its recorded inputs through a controller."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from surge_sil.bags.reader import open_bag
+from surge_sil.formatting import add_format_argument
+from surge_sil.replay.player import DEFAULT_DELAY_S, PlaybackOptions, ReplayError
+
+EXIT_CODES = """exit codes:
+  0  success (regression: max |du| within --tolerance, if given)
+  1  regression: max |du| exceeds --tolerance
+  2  bad option or value; controller node failed or timed out
+  3  not a bag: no such path, or neither a rosbag2 directory nor an MCAP file
+  4  empty bag, or a topic asked for has no messages
+  5  a topic the regression needs is not in the bag (the message lists its topics)
+  6  the --bag output exists already
+  130  interrupted"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``replay`` subcommand."""
+    parser = subparsers.add_parser(
+        "replay",
+        help="play a bag with its recorded timing, or replay it through a controller (regression)",
+        description="Publish a bag's messages (serialized payloads unchanged) on their topics with the "
+        "recorded timing, like `ros2 bag play`. With --controller P --bag OUT: feed the recorded measured "
+        "speed and reference through controller_node P in lockstep on bag time, record its commands to OUT "
+        "and report max |du| against the commands recorded in BAG.",
+        epilog=EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("bag", metavar="BAG", type=Path, help="rosbag2 directory or .mcap file")
+    parser.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1)")
+    parser.add_argument("--loop", action="store_true", help="play again from the start, until interrupted")
+    parser.add_argument(
+        "--start-offset", type=float, default=0.0, metavar="T", help="start T seconds into the bag"
+    )
+    parser.add_argument("--topics", nargs="+", default=(), metavar="TOPIC", help="play only these topics")
+    parser.add_argument(
+        "--remap",
+        action="append",
+        default=[],
+        metavar="OLD:=NEW",
+        help="publish topic OLD as NEW (repeatable)",
+    )
+    parser.add_argument("--clock", action="store_true", help="publish /clock from bag time")
+    parser.add_argument(
+        "--delay",
+        type=float,
+        default=DEFAULT_DELAY_S,
+        metavar="T",
+        help=f"wait up to T seconds for each played topic to have a subscriber (default {DEFAULT_DELAY_S:g})",
+    )
+    regression = parser.add_argument_group("controller-in-the-loop regression")
+    regression.add_argument(
+        "--controller",
+        metavar="PRESET",
+        help="run the bag's measured speed and reference through this controller preset",
+    )
+    regression.add_argument(
+        "--bag",
+        dest="out",
+        type=Path,
+        metavar="OUT",
+        help="bag to record the controller's commands into (must not exist)",
+    )
+    regression.add_argument(
+        "--discretization",
+        choices=("tustin", "zoh", "matched"),
+        help="controller discretisation (default: the bag's recorded one, else tustin)",
+    )
+    regression.add_argument("--tolerance", type=float, metavar="DU", help="exit 1 if max |du| exceeds DU [N]")
+    regression.add_argument(
+        "--timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="give up if the controller does not answer a sample within S seconds",
+    )
+    regression.add_argument(
+        "--config",
+        action="append",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="parameter file(s) for the controller node (default: the package config)",
+    )
+    add_format_argument(parser)
+    parser.set_defaults(func=run_replay)
+
+
+def _ros_arguments(remaps: list[str]) -> list[str]:
+    arguments = ["--ros-args"]
+    for remap in remaps:
+        old, separator, new = remap.partition(":=")
+        if not separator or not old or not new:
+            raise ReplayError(f"--remap takes OLD:=NEW, got '{remap}'")
+        arguments += ["-r", f"{old}:={new}"]
+    return arguments if len(arguments) > 1 else []
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    """Handler of ``surge-sil replay``."""
+    if args.controller or args.out:
+        if not (args.controller and args.out):
+            raise ReplayError("the regression needs both --controller PRESET and --bag OUT")
+        from surge_sil.replay.regression import run_regression
+
+        return run_regression(args)
+    import rclpy
+
+    from surge_sil.nodes.replay_node import ReplayNode
+
+    bag = open_bag(args.bag)
+    options = PlaybackOptions(args.rate, args.loop, args.start_offset, tuple(args.topics), args.clock)
+    options.validate(bag)
+    context = rclpy.Context()
+    rclpy.init(args=["surge-sil-replay", *_ros_arguments(args.remap)], context=context)
+    node = None
+    try:
+        node = ReplayNode(bag, options, delay=args.delay, context=context)
+        sent = node.play()
+        print(f"replayed {sent} messages from {bag.path}", file=sys.stderr)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return 0

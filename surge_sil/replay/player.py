@@ -1,0 +1,80 @@
+"""Playback plan of a bag: which records to publish, on which topic, at what wall-clock offset.
+
+Pure logic (no rclpy), shared by ``replay_node`` and ``surge-sil replay``: messages keep their
+serialized payloads, are paced by their recorded log time divided by ``rate``, start at
+``start_offset`` seconds into the bag, and optionally loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+from surge_sil.bags.reader import Bag
+from surge_sil.core.errors import SurgeSilError
+
+CLOCK_TOPIC = "/clock"
+DEFAULT_DELAY_S = 2.0  # longest wait for subscribers to match before playing
+
+
+class ReplayError(SurgeSilError):
+    """A replay request cannot be carried out (bad rate, unknown topic, ...)."""
+
+
+@dataclass(frozen=True)
+class PlaybackOptions:
+    """The ``ros2 bag play``-like options."""
+
+    rate: float = 1.0
+    loop: bool = False
+    start_offset: float = 0.0
+    topics: Sequence[str] = ()
+    clock: bool = False
+
+    def validate(self, bag: Bag) -> list[str]:
+        """Check the options against the bag; return the topics to play, in the bag's order."""
+        if not self.rate > 0:
+            raise ReplayError(f"--rate must be positive, got {self.rate:g}")
+        if self.start_offset < 0:
+            raise ReplayError(f"--start-offset must be >= 0, got {self.start_offset:g}")
+        unknown = [topic for topic in self.topics if topic not in bag.topics]
+        if unknown:
+            raise ReplayError(
+                f"{bag.path}: no topic {', '.join(unknown)}; the bag has: {bag.describe_topics()}"
+            )
+        chosen = [t for t in bag.topics if not self.topics or t in self.topics]
+        if self.clock:  # /clock is generated from bag time; the recorded one would duplicate it
+            chosen = [t for t in chosen if t != CLOCK_TOPIC]
+        return chosen
+
+
+@dataclass(frozen=True)
+class Item:
+    """One record to publish: bag time [ns], wall offset from playback start [s], topic, payload."""
+
+    bag_time_ns: int
+    wall_offset_s: float
+    topic: str
+    payload: bytes
+
+
+def playback(bag: Bag, options: PlaybackOptions) -> Iterator[Item]:
+    """Yield the records to publish in order with their wall-clock offsets (once, or forever with loop)."""
+    topics = options.validate(bag)
+    if not topics:
+        return
+    loop_start = 0.0
+    while True:
+        first: int | None = None
+        last_offset = 0.0
+        for topic, log_time, payload in bag.raw_messages(topics):
+            if first is None:
+                first = log_time
+            skipped = (log_time - first) / 1e9 - options.start_offset
+            if skipped < 0:
+                continue
+            last_offset = loop_start + skipped / options.rate
+            yield Item(log_time, last_offset, topic, payload)
+        if not options.loop or first is None:
+            return
+        loop_start = last_offset

@@ -1,0 +1,101 @@
+"""Shared fixtures: an isolated loopback ROS 2 domain per test, and node processes that are always stopped.
+
+Every test runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and its own ROS_DOMAIN_ID, drawn in turn
+from the range in $SURGE_SIL_TEST_DOMAINS ("lo-hi", default 10-39), starting at an offset taken from
+the process id so that two pytest runs side by side rarely share a domain.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+DOMAINS_VARIABLE = "SURGE_SIL_TEST_DOMAINS"
+DEFAULT_DOMAINS = (10, 39)
+
+
+def _domain_range() -> tuple[int, int]:
+    text = os.environ.get(DOMAINS_VARIABLE, "")
+    if not text:
+        return DEFAULT_DOMAINS
+    low, _, high = text.partition("-")
+    return int(low), int(high or low)
+
+
+_next_domain = itertools.count(os.getpid())
+
+
+def next_domain_id() -> int:
+    """The next ROS_DOMAIN_ID of the test range (cycling)."""
+    low, high = _domain_range()
+    return low + next(_next_domain) % (high - low + 1)
+
+
+@pytest.fixture(autouse=True)
+def ros_domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
+    """This test's ROS_DOMAIN_ID (also set, with LOCALHOST discovery, in os.environ for its children)."""
+    domain = next_domain_id()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return domain
+
+
+@pytest.fixture
+def ros_env(ros_domain_id: int) -> dict[str, str]:
+    """Environment for a child process of this test (its domain, loopback discovery)."""
+    return dict(os.environ)
+
+
+@pytest.fixture(scope="module")
+def module_ros_env() -> dict[str, str]:
+    """Environment with a domain of its own for processes a whole test module shares (expensive runs)."""
+    return {**os.environ, "ROS_DOMAIN_ID": str(next_domain_id()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+
+def processes_in_domain(domain: int) -> list[int]:
+    """PIDs of live processes (other than this one) whose environment has ROS_DOMAIN_ID=domain."""
+    marker = f"ROS_DOMAIN_ID={domain}".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            if stat[stat.rfind(")") + 2:].startswith("Z"):
+                continue
+            environment = (entry / "environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if marker in environment:
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.fixture
+def leftover_processes(ros_domain_id: int) -> Callable[[], list[int]]:
+    """Callable listing processes still running in this test's domain (a clean run leaves none)."""
+    return lambda: processes_in_domain(ros_domain_id)
+
+
+@pytest.fixture
+def node_processes(tmp_path: Path) -> Iterator[object]:
+    """A ProcessGroup for starting node processes (logs in tmp_path/logs); everything is stopped at teardown."""
+    from surge_sil.graph.processes import ProcessGroup
+
+    log_dir = tmp_path / "logs"
+    log_dir.mkdir()
+    group = ProcessGroup(log_dir)
+    try:
+        yield group
+    finally:
+        group.close()
+
+
+@pytest.fixture(scope="session")
+def domain_processes() -> Callable[[int], list[int]]:
+    """The ``processes_in_domain`` scan, for module-scoped runs that use ``module_ros_env``."""
+    return processes_in_domain

@@ -1,0 +1,234 @@
+"""A Jazzy user's `colcon build` of this repository: the installed layout, environment and executables."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytestmark = pytest.mark.integration
+
+REPO = Path(__file__).resolve().parents[2]
+PACKAGE = "surge_sil"
+NODE_EXECUTABLES = (
+    "plant_node",
+    "wave_node",
+    "sensor_node",
+    "reference_node",
+    "controller_node",
+    "recorder_node",
+    "replay_node",
+)
+SITE_PACKAGES = f"lib/python{sys.version_info.major}.{sys.version_info.minor}/site-packages"
+
+
+def colcon_command() -> list[str]:
+    """The colcon of this interpreter's environment (the `colcon` script, or its entry point)."""
+    pytest.importorskip("colcon_core", reason="colcon is not installed here (pip install -e '.[test]')")
+    script = Path(sys.executable).with_name("colcon")
+    if script.is_file():
+        return [str(script)]
+    found = shutil.which("colcon")
+    if found:
+        return [found]
+    return [sys.executable, "-c", "import sys; from colcon_core.command import main; sys.exit(main())"]
+
+
+def colcon_build(root: Path, *options: str) -> Path:
+    """Run `colcon build` of the repository into ``root``, never into the source tree; return install/."""
+    build = subprocess.run(
+        [
+            *colcon_command(),
+            "--log-base",
+            str(root / "log"),
+            "build",
+            "--base-paths",
+            str(REPO),
+            "--build-base",
+            str(root / "build"),
+            "--install-base",
+            str(root / "install"),
+            "--event-handlers",
+            "console_direct-",
+            *options,
+        ],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=180,
+        check=False,
+    )
+    assert build.returncode == 0, f"colcon build failed:\n{build.stdout}\n{build.stderr}"
+    assert "1 package finished" in build.stdout, build.stdout
+    return root / "install"
+
+
+@pytest.fixture(scope="module")
+def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A plain `colcon build` of the repository, shared by the tests of this module."""
+    return colcon_build(tmp_path_factory.mktemp("colcon"))
+
+
+def assert_ament_layout(install: Path) -> None:
+    """Check what `ros2 run` / `ros2 launch` and ament_index_python need in an install prefix."""
+    prefix = install / PACKAGE
+    share = prefix / "share" / PACKAGE
+    executables = prefix / "lib" / PACKAGE
+    for name in ("surge-sil", *NODE_EXECUTABLES):
+        assert (executables / name).is_file(), f"missing lib/{PACKAGE}/{name}"
+        assert os.access(executables / name, os.X_OK), f"lib/{PACKAGE}/{name} is not executable"
+    assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
+    assert (share / "package.xml").read_bytes() == (REPO / "package.xml").read_bytes()
+    source_configs = sorted(path.name for path in (REPO / "config").glob("*.yaml"))
+    assert source_configs
+    assert sorted(path.name for path in (share / "config").glob("*.yaml")) == source_configs
+    assert (share / "launch" / "sil.launch.py").is_file()
+    # The build wrote none of its trees into the source checkout.
+    assert not any((REPO / name).exists() for name in ("build", "install", "log"))
+
+
+def sourced_environment(install: Path) -> dict[str, str]:
+    """The environment after `source install/setup.bash`, as a Jazzy user's shell would have it."""
+    dump = subprocess.run(
+        ["bash", "-c", f'source "{install / "setup.bash"}" && env -0'],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    environment = dict(entry.split("=", 1) for entry in dump.stdout.split("\0") if "=" in entry)
+    environment.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return environment
+
+
+@pytest.mark.timeout(240)
+def test_colcon_install_has_the_ament_layout(colcon_install: Path) -> None:
+    assert_ament_layout(colcon_install)
+    assert (colcon_install / PACKAGE / SITE_PACKAGES / PACKAGE / "core" / "config.py").is_file()
+
+
+@pytest.mark.timeout(240)
+def test_symlink_install_has_the_ament_layout(tmp_path: Path) -> None:
+    install = colcon_build(tmp_path, "--symlink-install")
+    assert_ament_layout(install)
+    share_config = install / PACKAGE / "share" / PACKAGE / "config"
+    assert all(path.is_symlink() for path in share_config.glob("*.yaml"))
+
+
+@pytest.mark.timeout(240)
+def test_sourced_colcon_install_runs_from_its_own_prefix(colcon_install: Path, tmp_path: Path) -> None:
+    prefix = colcon_install / PACKAGE
+    environment = sourced_environment(colcon_install)
+    assert str(prefix) in environment["AMENT_PREFIX_PATH"].split(os.pathsep)
+    assert str(prefix / SITE_PACKAGES) in environment["PYTHONPATH"].split(os.pathsep)
+
+    probe = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import surge_sil; from surge_sil.core.config import default_config_dir; "
+            "print(surge_sil.__file__); print(default_config_dir())",
+        ],
+        cwd=tmp_path,
+        env=environment,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert probe.returncode == 0, probe.stderr
+    module_file, config_dir = probe.stdout.split()
+    assert Path(module_file) == prefix / SITE_PACKAGES / PACKAGE / "__init__.py"
+    assert Path(config_dir) == prefix / "share" / PACKAGE / "config"
+
+    cli = subprocess.run(
+        [str(prefix / "lib" / PACKAGE / "surge-sil"), "--help"],
+        cwd=tmp_path,
+        env=environment,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert cli.returncode == 0, cli.stderr
+    assert cli.stdout.startswith("usage: surge-sil")
+
+
+GRAPH_DOMAIN_ID = "122"  # packaging's ROS_DOMAIN_ID range is 120-129
+SHORT_RUN_S = 0.5  # 101 samples at 200 Hz: enough to prove the graph steps, short enough for CI
+
+
+def stop_all(processes: dict[str, subprocess.Popen[str]]) -> dict[str, str]:
+    """SIGINT every process still running, wait for it (SIGKILL after 30 s); return each one's output."""
+    for process in processes.values():
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    outputs = {}
+    for name, process in processes.items():
+        try:
+            outputs[name] = process.communicate(timeout=30)[0]
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            outputs[name] = process.communicate()[0] + "\n[killed: no exit 30 s after SIGINT]"
+    return outputs
+
+
+@pytest.mark.timeout(240)
+def test_installed_executables_run_a_lockstep_graph(colcon_install: Path, tmp_path: Path) -> None:
+    """What `ros2 run surge_sil <node>` starts: the five bench nodes from lib/surge_sil, one short run."""
+    prefix = colcon_install / PACKAGE
+    config = prefix / "share" / PACKAGE / "config"
+    plant_parameters = yaml.safe_load((config / "plant.yaml").read_text())["/**"]["ros__parameters"]
+    rate_hz = plant_parameters["plant"]["rate_hz"]
+    environment = sourced_environment(colcon_install)
+    environment.update(ROS_DOMAIN_ID=GRAPH_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    parameter_files = []
+    for name in ("plant", "scenarios", "controllers"):
+        parameter_files += ["--params-file", str(config / f"{name}.yaml")]
+    report = tmp_path / "plant_report.json"
+    run_parameters = {
+        "plant_node": [f"duration:={SHORT_RUN_S}", f"report_file:={report}", "connect_timeout:=60.0"],
+        "wave_node": ["seed:=3"],
+        "sensor_node": ["seed:=3"],
+        "reference_node": [],
+        "controller_node": ["controller:=mrc"],
+    }
+    processes: dict[str, subprocess.Popen[str]] = {}
+    try:
+        for executable, parameters in run_parameters.items():
+            arguments = ["scenario:=noise_wave", "use_sim_time:=true", *parameters]
+            processes[executable] = subprocess.Popen(
+                [
+                    str(prefix / "lib" / PACKAGE / executable),
+                    "--ros-args",
+                    *parameter_files,
+                    *(item for argument in arguments for item in ("-p", argument)),
+                ],
+                cwd=tmp_path,
+                env=environment,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                start_new_session=True,
+            )
+        try:
+            processes["plant_node"].wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            pass
+    finally:
+        plant_code = processes["plant_node"].poll() if "plant_node" in processes else None
+        outputs = stop_all(processes)
+    log = "\n".join(f"--- {name}\n{text}" for name, text in outputs.items())
+    assert plant_code == 0, log
+    summary = json.loads(report.read_text())
+    assert summary["status"] == "ok", summary
+    assert summary["published"] == summary["samples"] == round(SHORT_RUN_S * rate_hz) + 1
+    exit_codes = {name: process.returncode for name, process in processes.items()}
+    assert exit_codes == dict.fromkeys(processes, 0), log

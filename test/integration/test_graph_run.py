@@ -1,0 +1,121 @@
+"""`surge-sil run` of the 50 s noise+wave scenario: one OS process per node, and the same run composed.
+
+One multi-process run and one composed run of the same preset and seed serve every test here: the bag's
+metrics equal the offline sampled simulation's, both bags are complete (10,001 messages per topic) and
+readable by rosbags and by mcap + mcap_ros2, their payloads are identical (determinism, and
+compose == multi-process), and no process of the graph is left once the command returns.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+
+from surge_sil.core.config import load_config
+from surge_sil.core.metrics import METRIC_KEYS
+from surge_sil.core.simulate import simulate
+
+pytestmark = pytest.mark.integration
+
+SCENARIO, PRESET, SEED = "noise_wave", "mrc", 7
+SAMPLES = 10_001
+TOPICS = ("/surge/reference", "/surge/true_speed", "/surge/measured_speed", "/surge/thrust_cmd",
+          "/surge/disturbance", "/clock")
+
+
+def surge_sil(args: list[str], env: dict[str, str], timeout: float = 150.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "surge_sil.cli", *args], env=env, capture_output=True, text=True,
+                          timeout=timeout, check=False)
+
+
+def messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+    with Reader(bag) as reader:
+        out: dict[str, list[tuple[int, bytes]]] = {c.topic: [] for c in reader.connections}
+        for connection, log_time, payload in reader.messages():
+            out[connection.topic].append((log_time, bytes(payload)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str], domain_processes) -> dict:
+    root = tmp_path_factory.mktemp("graph_run")
+    common = ["run", "--scenario", SCENARIO, "--controller", PRESET, "--seed", str(SEED), "--format", "json"]
+    multi = surge_sil([*common, "--bag", str(root / "multi")], module_ros_env)
+    left = domain_processes(int(module_ros_env["ROS_DOMAIN_ID"]))
+    composed = surge_sil([*common, "--bag", str(root / "composed"), "--compose"], module_ros_env)
+    return {"root": root, "multi": multi, "composed": composed, "left_after_multi": left}
+
+
+@pytest.mark.timeout(200)
+def test_run_prints_the_metrics_of_its_bag_equal_to_the_sampled_simulation(runs: dict) -> None:
+    result = runs["multi"]
+    assert result.returncode == 0, result.stderr
+    printed = json.loads(result.stdout)[SCENARIO][PRESET]
+    offline = simulate(load_config(), SCENARIO, PRESET, mode="sampled", seed=SEED).metrics()
+    assert set(printed) == set(METRIC_KEYS)
+    for key in METRIC_KEYS:
+        assert printed[key] == pytest.approx(float(offline[key][0]), rel=1e-9, abs=1e-12), key
+
+
+@pytest.mark.timeout(200)
+def test_multiprocess_bag_matches_the_sampled_simulation_sample_by_sample(runs: dict) -> None:
+    assert runs["multi"].returncode == 0, runs["multi"].stderr
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    recorded = messages(runs["root"] / "multi")
+    y = np.array([store.deserialize_cdr(p, "geometry_msgs/msg/TwistStamped").twist.linear.x
+                  for _, p in recorded["/surge/true_speed"]])
+    u = np.array([store.deserialize_cdr(p, "geometry_msgs/msg/WrenchStamped").wrench.force.x
+                  for _, p in recorded["/surge/thrust_cmd"]])
+    offline = simulate(load_config(), SCENARIO, PRESET, mode="sampled", seed=SEED)
+    assert np.max(np.abs(y - offline.y[0])) <= 1e-9 * np.ptp(offline.y[0])
+    assert np.max(np.abs(u - offline.u[0])) <= 1e-9 * np.ptp(offline.u[0])
+
+
+@pytest.mark.timeout(200)
+def test_bags_hold_every_sample_and_open_in_rosbags_and_mcap(runs: dict) -> None:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    for name in ("multi", "composed"):
+        assert runs[name].returncode == 0, runs[name].stderr
+        bag = runs["root"] / name
+        recorded = messages(bag)
+        assert {topic: len(entries) for topic, entries in recorded.items()} == dict.fromkeys(TOPICS, SAMPLES)
+        stamps = [t for t, _ in recorded["/surge/thrust_cmd"]]
+        assert stamps == [k * 5_000_000 for k in range(SAMPLES)]
+        (mcap_file,) = bag.glob("*.mcap")
+        with mcap_file.open("rb") as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            decoded = [(channel.topic, message.log_time, ros.header.stamp.sec, ros.header.stamp.nanosec)
+                       for _, channel, message, ros in reader.iter_decoded_messages(topics=["/surge/true_speed"])]
+            assert schema_encoding(reader) == {"ros2msg"}
+        assert len(decoded) == SAMPLES
+        assert decoded[-1] == ("/surge/true_speed", 50 * 10**9, 50, 0)
+
+
+def schema_encoding(reader) -> set[str]:
+    return {schema.encoding for schema in reader.get_summary().schemas.values()}
+
+
+@pytest.mark.timeout(200)
+def test_composed_and_multiprocess_runs_give_identical_payloads(runs: dict) -> None:
+    assert runs["multi"].returncode == 0 and runs["composed"].returncode == 0
+    multi, composed = messages(runs["root"] / "multi"), messages(runs["root"] / "composed")
+    for topic in ("/surge/thrust_cmd", "/surge/true_speed"):
+        assert len(multi[topic]) == SAMPLES
+    assert multi == composed
+    assert json.loads(runs["multi"].stdout) == json.loads(runs["composed"].stdout)
+
+
+@pytest.mark.timeout(200)
+def test_no_process_of_the_graph_is_left_after_run_returns(runs: dict) -> None:
+    assert runs["multi"].returncode == 0, runs["multi"].stderr
+    assert runs["left_after_multi"] == []

@@ -1,0 +1,334 @@
+"""Architecture rules that keep the package honest: a ROS-free core, no DDS settings in code, one version."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import importlib.metadata
+import os
+import sys
+import xml.etree.ElementTree as ElementTree
+from pathlib import Path
+
+import pytest
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
+from setuptools import Distribution
+from setuptools._distutils.core import run_setup
+
+import surge_sil
+
+REPO = Path(__file__).resolve().parents[2]
+PACKAGE = "surge_sil"
+PACKAGE_DIR = REPO / PACKAGE
+CORE_DIR = PACKAGE_DIR / "core"
+
+# Modules of the ROS runtime that the functional core must never import.
+ROS_RUNTIME_MODULES = ("rclpy", "rosidl_runtime_py", "launch", "launch_ros")
+ROS_INTERFACE_SUFFIXES = ("_msgs", "_srvs", "_interfaces")
+# DDS scoping belongs to whoever starts the processes (tests, CI, the robot's shell), never to the package.
+DDS_VARIABLES = {"ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY", "ROS_STATIC_PEERS"}
+
+
+def python_files(directory: Path) -> list[Path]:
+    """Every .py file below ``directory``, sorted for stable test output."""
+    return sorted(path for path in directory.rglob("*.py") if "__pycache__" not in path.parts)
+
+
+def module_name(path: Path) -> str:
+    """Dotted module name of a file inside the repository."""
+    parts = list(path.relative_to(REPO).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imported_modules(source: str, module: str, is_package: bool = False) -> list[tuple[int, str]]:
+    """(line, absolute module name) of every import in ``source`` of ``module``, relative imports resolved."""
+    package = module if is_package else module.rpartition(".")[0]
+    found: list[tuple[int, str]] = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found.extend((node.lineno, alias.name) for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split(".")
+                base = parts[: len(parts) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            found.append((node.lineno, target))
+            # `from surge_sil import nodes` imports surge_sil.nodes, not just surge_sil.
+            found.extend((node.lineno, f"{target}.{alias.name}") for alias in node.names)
+    return found
+
+
+def is_ros_runtime(module: str) -> bool:
+    """True for rclpy, launch and any ROS interface (message/service) package."""
+    top = module.split(".")[0]
+    return top in ROS_RUNTIME_MODULES or top.endswith(ROS_INTERFACE_SUFFIXES)
+
+
+def core_import_violations() -> list[str]:
+    """Imports from surge_sil/core that reach ROS or the shell (surge_sil outside core)."""
+    violations = []
+    for path in python_files(CORE_DIR):
+        source = path.read_text(encoding="utf-8")
+        for line, module in imported_modules(source, module_name(path), path.name == "__init__.py"):
+            outside_core = module.startswith("surge_sil.") and not (
+                module == "surge_sil.core" or module.startswith("surge_sil.core.")
+            )
+            # `from surge_sil import __version__` is the package metadata, not the shell.
+            if module in ("surge_sil.__version__",):
+                outside_core = False
+            if is_ros_runtime(module) or outside_core:
+                violations.append(f"{path.relative_to(REPO)}:{line}: imports {module}")
+    return violations
+
+
+def test_core_imports_neither_ros_nor_the_shell() -> None:
+    assert python_files(CORE_DIR), "surge_sil/core has no Python files"
+    assert core_import_violations() == []
+
+
+def dds_variable_writes(source: str) -> list[int]:
+    """Lines of ``source`` that set one of DDS_VARIABLES in the process environment."""
+
+    def is_environ(node: ast.AST) -> bool:
+        return (isinstance(node, ast.Attribute) and node.attr == "environ") or (
+            isinstance(node, ast.Name) and node.id == "environ"
+        )
+
+    def names_dds(node: ast.AST | None) -> bool:
+        return isinstance(node, ast.Constant) and node.value in DDS_VARIABLES
+
+    lines = []
+    for node in ast.walk(ast.parse(source)):
+        targets: list[ast.AST] = []
+        if isinstance(node, ast.Assign):
+            targets = list(node.targets)
+        elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
+            targets = [node.target]
+        if any(isinstance(t, ast.Subscript) and is_environ(t.value) and names_dds(t.slice) for t in targets):
+            lines.append(node.lineno)
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            receiver, method = node.func.value, node.func.attr
+            environ_call = is_environ(receiver) and method in ("setdefault", "update", "__setitem__")
+            putenv_call = method == "putenv" and isinstance(receiver, ast.Name) and receiver.id == "os"
+            dict_keys = [key for arg in node.args if isinstance(arg, ast.Dict) for key in arg.keys]
+            named = (
+                any(names_dds(arg) for arg in node.args)
+                or any(kw.arg in DDS_VARIABLES for kw in node.keywords)
+                or any(names_dds(key) for key in dict_keys)
+            )
+            if (environ_call or putenv_call) and named:
+                lines.append(node.lineno)
+    return lines
+
+
+def test_no_module_sets_dds_scoping_variables() -> None:
+    writes = [
+        f"{path.relative_to(REPO)}:{line}"
+        for path in python_files(PACKAGE_DIR)
+        for line in dds_variable_writes(path.read_text(encoding="utf-8"))
+    ]
+    assert writes == [], "the package must inherit ROS_DOMAIN_ID & co. from its environment, not set them"
+
+
+def test_architecture_scans_detect_what_they_forbid() -> None:
+    """The scanners above find forbidden imports and environment writes when they are there."""
+    source = (
+        "import os\nimport rclpy\nfrom ..nodes import plant_node\nfrom geometry_msgs.msg import Twist\n"
+        "os.environ['ROS_DOMAIN_ID'] = '3'\nos.environ.setdefault('ROS_LOCALHOST_ONLY', '1')\n"
+        "os.environ.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})\nos.environ['HOME'] = '/'\n"
+    )
+    modules = [module for _, module in imported_modules(source, "surge_sil.core.sample")]
+    assert {"rclpy", "surge_sil.nodes", "surge_sil.nodes.plant_node", "geometry_msgs.msg"} <= set(modules)
+    assert all(map(is_ros_runtime, ("rclpy", "geometry_msgs.msg", "std_srvs.srv", "launch_ros.actions")))
+    assert not is_ros_runtime("ament_index_python.packages")
+    assert dds_variable_writes(source) == [5, 6, 7]
+    optional = "try:\n    import dask\nexcept (OSError, ImportError):\n    dask = None\nfrom mcap import x\n"
+    assert hard_imports(source + optional) == {"os", "rclpy", "geometry_msgs", "mcap"}
+
+
+@pytest.fixture(scope="module")
+def setup_distribution() -> Distribution:
+    """The Distribution that setup.py builds, read without running any command."""
+    cwd = os.getcwd()
+    os.chdir(REPO)
+    try:
+        return run_setup(str(REPO / "setup.py"), stop_after="init")
+    finally:
+        os.chdir(cwd)
+
+
+def test_versions_agree(setup_distribution: Distribution) -> None:
+    package_xml_version = ElementTree.parse(REPO / "package.xml").getroot().findtext("version")
+    assert package_xml_version == setup_distribution.get_version() == surge_sil.__version__
+
+
+def entry_point_specs(setup_distribution: Distribution, group: str) -> dict[str, str]:
+    """Map name -> 'module:attribute' of one entry-point group declared in setup.py."""
+    specs = {}
+    for line in setup_distribution.entry_points[group]:
+        name, _, target = (part.strip() for part in line.partition("="))
+        specs[name] = target
+    return specs
+
+
+@pytest.mark.parametrize("group", ["console_scripts", "surge_sil.controllers"])
+def test_entry_points_resolve_to_callables(setup_distribution: Distribution, group: str) -> None:
+    broken = []
+    for name, target in entry_point_specs(setup_distribution, group).items():
+        module_path, _, attribute = target.partition(":")
+        try:
+            value = getattr(importlib.import_module(module_path), attribute)
+        except (ImportError, AttributeError) as error:
+            broken.append(f"{name} = {target}: {type(error).__name__}: {error}")
+            continue
+        if not callable(value):
+            broken.append(f"{name} = {target}: not callable")
+    assert broken == []
+
+
+def test_installed_entry_points_match_setup_py(setup_distribution: Distribution) -> None:
+    """A stale install hides new executables; re-run `pip install -e .` when this fails."""
+    installed = importlib.metadata.distribution("surge_sil").entry_points
+    for group in ("console_scripts", "surge_sil.controllers"):
+        declared = entry_point_specs(setup_distribution, group)
+        found = {ep.name: ep.value for ep in installed if ep.group == group}
+        assert found == declared, f"installed {group} differ from setup.py: reinstall the package"
+
+
+LAUNCH_FILE = REPO / "launch" / "sil.launch.py"
+
+
+def launch_file_tree() -> ast.Module:
+    """The launch file, byte-compiled whole and parsed (it imports launch/launch_ros, absent here)."""
+    source = LAUNCH_FILE.read_text(encoding="utf-8")
+    compile(source, str(LAUNCH_FILE), "exec")
+    return ast.parse(source)
+
+
+def launch_assignments(tree: ast.Module) -> dict[str, ast.expr]:
+    """Module-level ``NAME = value`` statements of the launch file."""
+    return {
+        node.targets[0].id: node.value
+        for node in tree.body
+        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name)
+    }
+
+
+def test_launch_file_starts_installed_executables(setup_distribution: Distribution) -> None:
+    constants = launch_assignments(launch_file_tree())
+    console_scripts = entry_point_specs(setup_distribution, "console_scripts")
+    assert set(ast.literal_eval(constants["GRAPH_NODES"])) <= set(console_scripts)
+    assert all((REPO / "config" / name).is_file() for name in ast.literal_eval(constants["CONFIG_FILES"]))
+    arguments = {
+        argument.elts[0].value: argument.elts[1]
+        for argument in constants["LAUNCH_ARGUMENTS"].elts
+        if isinstance(argument, ast.Tuple)
+    }
+    required = {"controller": "mrc", "scenario": "noise_wave", "seed": "0", "mode": "lockstep"}
+    assert {name: ast.literal_eval(arguments[name]) for name in required if name in arguments} == required
+
+
+def string_constants(tree: ast.AST) -> set[str]:
+    """Every string literal in a syntax tree."""
+    constants = (node for node in ast.walk(tree) if isinstance(node, ast.Constant))
+    return {node.value for node in constants if isinstance(node.value, str)}
+
+
+def test_launch_file_parameters_are_ones_the_nodes_declare() -> None:
+    """Each parameter the launch file gives a node is named in that node's module (rclpy has use_sim_time)."""
+    function = next(
+        node
+        for node in launch_file_tree().body
+        if isinstance(node, ast.FunctionDef) and node.name == "generate_launch_description"
+    )
+    dicts = {
+        node.targets[0].id: node.value
+        for node in ast.walk(function)
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Dict)
+    }
+    common = {key.value for key in dicts["common"].keys} - {"use_sim_time"}
+    table = dicts["node_parameters"]
+    per_node = {
+        executable.value: {key.value for key in parameters.keys}
+        for executable, parameters in zip(table.keys, table.values, strict=True)
+    }
+    undeclared = {}
+    for executable, names in per_node.items():
+        module = PACKAGE_DIR / "nodes" / f"{executable}.py"
+        missing = (names | common) - string_constants(ast.parse(module.read_text(encoding="utf-8")))
+        if missing:
+            undeclared[executable] = sorted(missing)
+    assert per_node and undeclared == {}
+
+
+IMPORT_ERRORS = {"ImportError", "ModuleNotFoundError"}
+
+
+def catches_import_error(handler: ast.ExceptHandler) -> bool:
+    """True for ``except ImportError`` (alone or in a tuple): the import above it is optional."""
+    caught = handler.type.elts if isinstance(handler.type, ast.Tuple) else [handler.type]
+    return any(isinstance(name, ast.Name) and name.id in IMPORT_ERRORS for name in caught)
+
+
+def hard_imports(source: str) -> set[str]:
+    """Top-level modules a file imports, leaving out optional imports (guarded by ``except ImportError``)."""
+    tree = ast.parse(source)
+    guarded: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Try) and any(catches_import_error(handler) for handler in node.handlers):
+            guarded.update(id(inner) for statement in node.body for inner in ast.walk(statement))
+    modules = set()
+    for node in ast.walk(tree):
+        if id(node) in guarded:
+            continue
+        if isinstance(node, ast.Import):
+            modules.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            modules.add(node.module.split(".")[0])
+    return modules
+
+
+def requirement_closure(requirements: list[str]) -> set[str]:
+    """Normalised names of the distributions the requirements install, their dependencies included."""
+    names: set[str] = set()
+    seen: set[tuple[str, tuple[str, ...]]] = set()
+    pending = [Requirement(text) for text in requirements]
+    while pending:
+        requirement = pending.pop()
+        key = (canonicalize_name(requirement.name), tuple(sorted(requirement.extras)))
+        if key in seen:
+            continue
+        seen.add(key)
+        names.add(key[0])
+        environments = [{"extra": extra} for extra in key[1]] or [{"extra": ""}]
+        for text in importlib.metadata.requires(requirement.name) or []:
+            dependency = Requirement(text)
+            if dependency.marker is None or any(dependency.marker.evaluate(env) for env in environments):
+                pending.append(dependency)
+    return names
+
+
+@pytest.mark.parametrize(("folder", "extras"), [("surge_sil", ("jazzy",)), ("test", ("jazzy", "test"))])
+def test_every_imported_library_is_a_declared_requirement(
+    setup_distribution: Distribution, folder: str, extras: tuple[str, ...]
+) -> None:
+    """A module imported without a guard must come from install_requires (or the extras the folder needs)."""
+    requirements = list(setup_distribution.install_requires)
+    requirements += [text for extra in extras for text in setup_distribution.extras_require[extra]]
+    declared = requirement_closure(requirements)
+    providers = importlib.metadata.packages_distributions()
+    files = python_files(REPO / folder)
+    local_modules = {path.stem for path in files} | {folder}  # test helpers imported by their file name
+    not_third_party = set(sys.stdlib_module_names) | {PACKAGE} | local_modules
+    undeclared: dict[str, list[str]] = {}
+    for path in files:
+        for module in hard_imports(path.read_text(encoding="utf-8")) - not_third_party:
+            dists = {canonicalize_name(dist) for dist in providers.get(module, [])}
+            if not dists & declared:
+                undeclared.setdefault(module, sorted(dists) or ["<not installed>"])
+    assert undeclared == {}, "add these to setup.py (module: distributions that provide it)"

@@ -1,0 +1,231 @@
+"""The bag reader on real MCAP bags: values, stamps, metadata vs independent readers; bad input; cut files."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from surge_sil.analysis.synthetic import write_signal_bag
+from surge_sil.bags.reader import (
+    EmptyBagError,
+    MissingTopicError,
+    NotABagError,
+    TruncatedBagWarning,
+    decode_fixed,
+    open_bag,
+)
+from surge_sil.bags.writer import BagWriter
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
+T = STORE.types
+SAMPLES = 3000
+DT_NS = 5_000_000
+SIGNAL_TOPICS = (
+    "/surge/reference",
+    "/surge/true_speed",
+    "/surge/measured_speed",
+    "/surge/thrust_cmd",
+    "/surge/disturbance",
+)
+CUSTOM = {"surge_sil.scenario": "noise_wave", "surge_sil.controller": "mrc", "surge_sil.window": "10.0"}
+
+
+def signals(samples: int = SAMPLES) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    rng = np.random.default_rng(7)
+    stamps = np.arange(samples, dtype=np.int64) * DT_NS
+    return stamps, {topic: rng.standard_normal(samples) for topic in SIGNAL_TOPICS}
+
+
+@pytest.fixture(scope="module")
+def sil_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, np.ndarray, dict[str, np.ndarray]]:
+    stamps, values = signals()
+    path = tmp_path_factory.mktemp("bags") / "sil"
+    write_signal_bag(path, stamps, values, custom_data=CUSTOM)
+    return path, stamps, values
+
+
+def test_series_match_what_was_written_and_an_independent_mcap_decoder(sil_bag) -> None:
+    path, stamps, values = sil_bag
+    bag = open_bag(path)
+    assert bag.custom_data == CUSTOM
+    assert {t: i.count for t, i in bag.topics.items()} == {
+        **dict.fromkeys(SIGNAL_TOPICS, SAMPLES),
+        "/clock": SAMPLES,
+    }
+    series = bag.series({"y": ("/surge/true_speed", None), "u": ("/surge/thrust_cmd", None)})
+    np.testing.assert_array_equal(series["y"].stamps_ns, stamps)
+    np.testing.assert_array_equal(series["y"].values, values["/surge/true_speed"])
+    np.testing.assert_array_equal(series["u"].values, values["/surge/thrust_cmd"])
+    with (path / "sil.mcap").open("rb") as stream:
+        decoded = [
+            (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.wrench.force.x)
+            for _, channel, _, m in make_reader(
+                stream, decoder_factories=[DecoderFactory()]
+            ).iter_decoded_messages()
+            if channel.topic == "/surge/thrust_cmd"
+        ]
+    np.testing.assert_array_equal(np.array([d[1] for d in decoded]), series["u"].values)
+    np.testing.assert_array_equal(np.array([d[0] for d in decoded]), series["u"].stamps_ns)
+
+
+def test_bare_mcap_reads_the_same_including_custom_data(sil_bag) -> None:
+    path, _, values = sil_bag
+    bag = open_bag(path / "sil.mcap")
+    assert bag.custom_data == CUSTOM
+    assert bag.name == "sil"
+    series = bag.series({"d": ("/surge/disturbance", None)})
+    np.testing.assert_array_equal(series["d"].values, values["/surge/disturbance"])
+
+
+def write_rosbags(path: Path, msgtype: str, messages: list, topic: str = "/x") -> None:
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection(topic, msgtype, typestore=STORE)
+        for index, message in enumerate(messages):
+            writer.write(connection, 1_000 + index, STORE.serialize_cdr(message, msgtype))
+
+
+def header(index: int, frame: str):
+    return T["std_msgs/msg/Header"](
+        stamp=T["builtin_interfaces/msg/Time"](sec=index, nanosec=7 * index), frame_id=frame
+    )
+
+
+def odometry(index: int) -> object:
+    vector = T["geometry_msgs/msg/Vector3"]
+    pose = T["geometry_msgs/msg/PoseWithCovariance"](
+        pose=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=-index, y=0.0, z=0.0),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+        ),
+        covariance=np.full(36, 9.0),
+    )
+    twist = T["geometry_msgs/msg/TwistWithCovariance"](
+        twist=T["geometry_msgs/msg/Twist"](
+            linear=vector(x=0.5 * index, y=1.0, z=2.0), angular=vector(x=3.0, y=4.0, z=index)
+        ),
+        covariance=np.full(36, 8.0),
+    )
+    # frame ids of every length 0..9 exercise each CDR alignment of the fields after the strings
+    return T["nav_msgs/msg/Odometry"](
+        header=header(index, "f" * (index % 10)), child_frame_id="c" * (index % 7), pose=pose, twist=twist
+    )
+
+
+def test_odometry_with_varying_frame_ids_decodes_like_rosbags(tmp_path: Path) -> None:
+    messages = [odometry(i) for i in range(70)]
+    write_rosbags(tmp_path / "odom", "nav_msgs/msg/Odometry", messages)
+    bag = open_bag(tmp_path / "odom")
+    got = bag.series(
+        {"v": ("/x", None), "wz": ("/x", "twist.twist.angular.z"), "px": ("/x", "pose.pose.position.x")}
+    )
+    np.testing.assert_array_equal(got["v"].values, [m.twist.twist.linear.x for m in messages])
+    np.testing.assert_array_equal(got["wz"].values, [m.twist.twist.angular.z for m in messages])
+    np.testing.assert_array_equal(got["px"].values, [m.pose.pose.position.x for m in messages])
+    np.testing.assert_array_equal(got["v"].stamps_ns, [i * 10**9 + 7 * i for i in range(70)])
+
+
+def test_float64_uses_log_time_and_other_types_fall_back_to_rosbags(tmp_path: Path) -> None:
+    write_rosbags(
+        tmp_path / "f64", "std_msgs/msg/Float64", [T["std_msgs/msg/Float64"](data=i / 3) for i in range(20)]
+    )
+    series = open_bag(tmp_path / "f64").series({"u": ("/x", None)})["u"]
+    np.testing.assert_array_equal(series.values, np.arange(20) / 3)
+    np.testing.assert_array_equal(series.stamps_ns, 1_000 + np.arange(20))
+    vectors = [
+        T["geometry_msgs/msg/Vector3Stamped"](
+            header=header(i, "odom"), vector=T["geometry_msgs/msg/Vector3"](x=i, y=-i, z=0.0)
+        )
+        for i in range(1, 9)
+    ]
+    write_rosbags(tmp_path / "vec", "geometry_msgs/msg/Vector3Stamped", vectors)
+    series = open_bag(tmp_path / "vec").series({"y": ("/x", "vector.y")})["y"]
+    np.testing.assert_array_equal(series.values, -np.arange(1, 9))
+    np.testing.assert_array_equal(series.stamps_ns, np.arange(1, 9) * (10**9 + 7))
+
+
+def test_big_endian_cdr_is_not_misread_by_the_vectorised_path() -> None:
+    message = T["geometry_msgs/msg/TwistStamped"](
+        header=header(3, "base"),
+        twist=T["geometry_msgs/msg/Twist"](
+            linear=T["geometry_msgs/msg/Vector3"](x=1.25, y=0.0, z=0.0),
+            angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+        ),
+    )
+    little = bytes(STORE.serialize_cdr(message, "geometry_msgs/msg/TwistStamped"))
+    big = bytes(STORE.serialize_cdr(message, "geometry_msgs/msg/TwistStamped", little_endian=False))
+    stamps, values = decode_fixed("geometry_msgs/msg/TwistStamped", "twist.linear.x", [little], np.array([0]))
+    assert values[0] == 1.25 and stamps[0] == 3 * 10**9 + 21
+    assert (
+        decode_fixed("geometry_msgs/msg/TwistStamped", "twist.linear.x", [little, big], np.array([0, 0]))
+        is None
+    )
+
+
+def test_not_a_bag_empty_bag_and_missing_topic_name_the_file(tmp_path: Path, sil_bag) -> None:
+    text = tmp_path / "notes.txt"
+    text.write_text("hello")
+    for path in (text, tmp_path / "missing", tmp_path):
+        with pytest.raises(NotABagError, match=str(path)) as caught:
+            open_bag(path)
+        assert caught.value.exit_code == 3
+    with BagWriter(tmp_path / "empty") as writer:
+        writer.add_topic("/surge/true_speed", "geometry_msgs/msg/TwistStamped")
+    with pytest.raises(EmptyBagError, match="empty") as caught:
+        open_bag(tmp_path / "empty")
+    assert caught.value.exit_code == 4
+    path, _, _ = sil_bag
+    with pytest.raises(
+        MissingTopicError, match=r"no topic '/odom'.*/surge/true_speed \(geometry_msgs"
+    ) as caught:
+        open_bag(path).series({"y": ("/odom", None)})
+    assert caught.value.exit_code == 5
+    with pytest.raises(MissingTopicError, match="no field 'twist.linear.q'"):
+        open_bag(path).series({"y": ("/surge/true_speed", "twist.linear.q")})
+
+
+@pytest.mark.parametrize("compression", ["zstd", "none"])
+@pytest.mark.parametrize("keep", [0.35, 0.8])
+def test_cut_short_mcap_reads_up_to_the_last_complete_message(
+    tmp_path: Path, compression: str, keep: float
+) -> None:
+    stamps, values = signals(6000)
+    write_signal_bag(tmp_path / "full", stamps, values, compression=compression)
+    data = (tmp_path / "full" / "full.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"  # no metadata.yaml, no summary, no footer: a recorder killed with SIGKILL
+    cut.write_bytes(data[: int(len(data) * keep)])
+    with pytest.warns(
+        TruncatedBagWarning, match=r"cut short.*read \d+ complete messages.*bytes.*messages lost"
+    ):
+        bag = open_bag(cut)
+    assert bag.truncation is not None and 0 < bag.truncation.lost_bytes < len(data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        speed = bag.series({"y": ("/surge/true_speed", None)})["y"]
+    recovered = speed.values.size
+    assert 0.2 * keep * 6000 < recovered < 6000
+    np.testing.assert_array_equal(speed.values, values["/surge/true_speed"][:recovered])
+    np.testing.assert_array_equal(speed.stamps_ns, stamps[:recovered])
+    total_recovered = sum(info.count for info in bag.topics.values())
+    estimate = total_recovered + bag.truncation.estimated_lost_messages
+    assert abs(estimate - 6 * 6000 * keep) < 0.1 * 6 * 6000 * keep
+
+
+def test_sqlite3_bags_open_as_a_directory_and_as_a_bare_db3(tmp_path: Path) -> None:
+    with Writer(tmp_path / "sq", version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connection = writer.add_connection("/x", "std_msgs/msg/Float64", typestore=STORE)
+        for index in range(5):
+            writer.write(
+                connection,
+                10 + index,
+                STORE.serialize_cdr(T["std_msgs/msg/Float64"](data=index), "std_msgs/msg/Float64"),
+            )
+    for path in (tmp_path / "sq", tmp_path / "sq" / "sq.db3"):
+        series = open_bag(path).series({"u": ("/x", None)})["u"]
+        np.testing.assert_array_equal(series.values, np.arange(5.0))
