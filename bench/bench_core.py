@@ -17,7 +17,7 @@ from threadpoolctl import threadpool_limits
 from surge_sil.core.config import load_config
 from surge_sil.core.controllers import design
 from surge_sil.core.plant import plant_state_space
-from surge_sil.core.simulate import closed_loop, interconnect, lifted_response, simulate
+from surge_sil.core.simulate import cached_closed_loop, closed_loop, interconnect, lifted_response, simulate
 
 
 def best_of(fn, repeats: int) -> float:
@@ -54,34 +54,37 @@ def main() -> None:
     t = result.t
     inputs = np.stack([result.r[0], result.d[0], result.n[0]])
 
-    def ours() -> None:
+    def ours_cold() -> None:
+        cached_closed_loop.cache_clear()
+        simulate(config, "noise_wave", "mrc", mode="continuous", seed=0)
+
+    def ours_warm() -> None:
         simulate(config, "noise_wave", "mrc", mode="continuous", seed=0)
 
     discrete = closed_loop(config.plant, ctrl, "continuous")
     w = np.stack([result.r[0], result.d[0], result.n[0]], axis=-1)[None]
 
     def ours_given_loop() -> None:
-        with threadpool_limits(1, "blas"):
-            lifted_response(discrete, w)
+        lifted_response(discrete, w)
 
     def theirs() -> None:
         control.forced_response(system, T=t, U=inputs)
 
-    def theirs_single_thread() -> None:
-        with threadpool_limits(1, "blas"):
-            control.forced_response(system, T=t, U=inputs)
-
     reference = control.forced_response(system, T=t, U=inputs)
     deviation = np.max(np.abs(reference.outputs[0] - result.y[0])) / np.ptp(result.y[0])
-    ours_time, loop_time = best_of(ours, 25), best_of(ours_given_loop, 25)
-    theirs_time, theirs_single = best_of(theirs, 7), best_of(theirs_single_thread, 7)
+    theirs_time = best_of(theirs, 7)
+    with threadpool_limits(1, "blas"):  # entered once: both sides single-threaded, no per-call set-up
+        theirs_single = best_of(theirs, 7)
+        loop_time = best_of(ours_given_loop, 25)
+    cold, warm = best_of(ours_cold, 25), best_of(ours_warm, 25)
     print(
         f"python-control forced_response on the continuous closed loop (its own input interpolation; "
-        f"max |dy| / range vs ours = {deviation:.1e}): {theirs_time * 1e3:.1f} ms with default BLAS threads, "
-        f"{theirs_single * 1e3:.1f} ms single-threaded"
+        f"max |dy| / range vs ours = {deviation:.1e}): {theirs_time * 1e3:.1f} ms with default BLAS "
+        f"threads, {theirs_single * 1e3:.1f} ms single-threaded"
     )
     for label, mine in (
-        ("whole simulate() call (design, discretise, signals, simulate)", ours_time),
+        ("simulate() from the preset name, design and discretisation included (cold cache)", cold),
+        ("simulate() again for another seed (closed loop cached)", warm),
         ("simulation of the same closed loop alone (what forced_response does)", loop_time),
     ):
         strict = theirs_single / mine

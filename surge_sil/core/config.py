@@ -46,8 +46,11 @@ def default_config_dir() -> Path:
             pass
     except ImportError:
         pass
-    candidates.append(Path(__file__).resolve().parents[2] / "config")
-    candidates.append(Path(sys.prefix) / "share" / PACKAGE_NAME / "config")
+    here = Path(__file__).resolve()
+    candidates.append(here.parents[2] / "config")  # source checkout / editable install
+    candidates.append(Path(sys.prefix) / "share" / PACKAGE_NAME / "config")  # wheel in a venv
+    if len(here.parents) > 5:  # <prefix>/lib/pythonX.Y/site-packages/...: --prefix, unsourced colcon
+        candidates.append(here.parents[5] / "share" / PACKAGE_NAME / "config")
     for candidate in candidates:
         if (candidate / CONFIG_FILES[0]).is_file():
             return candidate

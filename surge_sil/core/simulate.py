@@ -9,6 +9,7 @@ is stepped sample by sample with the very objects the nodes use.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -25,8 +26,17 @@ from surge_sil.core.scenarios import Exogenous, exogenous
 MODES = ("continuous", "sampled")
 #: Samples per block of the lifted simulation: large enough to amortise Python, small enough for the Toeplitz.
 BLOCK = 32
-#: The loop's matrices are tiny: threaded BLAS only adds hand-offs (measured 2-10x slower on 2 loaded cores).
-_BLAS = ThreadpoolController()
+
+
+@functools.cache
+def _blas() -> ThreadpoolController:
+    """Every BLAS in the process, scipy's own included (so import it first): limited to one thread per call.
+
+    The loop's matrices are tiny: threaded BLAS only adds hand-offs (measured 2-10x slower on 2 cores).
+    """
+    import scipy.linalg  # noqa: F401  (loads scipy's bundled OpenBLAS so the controller sees it)
+
+    return ThreadpoolController()
 
 
 @dataclass(frozen=True)
@@ -102,21 +112,35 @@ def closed_loop(
     raise UnknownNameError("simulation mode", mode, MODES)
 
 
+@functools.lru_cache(maxsize=256)
+def cached_closed_loop(
+    plant: PlantConfig, law: str, params: tuple[tuple[str, float], ...], name: str, mode: str, method: str
+) -> StateSpace:
+    """The designed, checked and discretised closed loop of one preset, kept for repeated runs.
+
+    Designs are pure functions of (plant, law, parameters, mode, method), so Monte-Carlo loops and
+    tuners re-simulating a preset skip the design and the matrix exponential.
+    """
+    ctrl = design(ControllerSpec(name=name, law=law, params=dict(params)), plant)
+    return closed_loop(plant, ctrl, mode, method)
+
+
 def lifted_response(system: StateSpace, inputs: np.ndarray, block: int = BLOCK) -> np.ndarray:
     """Zero-state response of a discrete system to ``inputs`` (B, N, m) -> outputs (B, N, p)."""
     a, b, c, d = system.a, system.b, system.c, system.d
     batch, samples, m = inputs.shape
     p, n = c.shape
     block = max(1, min(block, samples))
-    powers = [np.eye(n)]
-    for _ in range(block):
-        powers.append(a @ powers[-1])
-    observability = np.concatenate([c @ powers[i] for i in range(block)])  # (L p, n)
-    markov = np.stack([d] + [c @ powers[i] @ b for i in range(block - 1)])  # (L, p, m)
+    powers = np.empty((block + 1, n, n))
+    powers[0] = np.eye(n)
+    for i in range(block):
+        np.matmul(a, powers[i], out=powers[i + 1])
+    observability = (c @ powers[:block]).reshape(block * p, n)  # rows C A^i
+    markov = np.concatenate([d[None], c @ powers[: block - 1] @ b])  # (L, p, m): D, CB, CAB, …
     lag = np.arange(block)[:, None] - np.arange(block)[None, :]
     toeplitz = np.where((lag >= 0)[:, :, None, None], markov[np.clip(lag, 0, None)], 0.0)  # (L, L, p, m)
     toeplitz = toeplitz.transpose(0, 2, 1, 3).reshape(block * p, block * m)
-    reach = np.concatenate([powers[block - 1 - j] @ b for j in range(block)], axis=1)  # (n, L m)
+    reach = (powers[block - 1 :: -1] @ b).transpose(1, 0, 2).reshape(n, block * m)  # [A^{L-1}B … B]
     a_block = powers[block]
     blocks = -(-samples // block)
     padded = np.zeros((batch, blocks * block, m))
@@ -180,7 +204,7 @@ def simulate(
     duration: float | None = None,
 ) -> SimResult:
     """Simulate a scenario with a preset for seeds ``seed … seed+runs−1`` (or explicit ``seeds``)."""
-    with _BLAS.limit(limits=1, user_api="blas"):
+    with _blas().limit(limits=1, user_api="blas"):
         return _simulate(
             config,
             scenario,
@@ -216,9 +240,10 @@ def _simulate(
     dt = config.plant.dt
     samples = round((duration if duration is not None else scen.duration) / dt) + 1
     ex = exogenous(scen, dt, seed_list, samples)
-    ctrl = design(spec, config.plant)
     if config.plant.is_linear:
-        system = closed_loop(config.plant, ctrl, mode, method)
+        system = cached_closed_loop(
+            config.plant, spec.law, tuple(sorted(spec.params.items())), spec.name, mode, method
+        )
         w = np.stack([np.broadcast_to(ex.r, ex.d.shape), ex.d, ex.n], axis=-1)
         out = lifted_response(system, w)
         y, u = out[..., 0], out[..., 1]
@@ -228,7 +253,7 @@ def _simulate(
         )
     else:
         plant = Plant(config.plant)
-        law = discretize(ctrl, dt, method)
+        law = discretize(design(spec, config.plant), dt, method)
         pairs = [stepwise_response(plant, law, ex, i) for i in range(len(seed_list))]
         y = np.stack([p[0] for p in pairs])
         u = np.stack([p[1] for p in pairs])
