@@ -29,6 +29,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 
+from surge_sil.nodes.common import BENCH_QOS, StampedCodec
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = [f"{ROOT}/config/{name}.yaml" for name in ("plant", "scenarios", "controllers")]
 TOPICS = {"/clock": Clock, "/surge/true_speed": TwistStamped, "/surge/measured_speed": TwistStamped,
@@ -64,8 +66,6 @@ class Counter:
     """Independent reliable keep-all subscriber counting every message per topic."""
 
     def __init__(self, domain_id: int) -> None:
-        from surge_sil.nodes.common import BENCH_QOS
-
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node("soak_counter", context=self.context)
@@ -106,6 +106,8 @@ def main() -> int:
     parser.add_argument("--minutes", type=float, default=10.0, help="simulated = wall minutes (default 10)")
     parser.add_argument("--domain", type=int, default=118, help="ROS_DOMAIN_ID (default 118)")
     parser.add_argument("--controller", default="mrc", help="controller preset (default mrc)")
+    parser.add_argument("--measurement-timeout", type=float, default=0.1,
+                        help="controller watchdog [s] (default 0.1, the node's; 0 = off)")
     args = parser.parse_args()
     duration = args.minutes * 60.0
     workdir = Path(tempfile.mkdtemp(prefix="surge_soak_"))
@@ -115,9 +117,10 @@ def main() -> int:
     env = {**os.environ, "PYTHONPATH": python_path}
     counter = Counter(args.domain)
     nodes = {"recorder_node": start("recorder_node", env, workdir, bag_path=bag)}
-    for name in ("wave_node", "reference_node", "sensor_node"):
-        nodes[name] = start(name, env, workdir, scenario="noise_wave")
-    nodes["controller_node"] = start("controller_node", env, workdir, controller=args.controller)
+    for name in ("wave_node", "reference_node", "sensor_node"):  # readers: next node, recorder, counter
+        nodes[name] = start(name, env, workdir, scenario="noise_wave", expected_subscribers=3)
+    nodes["controller_node"] = start("controller_node", env, workdir, controller=args.controller,
+                                     expected_subscribers=3, measurement_timeout=args.measurement_timeout)
     report = workdir / "plant.json"
     nodes["plant_node"] = start("plant_node", env, workdir, scenario="noise_wave", mode="realtime",
                                 duration=duration, expected_subscribers=3, expected_clock_subscribers=4,
@@ -146,10 +149,14 @@ def main() -> int:
     samples = summary.get("published", 0)
     with Reader(bag) as reader:
         recorded = {c.topic: c.msgcount for c in reader.connections}
+        command = [c for c in reader.connections if c.topic == "/surge/thrust_cmd"]
+        zero_commands = sum(1 for _, _, raw in reader.messages(connections=command)
+                            if StampedCodec.decode(bytes(raw))[1] == 0.0)
     print(f"soak: {args.minutes:g} min real time at 200 Hz, controller {args.controller}; plant "
           f"{summary.get('status', '?')}, {samples} samples, jitter p99 "
           f"{summary.get('jitter_us', {}).get('p99', float('nan')):.0f} us, {summary.get('late_steps', '?')} "
-          f"steps held an older command")
+          f"steps held an older command; {zero_commands} commands were the watchdog's 0 N "
+          f"(measurement_timeout {args.measurement_timeout:g} s)")
     print("| topic | samples stepped | received (independent reader) | recorded | received, not recorded |")
     print("|---|---|---|---|---|")
     lost_any = False

@@ -53,7 +53,11 @@ def ros_env(ros_domain_id: int) -> dict[str, str]:
 @pytest.fixture(scope="module")
 def module_ros_env() -> dict[str, str]:
     """Environment with a domain of its own for processes a whole test module shares (expensive runs)."""
-    return {**os.environ, "ROS_DOMAIN_ID": str(next_domain_id()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    return {
+        **os.environ,
+        "ROS_DOMAIN_ID": str(next_domain_id()),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    }
 
 
 def processes_in_domain(domain: int) -> list[int]:
@@ -65,7 +69,7 @@ def processes_in_domain(domain: int) -> list[int]:
             continue
         try:
             stat = (entry / "stat").read_text()
-            if stat[stat.rfind(")") + 2:].startswith("Z"):
+            if stat[stat.rfind(")") + 2 :].startswith("Z"):
                 continue
             environment = (entry / "environ").read_bytes().split(b"\0")
         except OSError:
@@ -83,7 +87,7 @@ def leftover_processes(ros_domain_id: int) -> Callable[[], list[int]]:
 
 @pytest.fixture
 def node_processes(tmp_path: Path) -> Iterator[object]:
-    """A ProcessGroup for starting node processes (logs in tmp_path/logs); everything is stopped at teardown."""
+    """A ProcessGroup for node processes (logs in tmp_path/logs); everything is stopped at teardown."""
     from surge_sil.graph.processes import ProcessGroup
 
     log_dir = tmp_path / "logs"

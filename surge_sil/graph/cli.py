@@ -10,34 +10,76 @@ from typing import Any
 from surge_sil.commands.common import add_config_arguments, load_from_args
 from surge_sil.core.config import CONFIG_FILES, default_config_files
 from surge_sil.formatting import add_format_argument, render_results
-from surge_sil.graph.launcher import MODES, NODES, RunOutcome, RunSpec, check_new_bag, default_run_dir, presets_to_run, run
+from surge_sil.graph.launcher import (
+    MODES,
+    NODES,
+    RunOutcome,
+    RunSpec,
+    check_new_bag,
+    default_run_dir,
+    presets_to_run,
+    run,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``run`` subcommand."""
     parser = subparsers.add_parser(
-        "run", help="run a scenario on the ROS 2 node graph, record a bag, print its metrics",
+        "run",
+        help="run a scenario on the ROS 2 node graph, record a bag, print its metrics",
         description="Start plant, wave, sensor, reference, controller and recorder nodes (one OS process "
-                    "each, or --compose for one process), run the scenario in lockstep or real time, "
-                    "stop every process, and print the metrics of the bag written.")
+        "each, or --compose for one process), run the scenario in lockstep or real time, "
+        "stop every process, and print the metrics of the bag written.",
+    )
     parser.add_argument("--scenario", default="noise_wave", help="scenario name (default: noise_wave)")
     parser.add_argument("--controller", default="mrc", help="preset name or 'all' (one run per preset)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed: numpy.random.default_rng(seed)")
-    parser.add_argument("--mode", choices=MODES, default="lockstep",
-                        help="lockstep (deterministic, default) or realtime (wall-clock plant)")
-    parser.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the scenario's)")
-    parser.add_argument("--bag", type=Path, default=None,
-                        help="bag directory to create (default: runs/<timestamp>_<scenario>_<controller>/<preset>)")
-    parser.add_argument("--compose", action="store_true",
-                        help="run all nodes in this process on one executor (same bag, faster start)")
-    parser.add_argument("--real-time-factor", type=float, default=0.0,
-                        help="lockstep pacing: simulated s per wall s (0 = as fast as possible)")
-    parser.add_argument("--step-timeout", type=float, default=5.0,
-                        help="wall seconds the plant waits for a command/disturbance before failing")
-    parser.add_argument("--connect-timeout", type=float, default=20.0,
-                        help="wall seconds to wait for every node to connect before t = 0")
-    parser.add_argument("--no-node", action="append", default=[], choices=NODES, metavar="NODE",
-                        help="do not start NODE (e.g. run your own controller_node in its place); repeatable")
+    parser.add_argument(
+        "--mode",
+        choices=MODES,
+        default="lockstep",
+        help="lockstep (deterministic, default) or realtime (wall-clock plant)",
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None, help="simulated time [s] (default: the scenario's)"
+    )
+    parser.add_argument(
+        "--bag",
+        type=Path,
+        default=None,
+        help="bag directory to create (default: runs/<timestamp>_<scenario>_<controller>/<preset>)",
+    )
+    parser.add_argument(
+        "--compose",
+        action="store_true",
+        help="run all nodes in this process on one executor (same bag, faster start)",
+    )
+    parser.add_argument(
+        "--real-time-factor",
+        type=float,
+        default=0.0,
+        help="lockstep pacing: simulated s per wall s (0 = as fast as possible)",
+    )
+    parser.add_argument(
+        "--step-timeout",
+        type=float,
+        default=5.0,
+        help="wall seconds the plant waits for a command/disturbance before failing",
+    )
+    parser.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=20.0,
+        help="wall seconds to wait for every node to connect before t = 0",
+    )
+    parser.add_argument(
+        "--no-node",
+        action="append",
+        default=[],
+        choices=NODES,
+        metavar="NODE",
+        help="do not start NODE (e.g. run your own controller_node in its place); repeatable",
+    )
     add_config_arguments(parser)
     add_format_argument(parser)
     parser.set_defaults(func=handle)
@@ -60,12 +102,16 @@ def _bags(args: argparse.Namespace, presets: list[str]) -> tuple[dict[str, Path]
 
 def _timing_line(outcome: RunOutcome) -> str:
     report = outcome.plant_report
-    line = (f"{outcome.spec.controller}: {report.get('published', 0)} samples, {outcome.wall_s:.2f} s wall "
-            f"({report.get('steps_per_s', 0.0):.0f} steps/s in the loop), bag {outcome.spec.bag}")
+    line = (
+        f"{outcome.spec.controller}: {report.get('published', 0)} samples, {outcome.wall_s:.2f} s wall "
+        f"({report.get('steps_per_s', 0.0):.0f} steps/s in the loop), bag {outcome.spec.bag}"
+    )
     if "jitter_us" in report:
         jitter, latency = report["jitter_us"], report["latency_us"]
-        line += (f"; step-period jitter p50 {jitter['p50']:.0f} us p99 {jitter['p99']:.0f} us; "
-                 f"sensor-to-command latency p50 {latency['p50']:.0f} us p99 {latency['p99']:.0f} us")
+        line += (
+            f"; step-period jitter p50 {jitter['p50']:.0f} us p99 {jitter['p99']:.0f} us; "
+            f"sensor-to-command latency p50 {latency['p50']:.0f} us p99 {latency['p99']:.0f} us"
+        )
     return line
 
 
@@ -80,12 +126,21 @@ def handle(args: argparse.Namespace) -> int:
     results: dict[str, dict[str, Any]] = {args.scenario: {}}
     for preset in presets:
         spec = RunSpec(
-            config=config, config_files=_config_files(args), scenario=args.scenario, controller=preset,
-            bag=bags[preset], seed=args.seed, mode=args.mode, duration=args.duration,
-            discretization=args.discretization, real_time_factor=args.real_time_factor,
-            step_timeout=args.step_timeout, connect_timeout=args.connect_timeout,
+            config=config,
+            config_files=_config_files(args),
+            scenario=args.scenario,
+            controller=preset,
+            bag=bags[preset],
+            seed=args.seed,
+            mode=args.mode,
+            duration=args.duration,
+            discretization=args.discretization,
+            real_time_factor=args.real_time_factor,
+            step_timeout=args.step_timeout,
+            connect_timeout=args.connect_timeout,
             nodes=tuple(name for name in NODES if name not in args.no_node),
-            log_dir=run_dir / "logs" / preset if run_dir is not None else None)
+            log_dir=run_dir / "logs" / preset if run_dir is not None else None,
+        )
         outcome = run(spec, compose=args.compose)
         results[args.scenario][preset] = outcome.metrics
         print(_timing_line(outcome), file=sys.stderr)

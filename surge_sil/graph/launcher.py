@@ -28,8 +28,9 @@ from surge_sil.graph.errors import BagExistsError, GraphError
 from surge_sil.graph.processes import ProcessGroup, group_members, node_command
 
 MODES = ("lockstep", "realtime")
-#: The graph's nodes, in start order (the recorder first, so its readers exist when the others look).
-NODES = ("recorder_node", "controller_node", "sensor_node", "reference_node", "wave_node", "plant_node")
+#: The graph's nodes in start order: the two that import scipy (slowest to start) first. Order does not
+#: matter otherwise: the plant waits until every reader, the recorder's included, is matched.
+NODES = ("plant_node", "controller_node", "recorder_node", "sensor_node", "reference_node", "wave_node")
 SOURCES = ("controller_node", "sensor_node", "reference_node", "wave_node")
 #: Seconds the recorder gets to see the final sample on every topic after the plant is done.
 RECORDER_FINISH_S = 10.0
@@ -57,7 +58,9 @@ class RunSpec:
     @property
     def samples(self) -> int:
         """N = round(T/dt) + 1."""
-        duration = self.duration if self.duration is not None else self.config.scenario(self.scenario).duration
+        duration = (
+            self.duration if self.duration is not None else self.config.scenario(self.scenario).duration
+        )
         return round(duration / self.config.plant.dt) + 1
 
 
@@ -79,42 +82,63 @@ def node_parameters(spec: RunSpec, report_file: Path) -> dict[str, dict[str, Any
     readers = 1 + int(recording)
     scenario = spec.config.scenario(spec.scenario)
     preset = spec.config.controller(spec.controller)
-    shared = {"use_sim_time": True, "scenario": spec.scenario,
-              "controller_names": list(spec.config.controllers), "scenario_names": list(spec.config.scenarios)}
+    shared = {
+        "use_sim_time": True,
+        "scenario": spec.scenario,
+        "controller_names": list(spec.config.controllers),
+        "scenario_names": list(spec.config.scenarios),
+    }
     plant: dict[str, Any] = {
-        "mode": spec.mode, "step_timeout": float(spec.step_timeout), "connect_timeout": float(spec.connect_timeout),
-        "real_time_factor": float(spec.real_time_factor), "expected_subscribers": readers,
-        "expected_clock_subscribers": 2 + int(recording), "report_file": str(report_file),
+        "mode": spec.mode,
+        "step_timeout": float(spec.step_timeout),
+        "connect_timeout": float(spec.connect_timeout),
+        "real_time_factor": float(spec.real_time_factor),
+        "expected_subscribers": readers,
+        "expected_clock_subscribers": 2 + int(recording),
+        "report_file": str(report_file),
     }
     if spec.duration is not None:
         plant["duration"] = float(spec.duration)
     window = min(scenario.window, (spec.samples - 1) * spec.config.plant.dt)
     recorder = {
-        "bag_path": str(spec.bag.resolve()), "expected_samples": spec.samples if spec.mode == "lockstep" else 0,
-        "scenario": spec.scenario, "controller": spec.controller,
-        "controller_params": json.dumps({"law": preset.law, **preset.params}), "seed": str(spec.seed),
-        "dt": spec.config.plant.dt, "mode": spec.mode, "discretization": spec.discretization,
-        "reference": repr(scenario.reference), "window": repr(window), "version": surge_sil.__version__,
+        "bag_path": str(spec.bag.resolve()),
+        "expected_samples": spec.samples if spec.mode == "lockstep" else 0,
+        "scenario": spec.scenario,
+        "controller": spec.controller,
+        "controller_params": json.dumps({"law": preset.law, **preset.params}),
+        "seed": str(spec.seed),
+        "dt": spec.config.plant.dt,
+        "mode": spec.mode,
+        "discretization": spec.discretization,
+        "reference": repr(scenario.reference),
+        "window": repr(window),
+        "version": surge_sil.__version__,
     }
     sections = {
         "plant_node": plant,
         "wave_node": {"seed": spec.seed, "expected_subscribers": readers},
         "sensor_node": {"seed": spec.seed, "expected_subscribers": readers},
         "reference_node": {"expected_subscribers": readers},
-        "controller_node": {"controller": spec.controller, "discretization": spec.discretization,
-                            "expected_subscribers": readers},
+        "controller_node": {
+            "controller": spec.controller,
+            "discretization": spec.discretization,
+            "expected_subscribers": readers,
+        },
         "recorder_node": recorder,
     }
     return {"**": shared, **{name: sections[name] for name in spec.nodes}}
 
 
 def write_run_parameters(spec: RunSpec, directory: Path) -> tuple[list[str], Path]:
-    """Write ``run.yaml`` into ``directory``; return the ``--ros-args`` every node gets, and the report path."""
+    """Write ``run.yaml`` into ``directory``; return the ``--ros-args`` of every node and the report path."""
     report_file = directory.resolve() / "plant_report.json"
     sections = node_parameters(spec, report_file)
     run_file = directory / "run.yaml"
-    run_file.write_text(yaml.safe_dump({f"/{name}": {"ros__parameters": params} for name, params in sections.items()},
-                                       sort_keys=False))
+    run_file.write_text(
+        yaml.safe_dump(
+            {f"/{name}": {"ros__parameters": params} for name, params in sections.items()}, sort_keys=False
+        )
+    )
     args = ["--ros-args"]
     for path in (*spec.config_files, run_file):
         args += ["--params-file", str(path)]
@@ -145,8 +169,10 @@ def bag_metrics(spec: RunSpec) -> dict[str, float]:
     series = open_bag(spec.bag).series({"y": ("/surge/true_speed", None), "u": ("/surge/thrust_cmd", None)})
     y, u = series["y"], series["u"]
     if not (len(y.values) == len(u.values) == spec.samples) and spec.mode == "lockstep":
-        raise GraphError(f"{spec.bag}: expected {spec.samples} samples, the bag has {len(y.values)} true speeds "
-                         f"and {len(u.values)} commands")
+        raise GraphError(
+            f"{spec.bag}: expected {spec.samples} samples, the bag has {len(y.values)} true speeds "
+            f"and {len(u.values)} commands"
+        )
     count = min(len(y.values), len(u.values))
     t = y.stamps_ns[:count] / 1e9
     window = min(scenario.window, float(t[-1] - t[0]))
@@ -184,7 +210,9 @@ def run_processes(spec: RunSpec) -> RunOutcome:
         failure = _supervise(group, spec)
         if failure is None:
             group.stop(SOURCES)
-            if "recorder_node" in group.nodes and not group.wait(["recorder_node"], RECORDER_FINISH_S):
+            # In lockstep the recorder stops by itself after the final sample; in real time it is told to.
+            finish_s = RECORDER_FINISH_S if spec.mode == "lockstep" else 0.0
+            if "recorder_node" in group.nodes and not group.wait(["recorder_node"], finish_s):
                 group.stop(["recorder_node"])
             recorder = group.nodes.get("recorder_node")
             if recorder is not None and recorder.returncode != 0:
@@ -234,7 +262,7 @@ def _zombie(pid: int) -> bool:
         stat = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
         return False
-    return stat[stat.rfind(")") + 2:].startswith("Z")
+    return stat[stat.rfind(")") + 2 :].startswith("Z")
 
 
 def run_composed(spec: RunSpec) -> RunOutcome:
@@ -266,7 +294,8 @@ def run_composed(spec: RunSpec) -> RunOutcome:
             culprit = plant if plant.failure else next(n for n in bench if n.finished)
             failure = f"{culprit.get_name()} failed: {culprit.failure}"
         elif recorder is not None:
-            deadline = time.monotonic() + RECORDER_FINISH_S
+            # In lockstep the recorder knows the final sample; in real time, what is in flight is drained.
+            deadline = time.monotonic() + (RECORDER_FINISH_S if spec.mode == "lockstep" else 0.0)
             spinner.spin_until(lambda: recorder.complete or time.monotonic() > deadline)
             spinner.drain_idle()
         for node in bench:
@@ -281,11 +310,11 @@ def run_composed(spec: RunSpec) -> RunOutcome:
             node.destroy_node()
         context.try_shutdown()
     report = _read_report(report_file)
+    if temporary:  # composed nodes log to this process's stderr: nothing worth keeping here
+        shutil.rmtree(log_dir, ignore_errors=True)
     if failure is not None:
         raise GraphError(failure)
     metrics = bag_metrics(spec) if "recorder_node" in spec.nodes else {}
-    if temporary:
-        shutil.rmtree(log_dir, ignore_errors=True)
     return RunOutcome(spec, metrics, report, time.monotonic() - started, [os.getpid()], None)
 
 

@@ -47,7 +47,7 @@ def group_members(pgid: int) -> list[int]:
             stat = (entry / "stat").read_text()
         except OSError:
             continue
-        fields = stat[stat.rfind(")") + 2:].split()
+        fields = stat[stat.rfind(")") + 2 :].split()
         if fields[0] != "Z" and int(fields[2]) == pgid:
             members.append(int(entry.name))
     return members
@@ -70,7 +70,11 @@ class NodeProcess:
     def last_line(self) -> str:
         """Last non-empty line of the node's log (its error message, when it failed)."""
         try:
-            lines = [line.strip() for line in self.log_path.read_text(errors="replace").splitlines() if line.strip()]
+            lines = [
+                line.strip()
+                for line in self.log_path.read_text(errors="replace").splitlines()
+                if line.strip()
+            ]
         except OSError:
             return ""
         return lines[-1] if lines else ""
@@ -90,8 +94,14 @@ class ProcessGroup:
         log = log_path.open("wb")
         try:
             process = subprocess.Popen(  # noqa: S603 - our own executables, no shell
-                list(argv), stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                env=env, close_fds=True, process_group=0 if self.pgid is None else self.pgid)
+                list(argv),
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
+                close_fds=True,
+                process_group=0 if self.pgid is None else self.pgid,
+            )
         except OSError as error:
             log.close()
             raise GraphError(f"cannot start {name} ({argv[0]}): {error}") from None
@@ -116,9 +126,13 @@ class ProcessGroup:
         return all(node.returncode is not None for node in pending)
 
     def stop(self, names: Iterable[str], sigint_grace_s: float = SIGINT_GRACE_S) -> None:
-        """SIGINT the named nodes together; SIGTERM, then SIGKILL, whoever is still running after each grace."""
+        """SIGINT the named nodes together; then SIGTERM, then SIGKILL whoever still runs after each grace."""
         pending = [self.nodes[n] for n in names if n in self.nodes and self.nodes[n].returncode is None]
-        for sig, grace in ((signal.SIGINT, sigint_grace_s), (signal.SIGTERM, SIGTERM_GRACE_S), (signal.SIGKILL, 5.0)):
+        for sig, grace in (
+            (signal.SIGINT, sigint_grace_s),
+            (signal.SIGTERM, SIGTERM_GRACE_S),
+            (signal.SIGKILL, 5.0),
+        ):
             pending = [node for node in pending if node.returncode is None]
             if not pending:
                 break

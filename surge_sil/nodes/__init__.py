@@ -1,1 +1,1 @@
-"""rclpy nodes of the bench: thin adapters that put the core objects (Plant, Wave, SensorNoise, controllers) on topics."""
+"""rclpy nodes of the bench: thin adapters putting the core objects (Plant, Wave, SensorNoise) on topics."""

@@ -14,18 +14,20 @@ import signal
 import struct
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from types import FrameType
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.time import Time
 
 from surge_sil.core.config import SilConfig, config_from_mapping
 from surge_sil.core.errors import SurgeSilError
@@ -57,7 +59,7 @@ MATCH_POLL_NS = 2_000_000
 ACK_TIMEOUT_S = 2.0
 
 
-class NodeFailure(SurgeSilError):
+class NodeFailure(SurgeSilError):  # noqa: N818 - name used by the nodes and controller_safety
     """A node cannot go on (a participant is missing, a parameter is invalid); exit code 3."""
 
     exit_code = 3
@@ -89,7 +91,9 @@ class StampedCodec:
     def encode(self, stamp_ns: int, x: float) -> bytes:
         """Serialized message stamped ``stamp_ns`` with linear.x / force.x = ``x`` (other fields 0)."""
         sec, nanosec = divmod(stamp_ns, NS_PER_S)
-        return _CDR_LE + _STAMP_LE.pack(sec, nanosec) + self._after_stamp + _SIX_DOUBLES.pack(x, 0, 0, 0, 0, 0)
+        return (
+            _CDR_LE + _STAMP_LE.pack(sec, nanosec) + self._after_stamp + _SIX_DOUBLES.pack(x, 0, 0, 0, 0, 0)
+        )
 
     @staticmethod
     def decode(payload: bytes) -> tuple[int, float]:
@@ -171,7 +175,10 @@ def _config_keys(node: Node, with_presets: bool) -> list[tuple[str, str]]:
     """Every config parameter name (and description) the node may have been given, lists first."""
     keys = [(k, v) for k, v in _CONFIG_DESCRIPTIONS.items() if with_presets or k != "controller_names"]
     for scenario in _probe_list(node, "scenario_names"):
-        keys += [(f"scenarios.{scenario}.{key}", f"scenario {scenario}: {text}") for key, text in _SCENARIO_KEYS.items()]
+        keys += [
+            (f"scenarios.{scenario}.{key}", f"scenario {scenario}: {text}")
+            for key, text in _SCENARIO_KEYS.items()
+        ]
     presets = _probe_list(node, "controller_names") if with_presets else []
     if presets:
         from surge_sil.core.controllers import law_parameters
@@ -183,12 +190,16 @@ def _config_keys(node: Node, with_presets: bool) -> list[tuple[str, str]]:
                 names = law_parameters(law) if isinstance(law, str) else {}
             except SurgeSilError:
                 names = {}  # unknown law: the config check below names it
-            keys += [(f"controllers.{preset}.{name}", f"preset {preset}: {text}") for name, text in names.items()]
+            keys += [
+                (f"controllers.{preset}.{name}", f"preset {preset}: {text}") for name, text in names.items()
+            ]
     return keys
 
 
 def _descriptor(name: str, description: str, *, read_only: bool = False) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only, dynamic_typing=True)
+    descriptor = ParameterDescriptor(
+        name=name, description=description, read_only=read_only, dynamic_typing=True
+    )
     if name in _POSITIVE:
         descriptor.floating_point_range = [float_range(1e-9, 1e9)]
     return descriptor
@@ -226,9 +237,17 @@ def declare_config(node: Node, *, presets: bool = False) -> SilConfig:
     return config_from_mapping(values, f"{node.get_name()} parameters", validate_controllers=presets)
 
 
-def declare(node: Node, name: str, default: Any, description: str, *, read_only: bool = False,
-            choices: Sequence[str] = (), floating: tuple[float, float] | None = None,
-            integer: tuple[int, int] | None = None) -> Any:
+def declare(
+    node: Node,
+    name: str,
+    default: Any,
+    description: str,
+    *,
+    read_only: bool = False,
+    choices: Sequence[str] = (),
+    floating: tuple[float, float] | None = None,
+    integer: tuple[int, int] | None = None,
+) -> Any:
     """Declare one node parameter with a descriptor (description, range, valid names) and return its value."""
     text = f"{description} (one of: {', '.join(choices)})" if choices else description
     descriptor = ParameterDescriptor(name=name, description=text, read_only=read_only)
@@ -272,6 +291,7 @@ def check_finite(parameter: Parameter, *, minimum: float | None = None) -> str |
 
 # --- stamps ------------------------------------------------------------------------------------------
 
+
 class SampleGrid:
     """The stamp grid t_k = k·dt_ns [ns]; maps stamps to sample indices and times like the offline core."""
 
@@ -295,6 +315,7 @@ class SampleGrid:
 
 # --- spinning ----------------------------------------------------------------------------------------
 
+
 class StopRequests:
     """Counts SIGINT/SIGTERM so spin loops end cleanly instead of dying inside DDS calls."""
 
@@ -317,42 +338,47 @@ class Spinner:
 
     Subscriptions are drained in a loop (take until nothing is left, on every node) before each wait, so
     a message published by one callback is handled in the same pass in a composed process. Services and
-    waitables (parameter services, QoS events) go through a SingleThreadedExecutor on the same nodes,
-    run when the wait set reports a service request or every SLOW_POLL_NS. Nodes that define
-    ``deadline_ns() -> int | None`` (monotonic) get ``on_deadline(now_ns)`` when it is due; that is how
-    timeouts, pacing and the real-time plant clock work without rclpy timers.
+    waitables (parameter services, QoS events) go through a SingleThreadedExecutor on the same nodes
+    every SLOW_POLL_NS (a parameter request is answered within 50 ms); keeping them out of the wait set
+    makes each wake-up cheaper. Nodes that define ``deadline_ns() -> int | None`` (monotonic) get
+    ``on_deadline(now_ns)`` when it is due; that is how timeouts, pacing and the real-time plant clock
+    work without rclpy timers. The list of subscriptions is re-read after deadlines and slow polls (where
+    nodes create them), not on every message.
     """
 
-    def __init__(self, nodes: Sequence[Node], stops: StopRequests | None = None) -> None:
+    def __init__(
+        self, nodes: Sequence[Node], stops: StopRequests | None = None, *, batch_s: float = 0.0
+    ) -> None:
         self.nodes = list(nodes)
         self.stops = stops
+        # > 0: sleep this long after each drain so messages arrive in batches (one wake-up per batch, not per
+        # message); for a consumer off the critical path such as the recorder, never for the loop's nodes.
+        self.batch_ns = int(batch_s * NS_PER_S)
         self.context = self.nodes[0].context
         self.executor = SingleThreadedExecutor(context=self.context)
         for node in self.nodes:
             self.executor.add_node(node)
         self._subscriptions: list[tuple[Any, type, bool, Callable[[Any], None]]] = []
-        self._services: list[Any] = []
-        self._signature: tuple[int, ...] = ()
+        self._signature: tuple[int, ...] | None = None
         self._wait_set: Any = None
+        self._stale = True
         self._next_slow = 0
 
     def _refresh(self) -> None:
+        self._stale = False
         subscriptions = [s for node in self.nodes for s in node.subscriptions]
-        services = [s for node in self.nodes for s in node.services]
-        signature = tuple(id(entity) for entity in (*subscriptions, *services))
+        signature = tuple(id(s) for s in subscriptions)
         if signature == self._signature:
             return
         self._signature = signature
         self._subscriptions = [(s.handle, s.msg_type, s.raw, s.callback) for s in subscriptions]
-        self._services = [s.handle for s in services]
         from rclpy.impl.implementation_singleton import rclpy_implementation
 
-        self._wait_set = rclpy_implementation.WaitSet(
-            len(self._subscriptions), 0, 0, 0, len(self._services), 0, self.context.handle
-        )
+        count = len(self._subscriptions)
+        self._wait_set = rclpy_implementation.WaitSet(count, 0, 0, 0, 0, 0, self.context.handle)
 
     def drain(self) -> int:
-        """Take and handle every message waiting on any subscription, until none is left; returns the count."""
+        """Take and handle every message waiting on any subscription until none is left; returns the count."""
         taken = 0
         progress = True
         while progress:
@@ -386,34 +412,40 @@ class Spinner:
             deadline = deadline_of()
             if deadline is not None and deadline <= now:
                 node.on_deadline(now)
+                self._stale = True
                 deadline = deadline_of()
             if deadline is not None:
                 earliest = min(earliest, deadline)
         return earliest
 
     def spin_once(self) -> None:
-        """One pass: refresh entities, drain messages, fire deadlines, then wait for the next event."""
-        self._refresh()
+        """One pass: drain messages, fire deadlines, poll services, then wait for the next message."""
+        if self._stale:
+            self._refresh()
         self.drain()
         now = time.monotonic_ns()
         earliest = self._deadlines(now)
         if now >= self._next_slow:
-            self._slow_path(rounds=4)
+            self._slow_path(rounds=8)
             self._next_slow = now + SLOW_POLL_NS
+            self._stale = True
+        if self._stale:
             self._refresh()
+            self.drain()
+        if self.batch_ns:
+            time.sleep(self.batch_ns / NS_PER_S)
             self.drain()
         timeout = min(earliest, self._next_slow) - time.monotonic_ns()
         if timeout <= 0:
+            return
+        if not self._subscriptions:  # rcl refuses to wait on an empty wait set
+            time.sleep(timeout / NS_PER_S)
             return
         wait_set = self._wait_set
         wait_set.clear_entities()
         for handle, _, _, _ in self._subscriptions:
             wait_set.add_subscription(handle)
-        for handle in self._services:
-            wait_set.add_service(handle)
         wait_set.wait(timeout)
-        if self._services and wait_set.get_ready_entities("service"):
-            self._slow_path(rounds=len(self._services))
 
     def spin_until(self, done: Callable[[], bool]) -> bool:
         """Spin until ``done()`` or a stop request; True when ``done()`` ended it."""
@@ -428,10 +460,13 @@ class Spinner:
         end = time.monotonic() + limit_s
         last = time.monotonic()
         while time.monotonic() < end and time.monotonic() - last < quiet_s:
-            self._refresh()
+            if self._stale:
+                self._refresh()
             if self.drain():
                 last = time.monotonic()
                 continue
+            if not self._subscriptions:
+                return
             wait_set = self._wait_set
             wait_set.clear_entities()
             for handle, _, _, _ in self._subscriptions:
@@ -444,7 +479,13 @@ class Spinner:
 
 
 class BenchNode(Node):
-    """Base of the bench nodes: config parameters, output gating, acknowledged shutdown, a result."""
+    """Base of the bench nodes: config parameters, output gating, acknowledged shutdown, a result.
+
+    Simulated time: with ``use_sim_time`` the node clock is ROS time, set by ``follow_time`` from the
+    stamp of each sample the node handles (every stamp is a /clock tick t_k). rclpy's TimeSource would
+    add a second /clock reader per node, i.e. one more DDS delivery and process wake-up per sample and
+    node for a value the node already has; its reader is removed, the rest of the TimeSource stays.
+    """
 
     def __init__(self, name: str, **node_kwargs: Any) -> None:
         super().__init__(name, **node_kwargs)
@@ -453,9 +494,19 @@ class BenchNode(Node):
         self.failure: str | None = None
         self._gates: list[tuple[list[Any], int, Callable[[], None]]] = []
         self._next_match_poll: int | None = None
+        self._sim_clock = self.get_clock() if self.get_parameter("use_sim_time").value else None
+        time_source = self._time_source  # rclpy keeps the node's TimeSource private
+        if self._sim_clock is not None and time_source._clock_sub is not None:
+            self.destroy_subscription(time_source._clock_sub)
+            time_source._clock_sub = None
+
+    def follow_time(self, stamp_ns: int) -> None:
+        """Advance this node's sim-time clock to the stamp of the sample being handled."""
+        if self._sim_clock is not None:
+            self._sim_clock.set_ros_time_override(Time(nanoseconds=stamp_ns, clock_type=ClockType.ROS_TIME))
 
     def open_when_matched(self, publishers: list[Any], expected: int, start: Callable[[], None]) -> None:
-        """Call ``start`` (which creates the input subscriptions) once each publisher has ``expected`` readers.
+        """Call ``start`` (it creates the input subscriptions) once each publisher has ``expected`` readers.
 
         Creating inputs only after the outputs are matched makes readiness transitive: when the plant
         sees its readers, every node downstream of it can already deliver what it will publish.
@@ -490,7 +541,7 @@ class BenchNode(Node):
         self.finished = True
 
     def wait_for_acks(self, timeout_s: float = ACK_TIMEOUT_S) -> None:
-        """Before exiting: let every reader acknowledge what this node published (nothing recorded is lost)."""
+        """Before exiting: let every reader acknowledge what this node published (nothing is lost)."""
         for publisher in self.publishers:
             publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * NS_PER_S)))
 
@@ -524,4 +575,3 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
         node.destroy_node()
         rclpy.try_shutdown()
     return node.exit_code
-

@@ -26,7 +26,14 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.parameter import Parameter
 
 from surge_sil.core.config import ControllerSpec
-from surge_sil.core.controllers import METHODS, DiscreteController, available_laws, design, discretize, law_parameters
+from surge_sil.core.controllers import (
+    METHODS,
+    DiscreteController,
+    available_laws,
+    design,
+    discretize,
+    law_parameters,
+)
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
 from surge_sil.nodes.common import (
     BENCH_QOS,
@@ -83,7 +90,7 @@ class ControllerNode(BenchNode):
 
     # --- law -------------------------------------------------------------------------------------
     def _declare_gains(self, start: ControllerSpec | None) -> None:
-        """``gains.<name>`` for every parameter of every law; defaults from the start preset, then any preset."""
+        """``gains.<name>`` for every parameter of every law; defaults from the start preset, then others."""
         defaults: dict[str, float] = {}
         for spec in ([start] if start else []) + list(self.config.controllers.values()):
             for key, value in spec.params.items():
@@ -93,8 +100,8 @@ class ControllerNode(BenchNode):
                 name = GAINS_PREFIX + key
                 if self.has_parameter(name):
                     continue
-                descriptor = ParameterDescriptor(name=name, description=f"{law}: {text} (controller '{CUSTOM}')",
-                                                 dynamic_typing=True)
+                description = f"{law}: {text} (controller '{CUSTOM}')"
+                descriptor = ParameterDescriptor(name=name, description=description, dynamic_typing=True)
                 self.declare_parameter(name, float(defaults.get(key, 0.0)), descriptor)
 
     def _gains(self, overrides: dict[str, Any] | None = None) -> dict[str, float]:
@@ -108,7 +115,8 @@ class ControllerNode(BenchNode):
         """Design and discretise preset ``name`` (or ``custom`` = law + gains); SurgeSilError says why not."""
         if name == CUSTOM:
             accepted = law_parameters(law)
-            spec = ControllerSpec(name=CUSTOM, law=law, params={k: float(gains[k]) for k in accepted if k in gains})
+            params = {k: float(gains[k]) for k in accepted if k in gains}
+            spec = ControllerSpec(name=CUSTOM, law=law, params=params)
         elif name in self.config.controllers:
             spec = self.config.controllers[name]
         else:
@@ -186,6 +194,7 @@ class ControllerNode(BenchNode):
         while self.next_sample in self.references and self.next_sample in self.measurements:
             k = self.next_sample
             stamp = self.grid.stamp(k)
+            self.follow_time(stamp)
             command = self.safety.update(stamp, self.references.pop(k), self.measurements.pop(k))
             if k != self.zeroed_sample:
                 self.safety.publish(self.publisher, stamp, command)

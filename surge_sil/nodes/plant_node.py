@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped, WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from rclpy.qos import ReliabilityPolicy
-from rcl_interfaces.msg import SetParametersResult
 from rosgraph_msgs.msg import Clock
 
 from surge_sil.core.plant import Plant
@@ -56,7 +56,11 @@ def percentiles_us(values_ns: Sequence[float] | np.ndarray) -> dict[str, float]:
     data = np.asarray(values_ns, dtype=float) / 1e3
     if data.size == 0:
         return {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
-    return {"p50": float(np.percentile(data, 50)), "p99": float(np.percentile(data, 99)), "max": float(data.max())}
+    return {
+        "p50": float(np.percentile(data, 50)),
+        "p99": float(np.percentile(data, 99)),
+        "max": float(data.max()),
+    }
 
 
 class PlantNode(BenchNode):
@@ -65,30 +69,66 @@ class PlantNode(BenchNode):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("plant_node", **node_kwargs)
         self.config = declare_config(self)
-        scenario_name = declare(self, "scenario", "noise_wave", "scenario whose duration the run has",
-                                read_only=True)
+        scenario_name = declare(
+            self, "scenario", "noise_wave", "scenario whose duration the run has", read_only=True
+        )
         scenario = self.config.scenario(scenario_name)
-        self.mode = declare(self, "mode", "lockstep", "lockstep (deterministic, as fast as possible) or realtime",
-                            read_only=True, choices=MODES)
-        duration = declare(self, "duration", 0.0, "simulated time [s]; 0 = the scenario's", read_only=True,
-                           floating=(0.0, 1e7))
-        self.step_timeout = declare(self, "step_timeout", 5.0,
-                                    "wall seconds to wait for u_k and d_k before giving up", floating=(1e-3, 3600.0))
-        self.connect_timeout = declare(self, "connect_timeout", 30.0,
-                                       "wall seconds to wait for the graph to connect before k = 0",
-                                       floating=(1e-3, 3600.0))
-        self.real_time_factor = declare(self, "real_time_factor", 0.0,
-                                        "lockstep pacing: simulated s per wall s; 0 = as fast as possible",
-                                        floating=(0.0, 1e6))
-        self.expected_subscribers = declare(self, "expected_subscribers", 1,
-                                            "matched readers /surge/true_speed needs before k = 0 (sensor, recorder)",
-                                            read_only=True, integer=(0, 1000))
+        self.mode = declare(
+            self,
+            "mode",
+            "lockstep",
+            "lockstep (deterministic, as fast as possible) or realtime",
+            read_only=True,
+            choices=MODES,
+        )
+        duration = declare(
+            self,
+            "duration",
+            0.0,
+            "simulated time [s]; 0 = the scenario's",
+            read_only=True,
+            floating=(0.0, 1e7),
+        )
+        self.step_timeout = declare(
+            self,
+            "step_timeout",
+            5.0,
+            "wall seconds to wait for u_k and d_k before giving up",
+            floating=(1e-3, 3600.0),
+        )
+        self.connect_timeout = declare(
+            self,
+            "connect_timeout",
+            30.0,
+            "wall seconds to wait for the graph to connect before k = 0",
+            floating=(1e-3, 3600.0),
+        )
+        self.real_time_factor = declare(
+            self,
+            "real_time_factor",
+            0.0,
+            "lockstep pacing: simulated s per wall s; 0 = as fast as possible",
+            floating=(0.0, 1e6),
+        )
+        self.expected_subscribers = declare(
+            self,
+            "expected_subscribers",
+            1,
+            "matched readers /surge/true_speed needs before k = 0 (sensor, recorder)",
+            read_only=True,
+            integer=(0, 1000),
+        )
         self.expected_clock_subscribers = declare(
-            self, "expected_clock_subscribers", 2,
-            "reliable /clock readers needed before k = 0 (wave, reference, recorder; use_sim_time clocks aside)",
-            read_only=True, integer=(0, 1000))
-        self.report_file = declare(self, "report_file", "", "write the run summary (JSON) here at shutdown",
-                                   read_only=True)
+            self,
+            "expected_clock_subscribers",
+            2,
+            "reliable /clock readers needed before k = 0 (wave, reference, recorder; sim-time clocks aside)",
+            read_only=True,
+            integer=(0, 1000),
+        )
+        self.report_file = declare(
+            self, "report_file", "", "write the run summary (JSON) here at shutdown", read_only=True
+        )
         self.grid = SampleGrid(self.config)
         self.samples = round((duration or scenario.duration) / self.grid.dt) + 1
         self.plant = Plant(self.config.plant)
@@ -96,9 +136,11 @@ class PlantNode(BenchNode):
         self.clock_publisher = self.create_publisher(Clock, TOPIC_CLOCK, BENCH_QOS)
         self.speed_publisher = self.create_publisher(TwistStamped, TOPIC_TRUE_SPEED, BENCH_QOS)
         self.command_subscription = self.create_subscription(
-            WrenchStamped, TOPIC_THRUST_CMD, self._on_command, BENCH_QOS, raw=True)
+            WrenchStamped, TOPIC_THRUST_CMD, self._on_command, BENCH_QOS, raw=True
+        )
         self.disturbance_subscription = self.create_subscription(
-            WrenchStamped, TOPIC_DISTURBANCE, self._on_disturbance, BENCH_QOS, raw=True)
+            WrenchStamped, TOPIC_DISTURBANCE, self._on_disturbance, BENCH_QOS, raw=True
+        )
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.k = -1  # last sample published; -1 while connecting
@@ -112,12 +154,16 @@ class PlantNode(BenchNode):
         self.start_ns = 0
         self.end_ns = 0
         self.waiting_since = 0
-        self.publish_ns = np.zeros(self.samples, dtype=np.int64)  # wall time each y_k left
-        self.command_latency_ns: list[int] = []
+        # Per-sample wall times and latencies, allocated and touched up front (np.full, not lazily
+        # zeroed pages): 16 bytes a sample for the whole run, so resident memory stays flat while it runs.
+        self.publish_ns = np.full(self.samples, 0, dtype=np.int64)  # wall time each y_k left
+        self.command_latency_ns = np.full(self.samples, -1, dtype=np.int64)  # -1: no command seen yet
         self.late_steps = 0
         self.stale_messages = 0
         self.get_logger().info(
-            f"{self.mode}: scenario {scenario_name}, {self.samples} samples at {self.config.plant.rate_hz:g} Hz")
+            f"{self.mode}: scenario {scenario_name}, {self.samples} samples at "
+            f"{self.config.plant.rate_hz:g} Hz"
+        )
 
     # --- parameters ------------------------------------------------------------------------------
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -141,8 +187,10 @@ class PlantNode(BenchNode):
         k = self.grid.index(stamp)
         if k is None or (self.mode == "lockstep" and k < max(self.k, 0)):
             self.stale_messages += 1
-            self.get_logger().warning(f"ignoring {topic} stamped {stamp} ns (off the grid or already used)",
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f"ignoring {topic} stamped {stamp} ns (off the grid or already used)",
+                throttle_duration_sec=1.0,
+            )
             return None
         return k, value
 
@@ -154,8 +202,8 @@ class PlantNode(BenchNode):
         if self.mode == "realtime":
             if k > self.last_command[0]:
                 self.last_command = sample
-            if 0 <= k < self.samples and self.publish_ns[k]:
-                self.command_latency_ns.append(time.monotonic_ns() - int(self.publish_ns[k]))
+            if 0 <= k < self.samples and self.publish_ns[k] and self.command_latency_ns[k] < 0:
+                self.command_latency_ns[k] = time.monotonic_ns() - int(self.publish_ns[k])
             if k >= self.samples - 1 and self.k >= self.samples - 1:
                 self._finish()
             return
@@ -176,6 +224,7 @@ class PlantNode(BenchNode):
     # --- lockstep --------------------------------------------------------------------------------
     def _publish(self, k: int) -> None:
         stamp = self.grid.stamp(k)
+        self.follow_time(stamp)
         # y_k first: the sensor -> controller chain is the critical path; /clock feeds the parallel ones.
         self.speed_publisher.publish(self.codec.encode(stamp, self.plant.output()))
         self.clock_publisher.publish(encode_clock(stamp))
@@ -245,14 +294,18 @@ class PlantNode(BenchNode):
         gaps = []
         readers = self.speed_publisher.get_subscription_count()
         if readers < self.expected_subscribers:
-            gaps.append(f"{self.speed_publisher.topic_name}: {readers} of {self.expected_subscribers} readers")
+            gaps.append(
+                f"{self.speed_publisher.topic_name}: {readers} of {self.expected_subscribers} readers"
+            )
         clock_topic = self.clock_publisher.topic_name
         endpoints = self.get_subscriptions_info_by_topic(clock_topic)
         reliable = sum(1 for e in endpoints if e.qos_profile.reliability == ReliabilityPolicy.RELIABLE)
         matched = self.clock_publisher.get_subscription_count()
         if reliable < self.expected_clock_subscribers or matched < len(endpoints):
-            gaps.append(f"{clock_topic}: {reliable} of {self.expected_clock_subscribers} reliable readers "
-                        f"({matched} of {len(endpoints)} matched)")
+            gaps.append(
+                f"{clock_topic}: {reliable} of {self.expected_clock_subscribers} reliable readers "
+                f"({matched} of {len(endpoints)} matched)"
+            )
         for subscription in (self.command_subscription, self.disturbance_subscription):
             if subscription.get_publisher_count() < 1:
                 gaps.append(f"{subscription.topic_name}: no publisher")
@@ -277,11 +330,18 @@ class PlantNode(BenchNode):
 
     def _time_out(self) -> None:
         k = self.k
-        missing = [topic for topic, buffer in ((self.command_subscription.topic_name, self.commands),
-                                               (self.disturbance_subscription.topic_name, self.disturbances))
-                   if k not in buffer]
-        self.fail(f"step timeout: waited {self.step_timeout:g} s for {' and '.join(missing)} stamped "
-                  f"t = {self.grid.time(k):.3f} s (sample {k} of {self.samples}); is its node running?")
+        missing = [
+            topic
+            for topic, buffer in (
+                (self.command_subscription.topic_name, self.commands),
+                (self.disturbance_subscription.topic_name, self.disturbances),
+            )
+            if k not in buffer
+        ]
+        self.fail(
+            f"step timeout: waited {self.step_timeout:g} s for {' and '.join(missing)} stamped "
+            f"t = {self.grid.time(k):.3f} s (sample {k} of {self.samples}); is its node running?"
+        )
 
     # --- real time -------------------------------------------------------------------------------
     def _tick(self, now_ns: int) -> None:
@@ -304,7 +364,9 @@ class PlantNode(BenchNode):
     def _finish(self) -> None:
         self.end_ns = time.monotonic_ns()
         self.finished = True
-        self.get_logger().info(f"run complete: {self.samples} samples in {(self.end_ns - self.start_ns) / 1e9:.3f} s")
+        self.get_logger().info(
+            f"run complete: {self.samples} samples in {(self.end_ns - self.start_ns) / 1e9:.3f} s"
+        )
 
     def report(self) -> dict[str, Any]:
         """Run summary: status, samples, wall time, and in real time the jitter and latency statistics."""
@@ -324,7 +386,7 @@ class PlantNode(BenchNode):
             periods = np.diff(self.publish_ns[:steps_done]).astype(float)
             summary["period_us"] = percentiles_us(periods)
             summary["jitter_us"] = percentiles_us(np.abs(periods - self.grid.dt_ns))
-            summary["latency_us"] = percentiles_us(self.command_latency_ns)
+            summary["latency_us"] = percentiles_us(self.command_latency_ns[self.command_latency_ns >= 0])
             summary["late_steps"] = self.late_steps
         return summary
 
@@ -334,9 +396,11 @@ class PlantNode(BenchNode):
         if self.mode == "realtime" and "jitter_us" in summary:
             jitter, latency = summary["jitter_us"], summary["latency_us"]
             self.get_logger().info(
-                f"step-period jitter p50 {jitter['p50']:.1f} us, p99 {jitter['p99']:.1f} us; sensor-to-command "
+                f"step-period jitter p50 {jitter['p50']:.1f} us, p99 {jitter['p99']:.1f} us; "
+                f"sensor-to-command "
                 f"latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us; "
-                f"{summary['late_steps']} steps held an older command")
+                f"{summary['late_steps']} steps held an older command"
+            )
         if self.report_file:
             Path(self.report_file).write_text(json.dumps(summary, indent=2))
 

@@ -41,6 +41,9 @@ from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.nodes.common import Spinner, StopRequests
 
+#: Seconds the recorder lets messages accumulate between wake-ups.
+RECORD_BATCH_S = 0.02
+
 #: Run-metadata parameters, stored in metadata.yaml custom_data as ``surge_sil.<name>`` (strings).
 METADATA_PARAMETERS = (
     "scenario",
@@ -267,9 +270,9 @@ def main(args: list[str] | None = None) -> int:
         print(f"recorder_node: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return error.exit_code
-    spinner = Spinner(
-        [node], stops
-    )  # raw messages taken straight from an rcl wait set, no executor per message
+    # Raw messages straight from an rcl wait set, woken once per 20 ms batch: the recorder is off the
+    # loop's critical path, so batching halves its CPU without slowing the graph.
+    spinner = Spinner([node], stops, batch_s=RECORD_BATCH_S)
     try:
         record(node, spinner.spin_once, stops)
     finally:

@@ -19,9 +19,9 @@ from surge_sil.nodes.common import (
     BenchNode,
     SampleGrid,
     StampedCodec,
-    decode_clock,
     declare,
     declare_config,
+    decode_clock,
     run_node,
 )
 
@@ -32,11 +32,17 @@ class ReferenceNode(BenchNode):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("reference_node", **node_kwargs)
         config = declare_config(self)
-        scenario = config.scenario(declare(self, "scenario", "noise_wave", "scenario whose reference applies",
-                                           read_only=True))
-        expected = declare(self, "expected_subscribers", 1,
-                           "matched readers /surge/reference needs before the reference listens to /clock",
-                           read_only=True, integer=(0, 1000))
+        scenario = config.scenario(
+            declare(self, "scenario", "noise_wave", "scenario whose reference applies", read_only=True)
+        )
+        expected = declare(
+            self,
+            "expected_subscribers",
+            1,
+            "matched readers /surge/reference needs before the reference listens to /clock",
+            read_only=True,
+            integer=(0, 1000),
+        )
         self.reference = scenario.reference
         self.grid = SampleGrid(config)
         self.codec = StampedCodec()
@@ -54,6 +60,7 @@ class ReferenceNode(BenchNode):
         if k is None or k <= self.last_sample:
             return
         self.last_sample = k
+        self.follow_time(stamp)
         self.publisher.publish(self.codec.encode(stamp, self.reference))
 
 

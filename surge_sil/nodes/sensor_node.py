@@ -41,16 +41,30 @@ class SensorNode(BenchNode):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("sensor_node", **node_kwargs)
         config = declare_config(self)
-        scenario = config.scenario(declare(self, "scenario", "noise_wave", "scenario whose noise σ applies",
-                                           read_only=True))
-        seed = declare(self, "seed", 0, "noise seed: numpy.random.default_rng(seed)", read_only=True,
-                       integer=(0, 2**63 - 1))
-        expected = declare(self, "expected_subscribers", 1,
-                           "matched readers /surge/measured_speed needs before the sensor listens",
-                           read_only=True, integer=(0, 1000))
+        scenario = config.scenario(
+            declare(self, "scenario", "noise_wave", "scenario whose noise σ applies", read_only=True)
+        )
+        seed = declare(
+            self,
+            "seed",
+            0,
+            "noise seed: numpy.random.default_rng(seed)",
+            read_only=True,
+            integer=(0, 2**63 - 1),
+        )
+        expected = declare(
+            self,
+            "expected_subscribers",
+            1,
+            "matched readers /surge/measured_speed needs before the sensor listens",
+            read_only=True,
+            integer=(0, 1000),
+        )
         self.noise = SensorNoise(scenario.noise_std, seed)
-        faults = {name: declare(self, name, default, text, read_only=True)
-                  for name, (default, text) in FAULT_PARAMETERS.items()}
+        faults = {
+            name: declare(self, name, default, text, read_only=True)
+            for name, (default, text) in FAULT_PARAMETERS.items()
+        }
         try:
             self.faults = SensorFaults.from_parameters(config.plant.dt, faults)
         except ConfigError as error:
@@ -70,12 +84,15 @@ class SensorNode(BenchNode):
         stamp, speed = self.codec.decode(payload)
         k = self.grid.index(stamp)
         if k is None or k < self.next_sample:
-            self.get_logger().warning(f"ignoring true speed stamped {stamp} ns (off the grid or repeated)",
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f"ignoring true speed stamped {stamp} ns (off the grid or repeated)",
+                throttle_duration_sec=1.0,
+            )
             return
         self.pending[k] = speed
         while self.next_sample in self.pending:
             k = self.next_sample
+            self.follow_time(self.grid.stamp(k))
             measured = self.pending.pop(k) + self.noise.next()
             fault = self.faults.next()
             if fault != "drop":

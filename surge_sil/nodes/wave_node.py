@@ -21,9 +21,9 @@ from surge_sil.nodes.common import (
     BenchNode,
     SampleGrid,
     StampedCodec,
-    decode_clock,
     declare,
     declare_config,
+    decode_clock,
     run_node,
 )
 
@@ -34,13 +34,25 @@ class WaveNode(BenchNode):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("wave_node", **node_kwargs)
         config = declare_config(self)
-        scenario = config.scenario(declare(self, "scenario", "noise_wave", "scenario whose wave applies",
-                                           read_only=True))
-        seed = declare(self, "seed", 0, "seed of an irregular (JONSWAP) sea's phases", read_only=True,
-                       integer=(0, 2**63 - 1))
-        expected = declare(self, "expected_subscribers", 1,
-                           "matched readers /surge/disturbance needs before the wave listens to /clock",
-                           read_only=True, integer=(0, 1000))
+        scenario = config.scenario(
+            declare(self, "scenario", "noise_wave", "scenario whose wave applies", read_only=True)
+        )
+        seed = declare(
+            self,
+            "seed",
+            0,
+            "seed of an irregular (JONSWAP) sea's phases",
+            read_only=True,
+            integer=(0, 2**63 - 1),
+        )
+        expected = declare(
+            self,
+            "expected_subscribers",
+            1,
+            "matched readers /surge/disturbance needs before the wave listens to /clock",
+            read_only=True,
+            integer=(0, 1000),
+        )
         self.wave = Wave(scenario.wave, seed)
         self.grid = SampleGrid(config)
         self.codec = StampedCodec()
@@ -59,6 +71,7 @@ class WaveNode(BenchNode):
         if k is None or k <= self.last_sample:
             return
         self.last_sample = k
+        self.follow_time(stamp)
         self.publisher.publish(self.codec.encode(stamp, self.wave.value(self.grid.time(k))))
 
 

@@ -161,7 +161,6 @@ def test_sourced_colcon_install_runs_from_its_own_prefix(colcon_install: Path, t
     assert cli.stdout.startswith("usage: surge-sil")
 
 
-GRAPH_DOMAIN_ID = "122"  # packaging's ROS_DOMAIN_ID range is 120-129
 SHORT_RUN_S = 0.5  # 101 samples at 200 Hz: enough to prove the graph steps, short enough for CI
 
 
@@ -181,14 +180,16 @@ def stop_all(processes: dict[str, subprocess.Popen[str]]) -> dict[str, str]:
 
 
 @pytest.mark.timeout(240)
-def test_installed_executables_run_a_lockstep_graph(colcon_install: Path, tmp_path: Path) -> None:
+def test_installed_nodes_run_a_lockstep_graph(
+    colcon_install: Path, tmp_path: Path, ros_env: dict[str, str]
+) -> None:
     """What `ros2 run surge_sil <node>` starts: the five bench nodes from lib/surge_sil, one short run."""
     prefix = colcon_install / PACKAGE
     config = prefix / "share" / PACKAGE / "config"
     plant_parameters = yaml.safe_load((config / "plant.yaml").read_text())["/**"]["ros__parameters"]
     rate_hz = plant_parameters["plant"]["rate_hz"]
     environment = sourced_environment(colcon_install)
-    environment.update(ROS_DOMAIN_ID=GRAPH_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    environment.update({name: ros_env[name] for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
     parameter_files = []
     for name in ("plant", "scenarios", "controllers"):
         parameter_files += ["--params-file", str(config / f"{name}.yaml")]

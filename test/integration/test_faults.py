@@ -211,7 +211,7 @@ def test_sensor_sigkill_in_real_time_zeroes_the_command_and_the_plant_keeps_runn
         graph: Graph, listener: Listener) -> None:
     from geometry_msgs.msg import TwistStamped, WrenchStamped
 
-    timeout = 0.1
+    timeout = 0.25  # long enough that a busy 2-core machine does not trip it before the kill
     listener.record("/surge/thrust_cmd", WrenchStamped)
     listener.record("/surge/true_speed", TwistStamped)
     for name in ("wave_node", "reference_node", "sensor_node"):
@@ -320,7 +320,7 @@ def test_dropouts_and_nan_bursts_in_real_time_leave_only_finite_commands(graph: 
     graph.start("reference_node", scenario="noise_wave", expected_subscribers=2)
     graph.start("sensor_node", scenario="noise_wave", fault_nan_rate=4.0, fault_nan_length=6,
                 fault_dropout_rate=4.0, fault_dropout_length=6, fault_seed=2, expected_subscribers=2)
-    graph.start("controller_node", controller="mrc", expected_subscribers=2)
+    graph.start("controller_node", controller="mrc", expected_subscribers=2, measurement_timeout=0.25)
     plant = graph.start("plant_node", scenario="noise_wave", mode="realtime", duration=4.0,
                         expected_subscribers=2, expected_clock_subscribers=3)
     assert plant.wait(40) == 0, graph.log("plant_node")

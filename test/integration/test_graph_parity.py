@@ -30,23 +30,51 @@ STORE = get_typestore(Stores.ROS2_JAZZY)
 
 def series(bag: Path) -> dict[str, np.ndarray]:
     """Every recorded value by topic, deserialized with rosbags (independent of the package's reader)."""
-    fields = {"/surge/true_speed": lambda m: m.twist.linear.x, "/surge/thrust_cmd": lambda m: m.wrench.force.x,
-              "/surge/measured_speed": lambda m: m.twist.linear.x, "/surge/disturbance": lambda m: m.wrench.force.x}
+    fields = {
+        "/surge/true_speed": lambda m: m.twist.linear.x,
+        "/surge/thrust_cmd": lambda m: m.wrench.force.x,
+        "/surge/measured_speed": lambda m: m.twist.linear.x,
+        "/surge/disturbance": lambda m: m.wrench.force.x,
+    }
     values: dict[str, list[float]] = {topic: [] for topic in fields}
     with Reader(bag) as reader:
         connections = [c for c in reader.connections if c.topic in fields]
         for connection, _, payload in reader.messages(connections=connections):
-            values[connection.topic].append(fields[connection.topic](STORE.deserialize_cdr(payload, connection.msgtype)))
+            values[connection.topic].append(
+                fields[connection.topic](STORE.deserialize_cdr(payload, connection.msgtype))
+            )
     return {topic: np.array(v) for topic, v in values.items()}
 
 
 @pytest.fixture(scope="module")
-def composed_run(tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str]) -> tuple[Path, dict]:
+def composed_run(
+    tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str]
+) -> tuple[Path, dict]:
     root = tmp_path_factory.mktemp("parity") / "bags"
     result = subprocess.run(
-        [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", SCENARIO, "--controller", "all", "--compose",
-         "--seed", str(SEED), "--bag", str(root), "--format", "json"],
-        env=module_ros_env, capture_output=True, text=True, timeout=170, check=False)
+        [
+            sys.executable,
+            "-m",
+            "surge_sil.cli",
+            "run",
+            "--scenario",
+            SCENARIO,
+            "--controller",
+            "all",
+            "--compose",
+            "--seed",
+            str(SEED),
+            "--bag",
+            str(root),
+            "--format",
+            "json",
+        ],
+        env=module_ros_env,
+        capture_output=True,
+        text=True,
+        timeout=170,
+        check=False,
+    )
     assert result.returncode == 0, result.stderr
     return root, json.loads(result.stdout)
 
@@ -57,8 +85,12 @@ def test_lockstep_graph_matches_sampled_simulation(composed_run: tuple[Path, dic
     root, printed = composed_run
     recorded = series(root / preset)
     offline = simulate(load_config(), SCENARIO, preset, mode="sampled", seed=SEED)
-    for topic, expected in (("/surge/true_speed", offline.y[0]), ("/surge/thrust_cmd", offline.u[0]),
-                            ("/surge/measured_speed", offline.y_m[0]), ("/surge/disturbance", offline.d[0])):
+    for topic, expected in (
+        ("/surge/true_speed", offline.y[0]),
+        ("/surge/thrust_cmd", offline.u[0]),
+        ("/surge/measured_speed", offline.y_m[0]),
+        ("/surge/disturbance", offline.d[0]),
+    ):
         assert recorded[topic].shape == expected.shape, topic
         assert np.max(np.abs(recorded[topic] - expected)) <= 1e-9 * np.ptp(expected), topic
     metrics = offline.metrics()

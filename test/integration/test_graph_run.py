@@ -25,13 +25,27 @@ pytestmark = pytest.mark.integration
 
 SCENARIO, PRESET, SEED = "noise_wave", "mrc", 7
 SAMPLES = 10_001
-TOPICS = ("/surge/reference", "/surge/true_speed", "/surge/measured_speed", "/surge/thrust_cmd",
-          "/surge/disturbance", "/clock")
+TOPICS = (
+    "/surge/reference",
+    "/surge/true_speed",
+    "/surge/measured_speed",
+    "/surge/thrust_cmd",
+    "/surge/disturbance",
+    "/clock",
+)
 
 
-def surge_sil(args: list[str], env: dict[str, str], timeout: float = 150.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "surge_sil.cli", *args], env=env, capture_output=True, text=True,
-                          timeout=timeout, check=False)
+def surge_sil(
+    args: list[str], env: dict[str, str], timeout: float = 150.0
+) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "surge_sil.cli", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
 
 
 def messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
@@ -70,10 +84,18 @@ def test_multiprocess_bag_matches_the_sampled_simulation_sample_by_sample(runs: 
 
     store = get_typestore(Stores.ROS2_JAZZY)
     recorded = messages(runs["root"] / "multi")
-    y = np.array([store.deserialize_cdr(p, "geometry_msgs/msg/TwistStamped").twist.linear.x
-                  for _, p in recorded["/surge/true_speed"]])
-    u = np.array([store.deserialize_cdr(p, "geometry_msgs/msg/WrenchStamped").wrench.force.x
-                  for _, p in recorded["/surge/thrust_cmd"]])
+    y = np.array(
+        [
+            store.deserialize_cdr(p, "geometry_msgs/msg/TwistStamped").twist.linear.x
+            for _, p in recorded["/surge/true_speed"]
+        ]
+    )
+    u = np.array(
+        [
+            store.deserialize_cdr(p, "geometry_msgs/msg/WrenchStamped").wrench.force.x
+            for _, p in recorded["/surge/thrust_cmd"]
+        ]
+    )
     offline = simulate(load_config(), SCENARIO, PRESET, mode="sampled", seed=SEED)
     assert np.max(np.abs(y - offline.y[0])) <= 1e-9 * np.ptp(offline.y[0])
     assert np.max(np.abs(u - offline.u[0])) <= 1e-9 * np.ptp(offline.u[0])
@@ -94,8 +116,10 @@ def test_bags_hold_every_sample_and_open_in_rosbags_and_mcap(runs: dict) -> None
         (mcap_file,) = bag.glob("*.mcap")
         with mcap_file.open("rb") as stream:
             reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            decoded = [(channel.topic, message.log_time, ros.header.stamp.sec, ros.header.stamp.nanosec)
-                       for _, channel, message, ros in reader.iter_decoded_messages(topics=["/surge/true_speed"])]
+            decoded = [
+                (channel.topic, message.log_time, ros.header.stamp.sec, ros.header.stamp.nanosec)
+                for _, channel, message, ros in reader.iter_decoded_messages(topics=["/surge/true_speed"])
+            ]
             assert schema_encoding(reader) == {"ros2msg"}
         assert len(decoded) == SAMPLES
         assert decoded[-1] == ("/surge/true_speed", 50 * 10**9, 50, 0)

@@ -1,0 +1,170 @@
+"""Speed of the node graph against a bare rclpy relay chain measured in the same run.
+
+Measures, on this machine and in one go:
+  1. a relay chain of 3 processes (the lockstep critical path plant -> sensor -> controller -> plant has
+     3 hops): bare rclpy publishers/subscriptions, raw TwistStamped, the same wait-set loop the nodes use;
+  2. `surge-sil run` of the 50 s noise+wave scenario (10,001 lockstep steps), one process per node, as a
+     whole command (start-up and shutdown included) and per step inside the loop; then --compose;
+  3. the real-time mode at 200 Hz: step-period jitter and sensor-to-command latency, p50/p99.
+Prints the ratios against the targets: graph per-step time <= 1.5x the chain's, whole run >= 5x real time.
+
+Usage: python bench/bench_graph.py [--steps N] [--domain D] [--skip-realtime]
+(sets ROS_DOMAIN_ID=D, default 39, and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST for everything it starts)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HOPS = 3
+SIMULATED_S = 50.0
+
+
+def relay(index: int, steps: int) -> None:
+    """One process of the chain: forward every message on /bench_chain<i-1> to /bench_chain<i>."""
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.node import Node
+
+    from surge_sil.nodes.common import BENCH_QOS, Spinner, StampedCodec, init_ros
+
+    stops = init_ros([])
+    node = Node(f"bench_chain{index}")
+    publisher = node.create_publisher(TwistStamped, f"/bench_chain{index}", BENCH_QOS)
+    codec = StampedCodec()
+    state = {"count": 0, "started": 0.0, "elapsed": 0.0}
+
+    def forward(payload: bytes) -> None:
+        stamp, value = codec.decode(payload)
+        if index == 0:
+            state["count"] += 1
+            if state["count"] > steps:
+                state["elapsed"] = time.perf_counter() - state["started"]
+                return
+        publisher.publish(codec.encode(stamp, value))
+
+    node.create_subscription(TwistStamped, f"/bench_chain{(index - 1) % HOPS}", forward, BENCH_QOS, raw=True)
+    spinner = Spinner([node], stops)
+    spinner.spin_until(
+        lambda: (
+            publisher.get_subscription_count() >= 1
+            and node.count_publishers(f"/bench_chain{(index - 1) % HOPS}") >= 1
+        )
+    )
+    if index == 0:
+        time.sleep(0.5)  # every relay's own output is matched by now (they started before us)
+        state["started"] = time.perf_counter()
+        publisher.publish(codec.encode(0, 0.0))
+        deadline = time.monotonic() + 300
+        if (
+            not spinner.spin_until(lambda: state["elapsed"] > 0 or time.monotonic() > deadline)
+            or not state["elapsed"]
+        ):
+            raise SystemExit("relay chain lost a message (a relay was not matched yet); run again")
+        print(f"{state['elapsed'] / steps * 1e6:.1f}", flush=True)
+    else:
+        spinner.spin_until(lambda: False)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def chain_step_us(steps: int, env: dict[str, str]) -> float:
+    """Per-step time of the 3-hop chain [us]."""
+    script = str(Path(__file__).resolve())
+    relays = [
+        subprocess.Popen([sys.executable, script, "--relay", str(i), "--steps", str(steps)], env=env)
+        for i in range(1, HOPS)
+    ]
+    try:
+        head = subprocess.run(
+            [sys.executable, script, "--relay", "0", "--steps", str(steps)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=True,
+        )
+    finally:
+        for process in relays:
+            process.send_signal(2)
+        for process in relays:
+            process.wait(timeout=10)
+    return float(head.stdout.strip().splitlines()[-1])
+
+
+def surge_sil_run(args: list[str], env: dict[str, str]) -> tuple[float, str]:
+    """(wall seconds of the whole command, its stderr)."""
+    started = time.perf_counter()
+    result = subprocess.run(
+        [sys.executable, "-m", "surge_sil.cli", "run", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    wall = time.perf_counter() - started
+    if result.returncode != 0:
+        raise SystemExit(f"surge-sil run {' '.join(args)} failed: {result.stderr.strip()}")
+    return wall, result.stderr
+
+
+def main() -> None:
+    """Run the three measurements and print the figures and ratios."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=10_001, help="relay-chain round trips (default 10,001)")
+    parser.add_argument("--domain", type=int, default=39, help="ROS_DOMAIN_ID to use (default 39)")
+    parser.add_argument("--skip-realtime", action="store_true", help="skip the 200 Hz real-time measurement")
+    parser.add_argument("--relay", type=int, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.relay is not None:
+        relay(args.relay, args.steps)
+        return
+    env = {**os.environ, "ROS_DOMAIN_ID": str(args.domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    chain_us = chain_step_us(args.steps, env)
+    print(
+        f"relay chain ({HOPS} processes, {HOPS} hops/step): {chain_us:.0f} us/step "
+        f"({1e6 / chain_us:.0f} steps/s)"
+    )
+    with tempfile.TemporaryDirectory() as scratch:
+        for label, extra in (("multi-process", []), ("composed", ["--compose"])):
+            wall, stderr = surge_sil_run(
+                ["--scenario", "noise_wave", "--bag", f"{scratch}/{label}", "--format", "json", *extra], env
+            )
+            loop = re.search(r"\((\d+) steps/s in the loop\)", stderr)
+            steps_per_s = float(loop.group(1)) if loop else float("nan")
+            graph_us = 1e6 / steps_per_s
+            print(
+                f"surge-sil run {label}: {steps_per_s:.0f} steps/s in the loop ({graph_us:.0f} us/step, "
+                f"{graph_us / chain_us:.2f}x the chain; target <= 1.5x); whole run {wall:.2f} s = "
+                f"{SIMULATED_S / wall:.1f}x real time (target >= 5x)"
+            )
+        if not args.skip_realtime:
+            _, stderr = surge_sil_run(
+                [
+                    "--mode",
+                    "realtime",
+                    "--scenario",
+                    "noise_wave",
+                    "--duration",
+                    "10",
+                    "--bag",
+                    f"{scratch}/realtime",
+                    "--format",
+                    "json",
+                ],
+                env,
+            )
+            timing = re.search(r"step-period jitter .*", stderr)
+            print(f"real time at 200 Hz (10 s): {timing.group(0) if timing else stderr.strip()}")
+
+
+if __name__ == "__main__":
+    main()
