@@ -28,6 +28,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 
 from surge_sil.core.config import SilConfig, config_from_mapping
 from surge_sil.core.errors import SurgeSilError
@@ -544,6 +545,38 @@ class BenchNode(Node):
         """Before exiting: let every reader acknowledge what this node published (nothing is lost)."""
         for publisher in self.publishers:
             publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * NS_PER_S)))
+
+
+class ClockDrivenSource(BenchNode):
+    """A node that answers every /clock tick on the sample grid with one stamped value (wave, reference).
+
+    Subclasses call ``start_source`` at the end of ``__init__`` and implement ``value_at(k)``; ticks off
+    the grid or already answered (e.g. from a bag player) are ignored.
+    """
+
+    def start_source(self, config: SilConfig, message_type: type, topic: str, expected_readers: int) -> None:
+        """Create the output; listen to /clock once it has ``expected_readers`` matched readers."""
+        self.grid = SampleGrid(config)
+        self.codec = StampedCodec()
+        self.last_sample = -1
+        self.publisher = self.create_publisher(message_type, topic, BENCH_QOS)
+        self.open_when_matched([self.publisher], expected_readers, self._listen)
+
+    def value_at(self, k: int) -> float:
+        """The value published for sample k."""
+        raise NotImplementedError
+
+    def _listen(self) -> None:
+        self.create_subscription(Clock, TOPIC_CLOCK, self._on_clock, BENCH_QOS, raw=True)
+
+    def _on_clock(self, payload: bytes) -> None:
+        stamp = decode_clock(payload)
+        k = self.grid.index(stamp)
+        if k is None or k <= self.last_sample:
+            return
+        self.last_sample = k
+        self.follow_time(stamp)
+        self.publisher.publish(self.codec.encode(stamp, self.value_at(k)))
 
 
 def init_ros(args: Sequence[str] | None = None) -> StopRequests:

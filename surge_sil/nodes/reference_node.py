@@ -10,23 +10,11 @@ import sys
 from typing import Any
 
 from geometry_msgs.msg import TwistStamped
-from rosgraph_msgs.msg import Clock
 
-from surge_sil.nodes.common import (
-    BENCH_QOS,
-    TOPIC_CLOCK,
-    TOPIC_REFERENCE,
-    BenchNode,
-    SampleGrid,
-    StampedCodec,
-    declare,
-    declare_config,
-    decode_clock,
-    run_node,
-)
+from surge_sil.nodes.common import TOPIC_REFERENCE, ClockDrivenSource, declare, declare_config, run_node
 
 
-class ReferenceNode(BenchNode):
+class ReferenceNode(ClockDrivenSource):
     """Publishes the reference step on the sample grid of /clock."""
 
     def __init__(self, **node_kwargs: Any) -> None:
@@ -44,24 +32,12 @@ class ReferenceNode(BenchNode):
             integer=(0, 1000),
         )
         self.reference = scenario.reference
-        self.grid = SampleGrid(config)
-        self.codec = StampedCodec()
-        self.last_sample = -1
-        self.publisher = self.create_publisher(TwistStamped, TOPIC_REFERENCE, BENCH_QOS)
-        self.open_when_matched([self.publisher], expected, self._listen)
+        self.start_source(config, TwistStamped, TOPIC_REFERENCE, expected)
         self.get_logger().info(f"reference step {self.reference:g} m/s at t = 0")
 
-    def _listen(self) -> None:
-        self.create_subscription(Clock, TOPIC_CLOCK, self._on_clock, BENCH_QOS, raw=True)
-
-    def _on_clock(self, payload: bytes) -> None:
-        stamp = decode_clock(payload)
-        k = self.grid.index(stamp)
-        if k is None or k <= self.last_sample:
-            return
-        self.last_sample = k
-        self.follow_time(stamp)
-        self.publisher.publish(self.codec.encode(stamp, self.reference))
+    def value_at(self, k: int) -> float:
+        """The step: the same reference at every sample from t = 0."""
+        return self.reference
 
 
 def main(args: list[str] | None = None) -> int:

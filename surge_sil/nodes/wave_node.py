@@ -11,24 +11,12 @@ import sys
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
-from rosgraph_msgs.msg import Clock
 
 from surge_sil.core.disturbances import Wave
-from surge_sil.nodes.common import (
-    BENCH_QOS,
-    TOPIC_CLOCK,
-    TOPIC_DISTURBANCE,
-    BenchNode,
-    SampleGrid,
-    StampedCodec,
-    declare,
-    declare_config,
-    decode_clock,
-    run_node,
-)
+from surge_sil.nodes.common import TOPIC_DISTURBANCE, ClockDrivenSource, declare, declare_config, run_node
 
 
-class WaveNode(BenchNode):
+class WaveNode(ClockDrivenSource):
     """Publishes the scenario's wave force on the sample grid of /clock."""
 
     def __init__(self, **node_kwargs: Any) -> None:
@@ -54,25 +42,13 @@ class WaveNode(BenchNode):
             integer=(0, 1000),
         )
         self.wave = Wave(scenario.wave, seed)
-        self.grid = SampleGrid(config)
-        self.codec = StampedCodec()
-        self.last_sample = -1
-        self.publisher = self.create_publisher(WrenchStamped, TOPIC_DISTURBANCE, BENCH_QOS)
-        self.open_when_matched([self.publisher], expected, self._listen)
+        self.start_source(config, WrenchStamped, TOPIC_DISTURBANCE, expected)
         wave = scenario.wave
         self.get_logger().info("no wave" if wave is None else f"{wave.model} wave, seed {seed}")
 
-    def _listen(self) -> None:
-        self.create_subscription(Clock, TOPIC_CLOCK, self._on_clock, BENCH_QOS, raw=True)
-
-    def _on_clock(self, payload: bytes) -> None:
-        stamp = decode_clock(payload)
-        k = self.grid.index(stamp)
-        if k is None or k <= self.last_sample:
-            return
-        self.last_sample = k
-        self.follow_time(stamp)
-        self.publisher.publish(self.codec.encode(stamp, self.wave.value(self.grid.time(k))))
+    def value_at(self, k: int) -> float:
+        """d_k = Wave.value(t_k): the core's wave on the sample grid."""
+        return self.wave.value(self.grid.time(k))
 
 
 def main(args: list[str] | None = None) -> int:
