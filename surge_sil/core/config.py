@@ -403,15 +403,13 @@ def controllers_from_table(table: ParameterTable) -> dict[str, ControllerSpec]:
     return presets
 
 
-def merge_name_lists(paths: Sequence[Path | str], key: str) -> list[str]:
-    """Union of a name-list parameter over files, in order (extra preset files add to the list)."""
+def merge_name_lists(tables: Sequence[ParameterTable], key: str) -> list[str]:
+    """Union of a name-list parameter over already-read files, in order (extra preset files add names)."""
     names: list[str] = []
-    for path in paths:
-        table = read_parameter_file(path)
-        if key in table:
-            value = table[key].value
-            if isinstance(value, list):
-                names += [v for v in value if isinstance(v, str) and v not in names]
+    for table in tables:
+        value = table[key].value if key in table else None
+        if isinstance(value, list):
+            names += [v for v in value if isinstance(v, str) and v not in names]
     return names
 
 
@@ -452,9 +450,12 @@ def load_config(paths: Sequence[Path | str] | None = None, *, extra: Sequence[Pa
     files = [Path(p) for p in (paths if paths is not None else default_config_files())] + [
         Path(p) for p in extra
     ]
-    table = read_parameter_files(files)
+    tables = [read_parameter_file(path) for path in files]  # each file parsed once
+    table: ParameterTable = {}
+    for one in tables:
+        table.update(one)
     for key in ("controller_names", "scenario_names"):
-        merged = merge_name_lists(files, key)
+        merged = merge_name_lists(tables, key)
         if merged:
             table[key] = Parameter(merged, table[key].source)
     return config_from_table(table, files=[str(f) for f in files])
