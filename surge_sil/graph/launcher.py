@@ -299,6 +299,7 @@ def run_composed(spec: RunSpec) -> RunOutcome:
             spinner.spin_until(lambda: recorder.complete or time.monotonic() > deadline)
             spinner.drain_idle()
         for node in bench:
+            node.complete_pending()
             node.wait_for_acks(0.5)
         plant.close()
         spinner.shutdown()

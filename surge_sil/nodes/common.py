@@ -541,6 +541,9 @@ class BenchNode(Node):
         self.exit_code = exit_code
         self.finished = True
 
+    def complete_pending(self) -> None:
+        """On a stop request: publish what is already computed but not yet sent (no-op by default)."""
+
     def wait_for_acks(self, timeout_s: float = ACK_TIMEOUT_S) -> None:
         """Before exiting: let every reader acknowledge what this node published (nothing is lost)."""
         for publisher in self.publishers:
@@ -599,6 +602,9 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
     spinner = Spinner([node], stops)
     try:
         spinner.spin_until(lambda: node.finished)
+        if not node.finished:  # stopped by a signal: handle what already arrived, then send what is computed
+            spinner.drain()
+        node.complete_pending()
         node.wait_for_acks()
         close = getattr(node, "close", None)
         if close is not None:

@@ -258,6 +258,15 @@ class PlantNode(BenchNode):
                 return
             self._publish(k + 1)
 
+    def complete_pending(self) -> None:
+        """A stop during a paced lockstep wait: the plant already stepped with u_k, so publish y_{k+1}.
+
+        The record then always ends with the speed that follows the last command applied.
+        """
+        if self.mode == "lockstep" and self.next_event is not None and self.k >= 0 and not self.finished:
+            self.next_event = None
+            self._publish(self.k_pending)
+
     # --- time-driven work ------------------------------------------------------------------------
     def deadline_ns(self) -> int | None:
         """Connection polling, pacing, the real-time schedule, or the step timeout."""
