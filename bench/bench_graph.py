@@ -1,12 +1,15 @@
 """Speed of the node graph against a bare rclpy relay chain measured in the same run.
 
 Measures, on this machine and in one go:
-  1. a relay chain of 3 processes (the lockstep critical path plant -> sensor -> controller -> plant has
-     3 hops): bare rclpy publishers/subscriptions, raw TwistStamped, the same wait-set loop the nodes use;
+  1. bare rclpy relay rings (one process per hop, raw TwistStamped, the same wait-set loop the nodes use)
+     of 3 hops (the lockstep critical path plant -> sensor -> controller -> plant) and of 13 hops (every
+     delivery the graph makes per step: /clock to wave, reference and recorder; true_speed, measured_speed,
+     reference, disturbance and thrust_cmd each to its consumer and to the recorder);
   2. `surge-sil run` of the 50 s noise+wave scenario (10,001 lockstep steps), one process per node, as a
      whole command (start-up and shutdown included) and per step inside the loop; then --compose;
   3. the real-time mode at 200 Hz: step-period jitter and sensor-to-command latency, p50/p99.
-Prints the ratios against the targets: graph per-step time <= 1.5x the chain's, whole run >= 5x real time.
+Prints the ratios against the targets: graph per-step time <= 1.5x the chain's (against both rings),
+whole run >= 5x real time.
 
 Usage: python bench/bench_graph.py [--steps N] [--domain D] [--skip-realtime]
 (sets ROS_DOMAIN_ID=D, default 39, and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST for everything it starts)
@@ -23,12 +26,14 @@ import tempfile
 import time
 from pathlib import Path
 
-HOPS = 3
+CRITICAL_PATH_HOPS = 3
+#: Deliveries per lockstep step: /clock x3 (wave, reference, recorder), five stamped topics x2 each.
+GRAPH_DELIVERIES = 13
 SIMULATED_S = 50.0
 
 
-def relay(index: int, steps: int) -> None:
-    """One process of the chain: forward every message on /bench_chain<i-1> to /bench_chain<i>."""
+def relay(index: int, hops: int, steps: int) -> None:
+    """One process of a ring of ``hops``: forward every message on /bench_chain<i-1> to /bench_chain<i>."""
     import rclpy
     from geometry_msgs.msg import TwistStamped
     from rclpy.node import Node
@@ -50,16 +55,20 @@ def relay(index: int, steps: int) -> None:
                 return
         publisher.publish(codec.encode(stamp, value))
 
-    node.create_subscription(TwistStamped, f"/bench_chain{(index - 1) % HOPS}", forward, BENCH_QOS, raw=True)
+    node.create_subscription(TwistStamped, f"/bench_chain{(index - 1) % hops}", forward, BENCH_QOS, raw=True)
     spinner = Spinner([node], stops)
     spinner.spin_until(
         lambda: (
             publisher.get_subscription_count() >= 1
-            and node.count_publishers(f"/bench_chain{(index - 1) % HOPS}") >= 1
+            and node.count_publishers(f"/bench_chain{(index - 1) % hops}") >= 1
         )
     )
     if index == 0:
-        time.sleep(0.5)  # every relay's own output is matched by now (they started before us)
+        topics = [f"/bench_chain{i}" for i in range(hops)]
+        spinner.spin_until(
+            lambda: all(node.count_publishers(t) >= 1 and node.count_subscribers(t) >= 1 for t in topics)
+        )
+        time.sleep(0.5)  # every relay has seen its own reader and writer by now
         state["started"] = time.perf_counter()
         publisher.publish(codec.encode(0, 0.0))
         deadline = time.monotonic() + 300
@@ -75,16 +84,16 @@ def relay(index: int, steps: int) -> None:
     rclpy.try_shutdown()
 
 
-def chain_step_us(steps: int, env: dict[str, str]) -> float:
-    """Per-step time of the 3-hop chain [us]."""
+def chain_step_us(hops: int, steps: int, env: dict[str, str]) -> float:
+    """Per-step (one trip round the ring) time of a ``hops``-process relay ring [us]."""
     script = str(Path(__file__).resolve())
+    ring = ["--hops", str(hops), "--steps", str(steps)]
     relays = [
-        subprocess.Popen([sys.executable, script, "--relay", str(i), "--steps", str(steps)], env=env)
-        for i in range(1, HOPS)
+        subprocess.Popen([sys.executable, script, "--relay", str(i), *ring], env=env) for i in range(1, hops)
     ]
     try:
         head = subprocess.run(
-            [sys.executable, script, "--relay", "0", "--steps", str(steps)],
+            [sys.executable, script, "--relay", "0", *ring],
             env=env,
             capture_output=True,
             text=True,
@@ -123,16 +132,15 @@ def main() -> None:
     parser.add_argument("--domain", type=int, default=39, help="ROS_DOMAIN_ID to use (default 39)")
     parser.add_argument("--skip-realtime", action="store_true", help="skip the 200 Hz real-time measurement")
     parser.add_argument("--relay", type=int, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--hops", type=int, default=CRITICAL_PATH_HOPS, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.relay is not None:
-        relay(args.relay, args.steps)
+        relay(args.relay, args.hops, args.steps)
         return
     env = {**os.environ, "ROS_DOMAIN_ID": str(args.domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    chain_us = chain_step_us(args.steps, env)
-    print(
-        f"relay chain ({HOPS} processes, {HOPS} hops/step): {chain_us:.0f} us/step "
-        f"({1e6 / chain_us:.0f} steps/s)"
-    )
+    chains = {hops: chain_step_us(hops, args.steps, env) for hops in (CRITICAL_PATH_HOPS, GRAPH_DELIVERIES)}
+    for hops, chain_us in chains.items():
+        print(f"relay ring ({hops} processes): {chain_us:.0f} us/step ({1e6 / chain_us:.0f} steps/s)")
     with tempfile.TemporaryDirectory() as scratch:
         for label, extra in (("multi-process", []), ("composed", ["--compose"])):
             wall, stderr = surge_sil_run(
@@ -141,10 +149,11 @@ def main() -> None:
             loop = re.search(r"\((\d+) steps/s in the loop\)", stderr)
             steps_per_s = float(loop.group(1)) if loop else float("nan")
             graph_us = 1e6 / steps_per_s
+            ratios = ", ".join(f"{graph_us / us:.2f}x the {hops}-hop ring" for hops, us in chains.items())
             print(
-                f"surge-sil run {label}: {steps_per_s:.0f} steps/s in the loop ({graph_us:.0f} us/step, "
-                f"{graph_us / chain_us:.2f}x the chain; target <= 1.5x); whole run {wall:.2f} s = "
-                f"{SIMULATED_S / wall:.1f}x real time (target >= 5x)"
+                f"surge-sil run {label}: {steps_per_s:.0f} steps/s in the loop ({graph_us:.0f} us/step = "
+                f"{ratios}; target <= 1.5x); whole run {wall:.2f} s = {SIMULATED_S / wall:.1f}x real time "
+                f"(target >= 5x)"
             )
         if not args.skip_realtime:
             _, stderr = surge_sil_run(

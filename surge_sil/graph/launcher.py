@@ -13,7 +13,7 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -22,7 +22,8 @@ from typing import Any
 import yaml
 
 import surge_sil
-from surge_sil.core.config import SilConfig
+from surge_sil.core.config import SilConfig, default_config_dir
+from surge_sil.core.errors import ConfigError
 from surge_sil.core.metrics import compute_metrics
 from surge_sil.graph.errors import BagExistsError, GraphError
 from surge_sil.graph.processes import ProcessGroup, group_members, node_command
@@ -34,6 +35,10 @@ NODES = ("plant_node", "controller_node", "recorder_node", "sensor_node", "refer
 SOURCES = ("controller_node", "sensor_node", "reference_node", "wave_node")
 #: Seconds the recorder gets to see the final sample on every topic after the plant is done.
 RECORDER_FINISH_S = 10.0
+#: Fast DDS profile (in the package's config/) the node processes get: 50 ms writer heartbeats, see the file.
+FASTDDS_PROFILE = "fastdds_sil.xml"
+#: Environment variables through which Fast DDS 2.x (Jazzy) and 3.x read a profile file.
+FASTDDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
 @dataclass(frozen=True)
@@ -195,6 +200,28 @@ def _logs(spec: RunSpec) -> tuple[Path, bool]:
     return Path(tempfile.mkdtemp(prefix="surge_sil_run_")), True
 
 
+def node_environment(base: Mapping[str, str], profile: Path | None) -> dict[str, str]:
+    """Environment of the node processes: ``base`` plus unbuffered output and the Fast DDS ``profile``.
+
+    The profile is only added for rmw_fastrtps_cpp (the default RMW) and never over a profile the user
+    has set; discovery range and domain are left exactly as they are in ``base``.
+    """
+    env = dict(base, PYTHONUNBUFFERED="1")
+    fastrtps = env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"
+    if profile is not None and fastrtps and not any(env.get(name) for name in FASTDDS_PROFILE_VARIABLES):
+        env[FASTDDS_PROFILE_VARIABLES[0]] = str(profile)
+    return env
+
+
+def fastdds_profile() -> Path | None:
+    """The package's Fast DDS profile for the graph (None when the config directory lacks it)."""
+    try:
+        profile = default_config_dir() / FASTDDS_PROFILE
+    except ConfigError:
+        return None
+    return profile if profile.is_file() else None
+
+
 def run_processes(spec: RunSpec) -> RunOutcome:
     """Run the graph with one OS process per node; raise GraphError naming the node/topic that failed."""
     check_new_bag(spec.bag)
@@ -202,7 +229,7 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     log_dir, temporary = _logs(spec)
     ros_args, report_file = write_run_parameters(spec, log_dir)
     group = ProcessGroup(log_dir)
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env = node_environment(os.environ, fastdds_profile())
     failure: str | None = None
     try:
         for name in spec.nodes:

@@ -86,9 +86,9 @@ def assert_ament_layout(install: Path) -> None:
         assert os.access(executables / name, os.X_OK), f"lib/{PACKAGE}/{name} is not executable"
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
     assert (share / "package.xml").read_bytes() == (REPO / "package.xml").read_bytes()
-    source_configs = sorted(path.name for path in (REPO / "config").glob("*.yaml"))
-    assert source_configs
-    assert sorted(path.name for path in (share / "config").glob("*.yaml")) == source_configs
+    source_configs = sorted(p.name for p in (REPO / "config").iterdir() if p.suffix in (".yaml", ".xml"))
+    assert "fastdds_sil.xml" in source_configs
+    assert sorted(path.name for path in (share / "config").iterdir()) == source_configs
     assert (share / "launch" / "sil.launch.py").is_file()
     # The build wrote none of its trees into the source checkout.
     assert not any((REPO / name).exists() for name in ("build", "install", "log"))

@@ -1,0 +1,54 @@
+"""What `surge-sil run` hands its node processes: the package's Fast DDS profile, never over the user's."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ElementTree
+from pathlib import Path
+
+import pytest
+
+from surge_sil.graph.launcher import FASTDDS_PROFILE_VARIABLES, fastdds_profile, node_environment
+
+PROFILE = Path("/opt/surge_sil/fastdds_sil.xml")
+NAMESPACE = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+
+
+def test_nodes_get_the_profile_unbuffered_and_the_rest_of_the_environment_unchanged() -> None:
+    base = {"ROS_DOMAIN_ID": "7", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PATH": "/bin"}
+    env = node_environment(base, PROFILE)
+    assert env == {**base, "PYTHONUNBUFFERED": "1", "FASTRTPS_DEFAULT_PROFILES_FILE": str(PROFILE)}
+    assert base == {"ROS_DOMAIN_ID": "7", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PATH": "/bin"}
+
+
+@pytest.mark.parametrize("variable", FASTDDS_PROFILE_VARIABLES)
+def test_a_profile_the_user_set_is_kept(variable: str) -> None:
+    env = node_environment({variable: "/home/me/my_profile.xml"}, PROFILE)
+    assert env[variable] == "/home/me/my_profile.xml"
+    assert str(PROFILE) not in env.values()
+
+
+@pytest.mark.parametrize("rmw", ["rmw_cyclonedds_cpp", "rmw_connextdds"])
+def test_other_rmw_implementations_get_no_fastdds_profile(rmw: str) -> None:
+    env = node_environment({"RMW_IMPLEMENTATION": rmw}, PROFILE)
+    assert not any(name in env for name in FASTDDS_PROFILE_VARIABLES)
+
+
+def test_explicit_fastrtps_and_missing_profile() -> None:
+    assert node_environment({"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}, PROFILE)[
+        "FASTRTPS_DEFAULT_PROFILES_FILE"
+    ] == str(PROFILE)
+    assert not any(name in node_environment({}, None) for name in FASTDDS_PROFILE_VARIABLES)
+
+
+def test_the_package_profile_sets_only_a_50_ms_default_writer_heartbeat() -> None:
+    profile = fastdds_profile()
+    assert profile is not None and profile.name == "fastdds_sil.xml"
+    root = ElementTree.parse(profile).getroot()
+    writers = root.findall("dds:data_writer", NAMESPACE)
+    assert [w.get("is_default_profile") for w in writers] == ["true"]
+    assert [child.tag.split("}")[1] for child in root] == ["data_writer"]  # no participant/transport changes
+    period = writers[0].find("dds:times/dds:heartbeatPeriod", NAMESPACE)
+    assert period is not None
+    seconds = int(period.findtext("dds:sec", namespaces=NAMESPACE))
+    nanoseconds = int(period.findtext("dds:nanosec", namespaces=NAMESPACE))
+    assert seconds + nanoseconds / 1e9 == 0.05
