@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import itertools
 import os
-from collections.abc import Callable, Iterator
+import subprocess
+import sys
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 import pytest
@@ -103,3 +105,23 @@ def node_processes(tmp_path: Path) -> Iterator[object]:
 def domain_processes() -> Callable[[int], list[int]]:
     """The ``processes_in_domain`` scan, for module-scoped runs that use ``module_ros_env``."""
     return processes_in_domain
+
+
+def run_surge_sil(
+    *argv: str, env: Mapping[str, str] | None = None, timeout: float = 300.0
+) -> subprocess.CompletedProcess[str]:
+    """``surge-sil ARGV`` in a child process, as a user runs it; output captured, exit code not checked."""
+    return subprocess.run(
+        [sys.executable, "-m", "surge_sil.cli", *argv],
+        env=None if env is None else dict(env),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+@pytest.fixture(scope="session")
+def surge_sil() -> Callable[..., subprocess.CompletedProcess[str]]:
+    """The ``run_surge_sil`` command runner (session-scoped, so module fixtures can use it too)."""
+    return run_surge_sil

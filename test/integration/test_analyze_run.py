@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,18 +15,8 @@ pytestmark = pytest.mark.integration
 PRESET, SEED, DURATION_S = "pid_woa", 3, 4.0
 
 
-def surge_sil(*argv: str, env: dict[str, str], timeout: float = 90) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "surge_sil.cli", *argv],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-
-
 @pytest.fixture(scope="module")
-def run_bag(tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str]) -> Path:
+def run_bag(tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str], surge_sil) -> Path:
     bag = tmp_path_factory.mktemp("run") / PRESET
     result = surge_sil(
         "run",
@@ -50,7 +38,9 @@ def run_bag(tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, 
 
 
 @pytest.mark.timeout(120)
-def test_analyze_of_a_run_bag_equals_the_sampled_simulation(run_bag: Path, ros_env: dict[str, str]) -> None:
+def test_analyze_of_a_run_bag_equals_the_sampled_simulation(
+    run_bag: Path, ros_env: dict[str, str], surge_sil
+) -> None:
     result = surge_sil("analyze", str(run_bag), "--format", "json", env=ros_env)
     assert result.returncode == 0, result.stderr
     analysed = json.loads(result.stdout)["noise_wave"][PRESET]
@@ -62,7 +52,7 @@ def test_analyze_of_a_run_bag_equals_the_sampled_simulation(run_bag: Path, ros_e
 
 @pytest.mark.timeout(120)
 def test_replaying_a_run_bag_through_its_controller_and_another(
-    run_bag: Path, tmp_path: Path, ros_env: dict[str, str]
+    run_bag: Path, tmp_path: Path, ros_env: dict[str, str], surge_sil
 ) -> None:
     same = surge_sil(
         "replay",

@@ -36,19 +36,6 @@ pytestmark = pytest.mark.integration
 GRAPH = ("controller_node", "sensor_node", "reference_node", "wave_node", "plant_node")
 
 
-def surge_sil(
-    args: list[str], env: dict[str, str], timeout: float = 60.0
-) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "surge_sil.cli", *args],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-    )
-
-
 def wait_for_line(path: Path, text: str, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -79,23 +66,22 @@ def start_graph(group, tmp_path: Path, env: dict[str, str], nodes=GRAPH, **spec_
 
 @pytest.mark.timeout(60)
 def test_missing_node_fails_with_one_line_naming_its_topic(
-    tmp_path: Path, ros_env, leftover_processes
+    tmp_path: Path, ros_env, leftover_processes, surge_sil
 ) -> None:
     result = surge_sil(
-        [
-            "run",
-            "--scenario",
-            "nominal",
-            "--duration",
-            "1",
-            "--no-node",
-            "wave_node",
-            "--connect-timeout",
-            "2",
-            "--bag",
-            str(tmp_path / "bag"),
-        ],
-        ros_env,
+        "run",
+        "--scenario",
+        "nominal",
+        "--duration",
+        "1",
+        "--no-node",
+        "wave_node",
+        "--connect-timeout",
+        "2",
+        "--bag",
+        str(tmp_path / "bag"),
+        env=ros_env,
+        timeout=60,
     )
     assert result.returncode == 3
     lines = result.stderr.strip().splitlines()
@@ -237,11 +223,11 @@ def test_controller_swap_at_run_time_is_bumpless(tmp_path: Path, ros_env, parame
 
 
 @pytest.mark.timeout(60)
-def test_existing_bag_is_never_overwritten(tmp_path: Path, ros_env, leftover_processes) -> None:
+def test_existing_bag_is_never_overwritten(tmp_path: Path, ros_env, leftover_processes, surge_sil) -> None:
     bag = tmp_path / "bag"
     bag.mkdir()
     (bag / "keep.txt").write_text("mine")
-    result = surge_sil(["run", "--duration", "1", "--bag", str(bag)], ros_env)
+    result = surge_sil("run", "--duration", "1", "--bag", str(bag), env=ros_env, timeout=60)
     assert result.returncode == 2
     assert (
         result.stderr.strip() == f"surge-sil run: error: {bag}: already exists; runs never overwrite a bag, "

@@ -9,8 +9,6 @@ compose == multi-process), and no process of the graph is left once the command 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -35,19 +33,6 @@ TOPICS = (
 )
 
 
-def surge_sil(
-    args: list[str], env: dict[str, str], timeout: float = 150.0
-) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "surge_sil.cli", *args],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-    )
-
-
 def messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
     with Reader(bag) as reader:
         out: dict[str, list[tuple[int, bytes]]] = {c.topic: [] for c in reader.connections}
@@ -57,12 +42,14 @@ def messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str], domain_processes) -> dict:
+def runs(
+    tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str], domain_processes, surge_sil
+) -> dict:
     root = tmp_path_factory.mktemp("graph_run")
     common = ["run", "--scenario", SCENARIO, "--controller", PRESET, "--seed", str(SEED), "--format", "json"]
-    multi = surge_sil([*common, "--bag", str(root / "multi")], module_ros_env)
+    multi = surge_sil(*common, "--bag", str(root / "multi"), env=module_ros_env)
     left = domain_processes(int(module_ros_env["ROS_DOMAIN_ID"]))
-    composed = surge_sil([*common, "--bag", str(root / "composed"), "--compose"], module_ros_env)
+    composed = surge_sil(*common, "--bag", str(root / "composed"), "--compose", env=module_ros_env)
     return {"root": root, "multi": multi, "composed": composed, "left_after_multi": left}
 
 

@@ -5,8 +5,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -14,13 +12,7 @@ import pytest
 from surge_sil.core.metrics import METRIC_KEYS
 
 
-def surge_sil(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "surge_sil.cli", *args], capture_output=True, text=True, timeout=300
-    )
-
-
-def test_simulate_json_single_seed_shape():
+def test_simulate_json_single_seed_shape(surge_sil):
     done = surge_sil(
         "simulate", "--scenario", "nominal", "--controller", "all", "--mode", "continuous", "--format", "json"
     )
@@ -32,7 +24,7 @@ def test_simulate_json_single_seed_shape():
     assert data["nominal"]["mrc"]["rise_s"] == pytest.approx(0.583, abs=5e-3)
 
 
-def test_simulate_runs_give_mean_and_std_and_match_the_core():
+def test_simulate_runs_give_mean_and_std_and_match_the_core(surge_sil):
     done = surge_sil(
         "simulate",
         "--scenario",
@@ -56,7 +48,7 @@ def test_simulate_runs_give_mean_and_std_and_match_the_core():
     assert cell["std"] == pytest.approx(expected.std(ddof=1), rel=1e-12)
 
 
-def test_simulate_csv_and_markdown():
+def test_simulate_csv_and_markdown(surge_sil):
     done = surge_sil("simulate", "--scenario", "wave", "--controller", "mrc,pid_woa", "--format", "csv")
     rows = list(csv.reader(io.StringIO(done.stdout)))
     assert rows[0][:3] == ["scenario", "controller", "rise_s"] and len(rows) == 3
@@ -64,7 +56,7 @@ def test_simulate_csv_and_markdown():
     assert "| controller | rise_s |" in done.stdout
 
 
-def test_simulate_window_override_and_save(tmp_path):
+def test_simulate_window_override_and_save(tmp_path, surge_sil):
     target = tmp_path / "run.npz"
     done = surge_sil(
         "simulate",
@@ -104,14 +96,14 @@ def test_simulate_window_override_and_save(tmp_path):
         (["--window", "80"], "longer than the simulated 50 s"),
     ],
 )
-def test_user_errors_exit_2_in_one_line(args, fragment):
+def test_user_errors_exit_2_in_one_line(args, fragment, surge_sil):
     done = surge_sil("simulate", *args)
     assert done.returncode == 2
     assert fragment in done.stderr
     assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
 
 
-def test_bad_config_file_names_file_and_key(tmp_path):
+def test_bad_config_file_names_file_and_key(tmp_path, surge_sil):
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    plant:\n      mass: -2.0\n")
     done = surge_sil("simulate", "--params-file", str(bad))
@@ -119,7 +111,7 @@ def test_bad_config_file_names_file_and_key(tmp_path):
     assert f"{bad}, key 'plant.mass': must be > 0" in done.stderr and "Traceback" not in done.stderr
 
 
-def test_reproduce_json_and_text():
+def test_reproduce_json_and_text(surge_sil):
     done = surge_sil("reproduce", "--runs", "5", "--format", "json")
     assert done.returncode == 0, done.stderr
     data = json.loads(done.stdout)
@@ -132,7 +124,7 @@ def test_reproduce_json_and_text():
     assert "NOMINAL (Tw = 8 s)" in text.stdout and "Inconsistencies the numbers expose" in text.stdout
 
 
-def test_simulate_results_do_not_depend_on_workers():
+def test_simulate_results_do_not_depend_on_workers(surge_sil):
     args = (
         "simulate",
         "--scenario",
@@ -149,7 +141,7 @@ def test_simulate_results_do_not_depend_on_workers():
     assert one.stdout == two.stdout
 
 
-def test_simulate_on_a_dask_cluster_matches_local():
+def test_simulate_on_a_dask_cluster_matches_local(surge_sil):
     distributed = pytest.importorskip("distributed")
     args = ("simulate", "--scenario", "noise_wave", "--controller", "imc", "--runs", "30", "--format", "json")
     with distributed.LocalCluster(
