@@ -40,12 +40,12 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def load_from_args(args: argparse.Namespace) -> SilConfig:
-    """Load the configuration the options name."""
+def load_from_args(args: argparse.Namespace, *, validate_controllers: bool = True) -> SilConfig:
+    """Load the configuration the options name (``validate_controllers``: see ``load_config``)."""
     from surge_sil.core.config import CONFIG_FILES
 
     paths = [args.config_dir / name for name in CONFIG_FILES] if args.config_dir else None
-    return load_config(paths, extra=args.params_file)
+    return load_config(paths, extra=args.params_file, validate_controllers=validate_controllers)
 
 
 def select(names: str, valid: list[str], kind: str) -> list[str]:

@@ -417,16 +417,23 @@ def config_from_table(
     table: ParameterTable, *, validate_controllers: bool = True, files: Sequence[str] = ()
 ) -> SilConfig:
     """Build and validate a SilConfig from flattened parameters (controller designs checked if asked)."""
-    plant = plant_from_table(table)
-    controllers = controllers_from_table(table)
-    if validate_controllers:
-        from surge_sil.core.controllers import validate_spec
-
-        for spec in controllers.values():
-            validate_spec(spec, plant)
-    return SilConfig(
-        plant=plant, scenarios=scenarios_from_table(table), controllers=controllers, files=tuple(files)
+    config = SilConfig(
+        plant=plant_from_table(table),
+        scenarios=scenarios_from_table(table),
+        controllers=controllers_from_table(table),
+        files=tuple(files),
     )
+    if validate_controllers:
+        validate_designs(config)
+    return config
+
+
+def validate_designs(config: SilConfig) -> None:
+    """Design every preset once; a preset that cannot be designed raises ConfigError naming file and key."""
+    from surge_sil.core.controllers import validate_spec
+
+    for spec in config.controllers.values():
+        validate_spec(spec, config.plant)
 
 
 def config_from_mapping(
@@ -441,11 +448,17 @@ def config_from_mapping(
     return config_from_table(table, validate_controllers=validate_controllers, files=(source,))
 
 
-def load_config(paths: Sequence[Path | str] | None = None, *, extra: Sequence[Path | str] = ()) -> SilConfig:
+def load_config(
+    paths: Sequence[Path | str] | None = None,
+    *,
+    extra: Sequence[Path | str] = (),
+    validate_controllers: bool = True,
+) -> SilConfig:
     """Load and validate the package config (or ``paths``), then ``extra`` files such as tuned presets.
 
     Later files override earlier ones key by key; ``controller_names`` and ``scenario_names`` are
-    merged so that an extra preset file adds presets instead of hiding the built-in ones.
+    merged so that an extra preset file adds presets instead of hiding the built-in ones. With
+    ``validate_controllers`` false the presets are read but not designed (``validate_designs`` later).
     """
     files = [Path(p) for p in (paths if paths is not None else default_config_files())] + [
         Path(p) for p in extra
@@ -458,4 +471,4 @@ def load_config(paths: Sequence[Path | str] | None = None, *, extra: Sequence[Pa
         merged = merge_name_lists(tables, key)
         if merged:
             table[key] = Parameter(merged, table[key].source)
-    return config_from_table(table, files=[str(f) for f in files])
+    return config_from_table(table, validate_controllers=validate_controllers, files=[str(f) for f in files])

@@ -117,7 +117,9 @@ def _timing_line(outcome: RunOutcome) -> str:
 
 def handle(args: argparse.Namespace) -> int:
     """Run every requested preset on the graph and print the metrics of each bag."""
-    config = load_from_args(args)
+    # The presets are designed by the controller node, or by the launcher after a run that failed early
+    # (launcher._raise_design_error), not before every run.
+    config = load_from_args(args, validate_controllers=False)
     config.scenario(args.scenario)
     presets = list(presets_to_run(config, args.controller))
     bags, run_dir = _bags(args, presets)

@@ -22,11 +22,11 @@ from typing import Any
 import yaml
 
 import surge_sil
-from surge_sil.core.config import SilConfig, default_config_dir
+from surge_sil.core.config import SilConfig, default_config_dir, validate_designs
 from surge_sil.core.errors import ConfigError
 from surge_sil.core.metrics import compute_metrics
 from surge_sil.graph.errors import BagExistsError, GraphError
-from surge_sil.graph.processes import ProcessGroup, group_members, node_command
+from surge_sil.graph.processes import NodeProcess, ProcessGroup, group_members, node_command
 
 MODES = ("lockstep", "realtime")
 #: The graph's nodes in start order: the two that import scipy (slowest to start) first. Order does not
@@ -35,6 +35,12 @@ NODES = ("plant_node", "controller_node", "recorder_node", "sensor_node", "refer
 SOURCES = ("controller_node", "sensor_node", "reference_node", "wave_node")
 #: Seconds the recorder gets to see the final sample on every topic after the plant is done.
 RECORDER_FINISH_S = 10.0
+#: Seconds the plant gets to shut down (acknowledged publishers, report) once the run is over.
+PLANT_EXIT_S = 10.0
+#: Samples the wave and reference nodes publish ahead of /clock in lockstep (200 ms at 200 Hz): their
+#: values depend on t_k only, and the plant and controller buffer by stamp, so the loop stops waiting on
+#: them; the controller is told, so that early references never look like time passing to its watchdog.
+LOCKSTEP_LOOKAHEAD = 40
 #: Fast DDS profile (in the package's config/) the node processes get: 50 ms writer heartbeats, see the file.
 FASTDDS_PROFILE = "fastdds_sil.xml"
 #: Environment variables through which Fast DDS 2.x (Jazzy) and 3.x read a profile file.
@@ -102,8 +108,10 @@ def node_parameters(spec: RunSpec, report_file: Path) -> dict[str, dict[str, Any
         "expected_clock_subscribers": 2 + int(recording),
         "report_file": str(report_file),
     }
+    lookahead = LOCKSTEP_LOOKAHEAD if spec.mode == "lockstep" else 0
+    source = {"lookahead": lookahead, "expected_subscribers": readers}
     if spec.duration is not None:
-        plant["duration"] = float(spec.duration)
+        plant["duration"] = source["duration"] = float(spec.duration)
     window = min(scenario.window, (spec.samples - 1) * spec.config.plant.dt)
     recorder = {
         "bag_path": str(spec.bag.resolve()),
@@ -121,13 +129,14 @@ def node_parameters(spec: RunSpec, report_file: Path) -> dict[str, dict[str, Any
     }
     sections = {
         "plant_node": plant,
-        "wave_node": {"seed": spec.seed, "expected_subscribers": readers},
+        "wave_node": {"seed": spec.seed, **source},
         "sensor_node": {"seed": spec.seed, "expected_subscribers": readers},
-        "reference_node": {"expected_subscribers": readers},
+        "reference_node": source,
         "controller_node": {
             "controller": spec.controller,
             "discretization": spec.discretization,
             "expected_subscribers": readers,
+            "reference_lookahead": lookahead,
         },
         "recorder_node": recorder,
     }
@@ -236,19 +245,14 @@ def run_processes(spec: RunSpec) -> RunOutcome:
             group.start(name, [*node_command(name), *ros_args], env=env)
         failure = _supervise(group, spec)
         if failure is None:
-            group.stop(SOURCES)
-            # In lockstep the recorder stops by itself after the final sample; in real time it is told to.
-            finish_s = RECORDER_FINISH_S if spec.mode == "lockstep" else 0.0
-            if "recorder_node" in group.nodes and not group.wait(["recorder_node"], finish_s):
-                group.stop(["recorder_node"])
-            recorder = group.nodes.get("recorder_node")
-            if recorder is not None and recorder.returncode != 0:
-                failure = f"recorder_node exited with code {recorder.returncode}: {recorder.last_line()}"
+            failure = _finish(group, spec)
     finally:
         pids = [node.process.pid for node in group.nodes.values()]
         group.close()
     report = _read_report(report_file)
     if failure is not None:
+        if not report.get("published"):
+            _raise_design_error(spec, log_dir if temporary else None)
         if temporary:
             failure += f" (node logs in {log_dir})"
         raise GraphError(failure)
@@ -258,22 +262,71 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     return RunOutcome(spec, metrics, report, time.monotonic() - started, pids, group.pgid)
 
 
+def _finish(group: ProcessGroup, spec: RunSpec) -> str | None:
+    """Stop a run that is over; the reason if the recorder or the plant did not end cleanly.
+
+    The recorder never shuts down while a writer does: in lockstep it stops by itself after the final
+    sample, before the sources are stopped; in real time it is told to once the writers are gone.
+    """
+    recorder = group.nodes.get("recorder_node")
+    lockstep = spec.mode == "lockstep"
+    if recorder is not None and lockstep and not group.wait([recorder.name], RECORDER_FINISH_S):
+        group.stop([recorder.name])
+    group.stop(SOURCES)  # the plant may still be shutting down meanwhile (see _supervise)
+    plant = group.nodes["plant_node"]
+    plant_ok = group.wait([plant.name], PLANT_EXIT_S) and plant.returncode == 0
+    if recorder is not None:
+        group.stop([recorder.name])  # a no-op once it has exited
+        if recorder.returncode != 0:
+            return f"recorder_node exited with code {recorder.returncode}: {recorder.last_line()}"
+    return None if plant_ok else _plant_failure(group, plant)
+
+
+def _raise_design_error(spec: RunSpec, log_dir: Path | None) -> None:
+    """A run that failed before t = 0: if a preset cannot be designed, raise that as ``load_config`` would.
+
+    The presets are designed here only after such a failure (the controller node designs them at its
+    start and exits on a bad one): designing them before every run would put scipy.signal's ~1 s import
+    in front of the nodes' start. The run's bag (created by this run; without a controller it holds at
+    most sample 0 and the sources' lookahead) and its temporary logs are removed then.
+    """
+    try:
+        validate_designs(spec.config)
+    except ConfigError:
+        shutil.rmtree(spec.bag, ignore_errors=True)
+        if log_dir is not None:
+            shutil.rmtree(log_dir, ignore_errors=True)
+        raise
+
+
 def _supervise(group: ProcessGroup, spec: RunSpec) -> str | None:
-    """Wait for the plant to finish; the reason for stopping early (a node died or the plant failed)."""
+    """Wait until the run is over; the reason for stopping early (a node died or the plant failed).
+
+    Over means the plant wrote an "ok" report (it does so before it waits for its readers' last
+    acknowledgements and exits, which run_processes then waits for) or exited 0.
+    """
     plant = group.nodes.get("plant_node")
+    report = group.log_dir / "plant_report.json"
     while True:
+        if report.exists() and _read_report(report).get("status") == "ok":
+            return None
         for node in group.exited():
             if node is plant:
-                if node.returncode == 0:
-                    return None
-                report = _read_report(group.log_dir / "plant_report.json")
-                return f"plant_node failed: {report.get('reason') or node.last_line()}"
+                return None if node.returncode == 0 else _plant_failure(group, node)
             if node.name == "recorder_node" and node.returncode == 0:
                 continue  # finished recording (it stops by itself after the final sample)
             return f"{node.name} exited with code {node.returncode} before the run ended: {node.last_line()}"
         if plant is None:
             return "no plant_node in the graph"
         time.sleep(0.01)
+
+
+def _plant_failure(group: ProcessGroup, plant: NodeProcess) -> str:
+    """Why the plant ended badly: the reason in its report, else its last log line."""
+    if plant.returncode is None:
+        return f"plant_node did not exit within {PLANT_EXIT_S:g} s of the end of the run"
+    report = _read_report(group.log_dir / "plant_report.json")
+    return f"plant_node failed: {report.get('reason') or plant.last_line()}"
 
 
 def leftover_processes(outcome: RunOutcome) -> list[int]:
@@ -300,6 +353,7 @@ def run_composed(spec: RunSpec) -> RunOutcome:
     from surge_sil.nodes.common import Spinner
 
     check_new_bag(spec.bag)
+    validate_designs(spec.config)
     started = time.monotonic()
     log_dir, temporary = _logs(spec)
     ros_args, report_file = write_run_parameters(spec, log_dir)

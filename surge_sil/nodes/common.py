@@ -58,6 +58,8 @@ SLOW_POLL_NS = 50_000_000
 MATCH_POLL_NS = 2_000_000
 #: On shutdown, how long each publisher may wait for its readers to acknowledge everything [s].
 ACK_TIMEOUT_S = 2.0
+#: A source with lookahead sleeps this long after each drain so /clock ticks arrive in batches [s].
+SOURCE_BATCH_S = 0.010
 
 
 class NodeFailure(SurgeSilError):  # noqa: N818 - name used by the nodes and controller_safety
@@ -495,6 +497,8 @@ class BenchNode(Node):
         self.failure: str | None = None
         self._gates: list[tuple[list[Any], int, Callable[[], None]]] = []
         self._next_match_poll: int | None = None
+        #: > 0: run_node spins this node in batches (Spinner batch_s); only for nodes off the critical path.
+        self.spin_batch_s = 0.0
         self._sim_clock = self.get_clock() if self.get_parameter("use_sim_time").value else None
         time_source = self._time_source  # rclpy keeps the node's TimeSource private
         if self._sim_clock is not None and time_source._clock_sub is not None:
@@ -551,17 +555,44 @@ class BenchNode(Node):
 
 
 class ClockDrivenSource(BenchNode):
-    """A node that answers every /clock tick on the sample grid with one stamped value (wave, reference).
+    """A node that answers /clock ticks on the sample grid with stamped values (wave, reference).
 
+    With ``lookahead`` = 0 it publishes sample k when tick t_k arrives. With ``lookahead`` = L > 0 (a
+    lockstep run; ``surge-sil run`` sets it) it keeps L samples ahead of the latest tick, up to the run's
+    last sample, and handles ticks in batches of SOURCE_BATCH_S: its consumer finds d_k or r_k already
+    buffered by stamp, so the source is off the loop's critical path and wakes once a batch instead of
+    once a tick (the graph runs ~20 % faster). The values and stamps are the same either way.
     Subclasses call ``start_source`` at the end of ``__init__`` and implement ``value_at(k)``; ticks off
     the grid or already answered (e.g. from a bag player) are ignored.
     """
 
-    def start_source(self, config: SilConfig, message_type: type, topic: str, expected_readers: int) -> None:
-        """Create the output; listen to /clock once it has ``expected_readers`` matched readers."""
+    def start_source(
+        self, config: SilConfig, duration: float, message_type: type, topic: str, expected_readers: int
+    ) -> None:
+        """Declare ``lookahead`` and ``duration``; create the output and, once matched, listen to /clock."""
+        self.lookahead = declare(
+            self,
+            "lookahead",
+            0,
+            "samples published ahead of /clock (lockstep only; 0 = answer each tick)",
+            read_only=True,
+            integer=(0, 100_000),
+        )
+        run_s = declare(
+            self,
+            "duration",
+            0.0,
+            "simulated time [s] of the run, where lookahead stops; 0 = the scenario's",
+            read_only=True,
+            floating=(0.0, 1e7),
+        )
         self.grid = SampleGrid(config)
+        self.last_of_run = round((run_s or duration) / self.grid.dt)
         self.codec = StampedCodec()
-        self.last_sample = -1
+        self.last_sample = -1  # newest sample published
+        self.last_tick = -1  # newest /clock tick seen
+        if self.lookahead:
+            self.spin_batch_s = SOURCE_BATCH_S
         self.publisher = self.create_publisher(message_type, topic, BENCH_QOS)
         self.open_when_matched([self.publisher], expected_readers, self._listen)
 
@@ -571,15 +602,22 @@ class ClockDrivenSource(BenchNode):
 
     def _listen(self) -> None:
         self.create_subscription(Clock, TOPIC_CLOCK, self._on_clock, BENCH_QOS, raw=True)
+        if self.lookahead:
+            self._publish_through(min(self.lookahead, self.last_of_run))
+
+    def _publish_through(self, k: int) -> None:
+        for j in range(self.last_sample + 1, k + 1):
+            self.publisher.publish(self.codec.encode(self.grid.stamp(j), self.value_at(j)))
+        self.last_sample = max(self.last_sample, k)
 
     def _on_clock(self, payload: bytes) -> None:
         stamp = decode_clock(payload)
         k = self.grid.index(stamp)
-        if k is None or k <= self.last_sample:
+        if k is None or k <= self.last_tick:
             return
-        self.last_sample = k
+        self.last_tick = k
         self.follow_time(stamp)
-        self.publisher.publish(self.codec.encode(stamp, self.value_at(k)))
+        self._publish_through(min(k + self.lookahead, self.last_of_run) if self.lookahead else k)
 
 
 def init_ros(args: Sequence[str] | None = None) -> StopRequests:
@@ -599,16 +637,16 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
         print(f"{program}: error: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return error.exit_code
-    spinner = Spinner([node], stops)
+    spinner = Spinner([node], stops, batch_s=node.spin_batch_s)
     try:
         spinner.spin_until(lambda: node.finished)
         if not node.finished:  # stopped by a signal: handle what already arrived, then send what is computed
             spinner.drain()
         node.complete_pending()
-        node.wait_for_acks()
         close = getattr(node, "close", None)
-        if close is not None:
+        if close is not None:  # the plant's report: the run is over, whatever the readers still acknowledge
             close()
+        node.wait_for_acks()
     finally:
         spinner.shutdown()
         node.destroy_node()

@@ -74,6 +74,10 @@ class ControllerNode(BenchNode):
         expected = declare(self, "expected_subscribers", 1,
                            "matched readers /surge/thrust_cmd needs before the controller listens",
                            read_only=True, integer=(0, 1000))
+        self.reference_lookahead = declare(self, "reference_lookahead", 0,
+                                           "samples the reference source publishes ahead of /clock (its "
+                                           "lookahead); r_k then proves only that t_(k - this) has come",
+                                           read_only=True, integer=(0, 100_000))
         self.law = self.build_law(name, law, self._gains(), method)
         self.pending_law: DiscreteController | None = None
         self.safety = ControllerSafety(self, self.law, self.grid.dt, self.grid.dt_ns)
@@ -204,14 +208,18 @@ class ControllerNode(BenchNode):
         """Real time only: sample k arrived while an earlier one still waits for its measurement.
 
         A later measurement means the earlier ones were lost: skip them (counted as dropped "missing").
-        A later reference runs the watchdog at t_k: once it trips, 0 N is commanded for sample k, which
-        still takes its measurement if it comes (feeding the watchdog) but publishes nothing more.
+        A later reference (beyond ``reference_lookahead``: r_k published L samples early proves only that
+        t_(k-L) has come) runs the watchdog at that time: once it trips, 0 N is commanded for that sample,
+        which still takes its measurement if it comes (feeding the watchdog) but publishes nothing more.
         """
         if measured:
             while self.next_sample < k and self.next_sample not in self.measurements:
                 self.references.pop(self.next_sample, None)
                 self.safety.supervisor.measurement.drop("missing")
                 self.next_sample += 1
+            return
+        k -= self.reference_lookahead
+        if k <= self.next_sample:
             return
         zero = self.safety.watchdog_tick(self.grid.stamp(k))
         if zero is not None:

@@ -6,9 +6,10 @@ steps to t_{k+1}; after ``step_timeout`` s of waiting it names the missing topic
 The last sample N-1 still gets its command; the plant does not step after it. Before k = 0 it waits
 until its readers and writers are matched (``expected_subscribers``, ``expected_clock_subscribers``).
 
-Real time: a wall-clock schedule at rate_hz steps the plant with the last command and disturbance
-received (held, as on hardware), and measures the step-period jitter and the sensor-to-command latency
-(time from publishing y_k to receiving u_k), logged and written to ``report_file`` at shutdown.
+Real time: a wall-clock schedule at rate_hz steps the plant with the last command received and the
+newest disturbance stamped at or before the current sample (held, as on hardware), and measures the
+step-period jitter and the sensor-to-command latency (time from publishing y_k to receiving u_k),
+logged and written to ``report_file`` at shutdown.
 """
 
 from __future__ import annotations
@@ -214,12 +215,9 @@ class PlantNode(BenchNode):
         sample = self._sample_of(payload, TOPIC_DISTURBANCE)
         if sample is None:
             return
-        if self.mode == "realtime":
-            if sample[0] > self.last_disturbance[0]:
-                self.last_disturbance = sample
-            return
-        self.disturbances[sample[0]] = sample[1]
-        self._advance()
+        self.disturbances[sample[0]] = sample[1]  # by stamp: a source with lookahead publishes ahead
+        if self.mode == "lockstep":
+            self._advance()
 
     # --- lockstep --------------------------------------------------------------------------------
     def _publish(self, k: int) -> None:
@@ -365,9 +363,19 @@ class PlantNode(BenchNode):
         if self.k >= 0:
             if self.last_command[0] < self.k:
                 self.late_steps += 1
+            self._hold_due_disturbance(self.k)
             self.plant.step(self.last_command[1], self.last_disturbance[1])
         self._publish(self.k + 1)
         self.next_event = self.start_ns + (self.k + 1) * self.grid.dt_ns
+
+    def _hold_due_disturbance(self, k: int) -> None:
+        """Hold the newest disturbance stamped at or before t_k (later ones wait for their own sample)."""
+        due = [j for j in self.disturbances if j <= k]
+        if due:
+            newest = max(due)
+            self.last_disturbance = (newest, self.disturbances[newest])
+            for j in due:
+                del self.disturbances[j]
 
     # --- end -------------------------------------------------------------------------------------
     def _finish(self) -> None:
@@ -410,8 +418,11 @@ class PlantNode(BenchNode):
                 f"latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us; "
                 f"{summary['late_steps']} steps held an older command"
             )
-        if self.report_file:
-            Path(self.report_file).write_text(json.dumps(summary, indent=2))
+        if self.report_file:  # whole or not at all: the launcher reads it while the plant shuts down
+            path = Path(self.report_file)
+            partial = path.with_name(path.name + ".partial")
+            partial.write_text(json.dumps(summary, indent=2))
+            partial.replace(path)
 
 
 def main(args: list[str] | None = None) -> int:

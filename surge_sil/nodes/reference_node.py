@@ -1,7 +1,9 @@
 """reference_node: the scenario's speed reference r_k, keyed on simulated time.
 
 For every /clock tick on the sample grid it publishes r_k on /surge/reference stamped t_k: the
-scenario's step (reference.step, or scenarios.<name>.reference) from t = 0, from rest.
+scenario's step (reference.step, or scenarios.<name>.reference) from t = 0, from rest; with
+``lookahead`` L it keeps L samples ahead of the tick (ClockDrivenSource; give the controller the same
+``reference_lookahead``).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ class ReferenceNode(ClockDrivenSource):
             integer=(0, 1000),
         )
         self.reference = scenario.reference
-        self.start_source(config, TwistStamped, TOPIC_REFERENCE, expected)
+        self.start_source(config, scenario.duration, TwistStamped, TOPIC_REFERENCE, expected)
         self.get_logger().info(f"reference step {self.reference:g} m/s at t = 0")
 
     def value_at(self, k: int) -> float:

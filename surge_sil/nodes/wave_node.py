@@ -2,7 +2,8 @@
 
 For every /clock tick on the sample grid it publishes d_k = Wave.value(t_k) on /surge/disturbance
 stamped t_k (0 N when the scenario has no wave, so the plant's lockstep protocol is the same in every
-scenario). Off-grid clock ticks (e.g. from a bag player) are ignored.
+scenario); with ``lookahead`` L it keeps L samples ahead of the tick (ClockDrivenSource). Off-grid
+clock ticks (e.g. from a bag player) are ignored.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ class WaveNode(ClockDrivenSource):
             integer=(0, 1000),
         )
         self.wave = Wave(scenario.wave, seed)
-        self.start_source(config, WrenchStamped, TOPIC_DISTURBANCE, expected)
+        self.start_source(config, scenario.duration, WrenchStamped, TOPIC_DISTURBANCE, expected)
         wave = scenario.wave
         self.get_logger().info("no wave" if wave is None else f"{wave.model} wave, seed {seed}")
 

@@ -235,3 +235,26 @@ def test_existing_bag_is_never_overwritten(tmp_path: Path, ros_env, leftover_pro
     )
     assert (bag / "keep.txt").read_text() == "mine"
     assert leftover_processes() == []
+
+
+@pytest.mark.timeout(60)
+def test_a_preset_that_cannot_be_designed_stops_the_run_and_leaves_no_bag(
+    tmp_path: Path, ros_env, leftover_processes, surge_sil
+) -> None:
+    """The launcher designs the presets while the nodes start: a bad one ends the run as load_config would."""
+    presets = tmp_path / "bad_preset.yaml"
+    presets.write_text(
+        "/**:\n  ros__parameters:\n    controller_names: [mrc_bad]\n"
+        "    controllers:\n      mrc_bad: {law: mrc, zeta: 0.9, wn: -5.5, tau_f: 0.1}\n"
+    )
+    bag = tmp_path / "bag"
+    result = surge_sil(
+        "run", "--controller", "mrc", "--duration", "1", "--params-file", str(presets), "--bag", str(bag),
+        env=ros_env, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        f"surge-sil run: error: {presets}, key 'controllers.mrc_bad': mrc: wn must be > 0, got -5.5"
+    )
+    assert not bag.exists()
+    assert leftover_processes() == []
