@@ -11,7 +11,7 @@ Measures, on this machine and in one go:
 Prints the ratios against the targets: graph per-step time <= 1.5x the chain's (against both rings),
 whole run >= 5x real time.
 
-Usage: python bench/bench_graph.py [--steps N] [--domain D] [--skip-realtime]
+Usage: python bench/bench_graph.py [--steps N] [--runs R] [--domain D] [--skip-realtime]
 (sets ROS_DOMAIN_ID=D, default 39, and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST for everything it starts)
 """
 
@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -130,6 +131,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_001, help="relay-chain round trips (default 10,001)")
     parser.add_argument("--domain", type=int, default=39, help="ROS_DOMAIN_ID to use (default 39)")
+    parser.add_argument("--runs", type=int, default=3, help="surge-sil runs per mode; medians (default 3)")
     parser.add_argument("--skip-realtime", action="store_true", help="skip the 200 Hz real-time measurement")
     parser.add_argument("--relay", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--hops", type=int, default=CRITICAL_PATH_HOPS, help=argparse.SUPPRESS)
@@ -143,17 +145,22 @@ def main() -> None:
         print(f"relay ring ({hops} processes): {chain_us:.0f} us/step ({1e6 / chain_us:.0f} steps/s)")
     with tempfile.TemporaryDirectory() as scratch:
         for label, extra in (("multi-process", []), ("composed", ["--compose"])):
-            wall, stderr = surge_sil_run(
-                ["--scenario", "noise_wave", "--bag", f"{scratch}/{label}", "--format", "json", *extra], env
-            )
-            loop = re.search(r"\((\d+) steps/s in the loop\)", stderr)
-            steps_per_s = float(loop.group(1)) if loop else float("nan")
+            walls, rates = [], []
+            for run in range(args.runs):
+                bag = f"{scratch}/{label}{run}"
+                wall, stderr = surge_sil_run(
+                    ["--scenario", "noise_wave", "--bag", bag, "--format", "json", *extra], env
+                )
+                loop = re.search(r"\((\d+) steps/s in the loop\)", stderr)
+                walls.append(wall)
+                rates.append(float(loop.group(1)) if loop else float("nan"))
+            wall, steps_per_s = statistics.median(walls), statistics.median(rates)
             graph_us = 1e6 / steps_per_s
             ratios = ", ".join(f"{graph_us / us:.2f}x the {hops}-hop ring" for hops, us in chains.items())
             print(
-                f"surge-sil run {label}: {steps_per_s:.0f} steps/s in the loop ({graph_us:.0f} us/step = "
-                f"{ratios}; target <= 1.5x); whole run {wall:.2f} s = {SIMULATED_S / wall:.1f}x real time "
-                f"(target >= 5x)"
+                f"surge-sil run {label} (median of {args.runs}, whole {min(walls):.2f}-{max(walls):.2f} s): "
+                f"{steps_per_s:.0f} steps/s in the loop ({graph_us:.0f} us/step = {ratios}; target <= 1.5x); "
+                f"whole run {wall:.2f} s = {SIMULATED_S / wall:.1f}x real time (target >= 5x)"
             )
         if not args.skip_realtime:
             _, stderr = surge_sil_run(
