@@ -254,8 +254,11 @@ def test_controller_sigkill_in_lockstep_names_the_topic_and_the_bag_is_finalised
     listener.record("/surge/thrust_cmd", WrenchStamped)
     bag = tmp_path / "bag"
     recorder = graph.start("recorder_node", bag_path=str(bag))
-    for name in ("wave_node", "reference_node", "sensor_node", "controller_node"):
+    for name in ("wave_node", "reference_node", "sensor_node"):
         graph.start(name, scenario="nominal", expected_subscribers=2)  # recorder + the node downstream
+    # thrust_cmd has three readers: plant, recorder and this test's listener. Counting only two let the
+    # controller start before the recorder had matched it (once: a bag with no command at all).
+    graph.start("controller_node", scenario="nominal", expected_subscribers=3)
     plant = graph.start("plant_node", scenario="nominal", step_timeout=1.0, real_time_factor=5.0,
                         expected_subscribers=2, expected_clock_subscribers=3)
     assert wait_until(lambda: len(listener.messages("/surge/thrust_cmd")) > 500, 40), graph.log("plant_node")
