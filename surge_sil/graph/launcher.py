@@ -131,7 +131,7 @@ def node_parameters(spec: RunSpec, report_file: Path) -> dict[str, dict[str, Any
         "plant_node": plant,
         "wave_node": {"seed": spec.seed, **source},
         "sensor_node": {"seed": spec.seed, "expected_subscribers": readers},
-        "reference_node": source,
+        "reference_node": dict(source),
         "controller_node": {
             "controller": spec.controller,
             "discretization": spec.discretization,
@@ -243,9 +243,9 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     try:
         for name in spec.nodes:
             group.start(name, [*node_command(name), *ros_args], env=env)
-        failure = _supervise(group, spec)
+        failure = _supervise(group, report_file)
         if failure is None:
-            failure = _finish(group, spec)
+            failure = _finish(group, spec, report_file)
     finally:
         pids = [node.process.pid for node in group.nodes.values()]
         group.close()
@@ -262,7 +262,7 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     return RunOutcome(spec, metrics, report, time.monotonic() - started, pids, group.pgid)
 
 
-def _finish(group: ProcessGroup, spec: RunSpec) -> str | None:
+def _finish(group: ProcessGroup, spec: RunSpec, report_file: Path) -> str | None:
     """Stop a run that is over; the reason if the recorder or the plant did not end cleanly.
 
     The recorder never shuts down while a writer does: in lockstep it stops by itself after the final
@@ -279,7 +279,7 @@ def _finish(group: ProcessGroup, spec: RunSpec) -> str | None:
         group.stop([recorder.name])  # a no-op once it has exited
         if recorder.returncode != 0:
             return f"recorder_node exited with code {recorder.returncode}: {recorder.last_line()}"
-    return None if plant_ok else _plant_failure(group, plant)
+    return None if plant_ok else _plant_failure(plant, report_file)
 
 
 def _raise_design_error(spec: RunSpec, log_dir: Path | None) -> None:
@@ -299,20 +299,19 @@ def _raise_design_error(spec: RunSpec, log_dir: Path | None) -> None:
         raise
 
 
-def _supervise(group: ProcessGroup, spec: RunSpec) -> str | None:
+def _supervise(group: ProcessGroup, report_file: Path) -> str | None:
     """Wait until the run is over; the reason for stopping early (a node died or the plant failed).
 
     Over means the plant wrote an "ok" report (it does so before it waits for its readers' last
     acknowledgements and exits, which run_processes then waits for) or exited 0.
     """
     plant = group.nodes.get("plant_node")
-    report = group.log_dir / "plant_report.json"
     while True:
-        if report.exists() and _read_report(report).get("status") == "ok":
+        if report_file.exists() and _read_report(report_file).get("status") == "ok":
             return None
         for node in group.exited():
             if node is plant:
-                return None if node.returncode == 0 else _plant_failure(group, node)
+                return None if node.returncode == 0 else _plant_failure(node, report_file)
             if node.name == "recorder_node" and node.returncode == 0:
                 continue  # finished recording (it stops by itself after the final sample)
             return f"{node.name} exited with code {node.returncode} before the run ended: {node.last_line()}"
@@ -321,11 +320,11 @@ def _supervise(group: ProcessGroup, spec: RunSpec) -> str | None:
         time.sleep(0.01)
 
 
-def _plant_failure(group: ProcessGroup, plant: NodeProcess) -> str:
+def _plant_failure(plant: NodeProcess, report_file: Path) -> str:
     """Why the plant ended badly: the reason in its report, else its last log line."""
     if plant.returncode is None:
         return f"plant_node did not exit within {PLANT_EXIT_S:g} s of the end of the run"
-    report = _read_report(group.log_dir / "plant_report.json")
+    report = _read_report(report_file)
     return f"plant_node failed: {report.get('reason') or plant.last_line()}"
 
 
