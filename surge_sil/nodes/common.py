@@ -605,10 +605,13 @@ class ClockDrivenSource(BenchNode):
         if self.lookahead:
             self._publish_through(min(self.lookahead, self.last_of_run))
 
+    def _publish(self, k: int) -> None:
+        self.publisher.publish(self.codec.encode(self.grid.stamp(k), self.value_at(k)))
+        self.last_sample = k
+
     def _publish_through(self, k: int) -> None:
         for j in range(self.last_sample + 1, k + 1):
-            self.publisher.publish(self.codec.encode(self.grid.stamp(j), self.value_at(j)))
-        self.last_sample = max(self.last_sample, k)
+            self._publish(j)
 
     def _on_clock(self, payload: bytes) -> None:
         stamp = decode_clock(payload)
@@ -617,7 +620,10 @@ class ClockDrivenSource(BenchNode):
             return
         self.last_tick = k
         self.follow_time(stamp)
-        self._publish_through(min(k + self.lookahead, self.last_of_run) if self.lookahead else k)
+        if self.lookahead:
+            self._publish_through(min(k + self.lookahead, self.last_of_run))
+        else:
+            self._publish(k)  # the tick's own sample only, as a bag player's sparse /clock expects
 
 
 def init_ros(args: Sequence[str] | None = None) -> StopRequests:

@@ -1,0 +1,81 @@
+"""wave_node driven by this test's /clock: each tick's own sample, or a lookahead up to the run's end.
+
+A real wave_node process over loopback DDS; the test publishes /clock like the plant (or a bag player
+with a sparse clock) would and records what the node publishes on /surge/disturbance.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.context import Context
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from surge_sil.core.config import default_config_files
+from surge_sil.nodes.common import BENCH_QOS, TOPIC_CLOCK, TOPIC_DISTURBANCE, StampedCodec, encode_clock
+
+pytestmark = pytest.mark.integration
+
+DT_NS = 5_000_000
+
+
+def spin_until(executor: rclpy.executors.Executor, done, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if done():
+            return True
+        executor.spin_once(timeout_sec=0.01)
+    return done()
+
+
+def disturbance_stamps(ros_env: dict[str, str], ticks: list[int], **parameters: object) -> list[int]:
+    """Start wave_node with ``parameters``, tick /clock at samples ``ticks``; the samples it published."""
+    args = [sys.executable, "-m", "surge_sil.nodes.wave_node", "--ros-args"]
+    for path in default_config_files():
+        args += ["--params-file", str(path)]
+    for key, value in {"scenario": "noise_wave", "use_sim_time": True, **parameters}.items():
+        args += ["-p", f"{key}:={str(value).lower() if isinstance(value, bool) else value}"]
+    wave = subprocess.Popen(args, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = Node("clock_source_probe", context=context)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        stamps: list[int] = []
+        node.create_subscription(
+            WrenchStamped, TOPIC_DISTURBANCE, lambda raw: stamps.append(StampedCodec.decode(raw)[0] // DT_NS),
+            BENCH_QOS, raw=True,
+        )  # fmt: skip
+        clock = node.create_publisher(Clock, TOPIC_CLOCK, BENCH_QOS)
+        assert spin_until(executor, lambda: clock.get_subscription_count() >= 1, 30), "wave never listened"
+        time.sleep(0.3)  # the node's /clock reader has matched this writer too
+        for k in ticks:
+            clock.publish(encode_clock(k * DT_NS))
+            spin_until(executor, lambda: False, 0.05)
+        spin_until(executor, lambda: False, 0.5)
+        return stamps
+    finally:
+        wave.send_signal(2)
+        wave.communicate(timeout=15)
+        context.try_shutdown()
+
+
+@pytest.mark.timeout(60)
+def test_without_lookahead_each_tick_gets_its_own_sample_only(ros_env: dict[str, str]) -> None:
+    """A sparse clock (a bag player's) gets just its ticks answered; repeated and older ones are ignored."""
+    ticks = [0, 5, 5, 10, 3]
+    assert disturbance_stamps(ros_env, ticks) == [0, 5, 10]
+
+
+@pytest.mark.timeout(60)
+def test_lookahead_runs_ahead_of_the_ticks_and_stops_at_the_last_sample(ros_env: dict[str, str]) -> None:
+    """Lookahead 3 in a 0.05 s run (samples 0..10): 0..3 at once, 3 ahead of each tick, never past 10."""
+    stamps = disturbance_stamps(ros_env, [0, 4, 9], lookahead=3, duration=0.05)
+    assert stamps == list(range(11))
