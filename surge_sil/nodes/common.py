@@ -22,6 +22,7 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -638,11 +639,11 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
     stops = init_ros(args)
     try:
         node = factory()
-    except SurgeSilError as error:
+    except (SurgeSilError, ParameterException) as error:  # rclpy's: a start-up value outside its descriptor
         program = sys.argv[0].rsplit("/", 1)[-1] if sys.argv else "node"
         print(f"{program}: error: {error}", file=sys.stderr)
         rclpy.try_shutdown()
-        return error.exit_code
+        return error.exit_code if isinstance(error, SurgeSilError) else NodeFailure.exit_code
     spinner = Spinner([node], stops, batch_s=node.spin_batch_s)
     try:
         spinner.spin_until(lambda: node.finished)

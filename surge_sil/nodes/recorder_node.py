@@ -29,6 +29,7 @@ from collections.abc import Callable
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -266,10 +267,10 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = RecorderNode()
-    except SurgeSilError as error:
+    except (SurgeSilError, ParameterException) as error:  # rclpy's: a start-up value of the wrong type
         print(f"recorder_node: {error}", file=sys.stderr)
         rclpy.try_shutdown()
-        return error.exit_code
+        return getattr(error, "exit_code", RecorderParameterError.exit_code)
     # Raw messages straight from an rcl wait set, woken once per 20 ms batch: the recorder is off the
     # loop's critical path, so batching halves its CPU without slowing the graph.
     spinner = Spinner([node], stops, batch_s=RECORD_BATCH_S)

@@ -16,6 +16,7 @@ import time
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -143,9 +144,9 @@ def main(args: list[str] | None = None) -> int:
         sent = node.play()
         node.get_logger().info(f"replayed {sent} messages from {node.bag.path}")
         return 0
-    except SurgeSilError as error:
+    except (SurgeSilError, ParameterException) as error:  # rclpy's: a start-up value of the wrong type
         print(f"replay_node: error: {error}", file=sys.stderr)
-        return error.exit_code
+        return getattr(error, "exit_code", SurgeSilError.exit_code)
     except KeyboardInterrupt:
         return 130
     finally:

@@ -258,3 +258,30 @@ def test_a_preset_that_cannot_be_designed_stops_the_run_and_leaves_no_bag(
     )
     assert not bag.exists()
     assert leftover_processes() == []
+
+
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize(
+    ("node", "parameter", "exit_code"),
+    [
+        ("wave_node", "lookahead:=-1", 3),  # outside the descriptor's integer range
+        ("controller_node", "reference_lookahead:=abc", 3),  # wrong type
+        ("plant_node", "step_timeout:=0.0", 3),
+        ("recorder_node", "chunk_messages:=abc", 2),
+        ("replay_node", "rate:=fast", 2),
+    ],
+)
+def test_a_bad_start_up_parameter_ends_a_node_in_one_line(
+    tmp_path: Path, ros_env, node: str, parameter: str, exit_code: int
+) -> None:
+    """The value rclpy refuses at declaration ends the node with one line, not a traceback."""
+    files = [item for path in default_config_files() for item in ("--params-file", str(path))]
+    extra = ["-p", f"bag_path:={tmp_path / 'bag'}"] if node == "recorder_node" else []
+    result = subprocess.run(
+        [*node_command(node), "--ros-args", *files, *extra, "-p", parameter],
+        env=ros_env, capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    output = (result.stdout + result.stderr).strip()
+    assert result.returncode == exit_code, output
+    assert "Traceback" not in output
+    assert parameter.split(":=")[0] in output.splitlines()[-1]
