@@ -11,6 +11,7 @@ from surge_sil.commands.common import add_config_arguments, load_from_args
 from surge_sil.core.config import CONFIG_FILES, default_config_files
 from surge_sil.formatting import add_format_argument, render_results
 from surge_sil.graph.launcher import (
+    CPU_AFFINITIES,
     MODES,
     NODES,
     RunOutcome,
@@ -80,6 +81,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="NODE",
         help="do not start NODE (e.g. run your own controller_node in its place); repeatable",
     )
+    parser.add_argument(
+        "--cpu-affinity",
+        choices=CPU_AFFINITIES,
+        default="auto",
+        help="auto (default): from t = 0 of a multi-process lockstep run, plant, sensor and controller "
+        "share one CPU and the other nodes use the rest (two or more CPUs; the loop ran ~1.7x faster on "
+        "a 2-core VM); off: leave it to the OS",
+    )
     add_config_arguments(parser)
     add_format_argument(parser)
     parser.set_defaults(func=handle)
@@ -106,6 +115,8 @@ def _timing_line(outcome: RunOutcome) -> str:
         f"{outcome.spec.controller}: {report.get('published', 0)} samples, {outcome.wall_s:.2f} s wall "
         f"({report.get('steps_per_s', 0.0):.0f} steps/s in the loop), bag {outcome.spec.bag}"
     )
+    if outcome.placement:
+        line += f"; {outcome.placement}"
     if "jitter_us" in report:
         jitter, latency = report["jitter_us"], report["latency_us"]
         line += (
@@ -142,6 +153,7 @@ def handle(args: argparse.Namespace) -> int:
             connect_timeout=args.connect_timeout,
             nodes=tuple(name for name in NODES if name not in args.no_node),
             log_dir=run_dir / "logs" / preset if run_dir is not None else None,
+            cpu_affinity=args.cpu_affinity,
         )
         outcome = run(spec, compose=args.compose)
         results[args.scenario][preset] = outcome.metrics

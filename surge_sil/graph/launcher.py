@@ -13,7 +13,7 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -33,6 +33,11 @@ MODES = ("lockstep", "realtime")
 #: matter otherwise: the plant waits until every reader, the recorder's included, is matched.
 NODES = ("plant_node", "controller_node", "recorder_node", "sensor_node", "reference_node", "wave_node")
 SOURCES = ("controller_node", "sensor_node", "reference_node", "wave_node")
+#: The nodes every step passes through (plant -> sensor -> controller -> plant), in both modes.
+LOOP_NODES = ("plant_node", "sensor_node", "controller_node")
+#: ``auto``: once a lockstep run starts, the loop's nodes share one CPU and the other nodes get the rest
+#: (real time keeps the OS's placement: its step-period jitter p50 was ~50 % higher pinned); ``off``.
+CPU_AFFINITIES = ("auto", "off")
 #: Seconds the recorder gets to see the final sample on every topic after the plant is done.
 RECORDER_FINISH_S = 10.0
 #: Seconds the plant gets to shut down (acknowledged publishers, report) once the run is over.
@@ -65,6 +70,7 @@ class RunSpec:
     connect_timeout: float = 20.0
     nodes: tuple[str, ...] = NODES
     log_dir: Path | None = None
+    cpu_affinity: str = "auto"
 
     @property
     def samples(self) -> int:
@@ -85,6 +91,7 @@ class RunOutcome:
     wall_s: float
     pids: list[int] = field(default_factory=list)
     pgid: int | None = None
+    placement: str = ""
 
 
 def node_parameters(spec: RunSpec, report_file: Path) -> dict[str, dict[str, Any]]:
@@ -231,8 +238,37 @@ def fastdds_profile() -> Path | None:
     return profile if profile.is_file() else None
 
 
+def loop_placement(allowed: set[int]) -> tuple[set[int], set[int]] | None:
+    """(CPU of the loop's nodes, CPUs of the other nodes) among ``allowed``; None with fewer than two.
+
+    A step is a chain of wake-ups (plant -> sensor -> controller -> plant), one at a time: on one CPU each
+    wake-up is a local context switch instead of a cross-CPU interrupt, and the recorder and the sources
+    keep off that CPU. The loop takes the highest-numbered CPU (CPU 0 usually serves the most interrupts).
+    """
+    if len(allowed) < 2:
+        return None
+    loop = max(allowed)
+    return {loop}, allowed - {loop}
+
+
+def _place_loop(group: ProcessGroup) -> str:
+    """Apply ``loop_placement`` to the running nodes; a line saying where the loop runs (or why not)."""
+    placement = loop_placement(os.sched_getaffinity(0))
+    if placement is None:
+        return "one CPU: no placement"
+    loop, others = placement
+    try:
+        group.set_affinity(LOOP_NODES, loop)
+        group.set_affinity([name for name in group.nodes if name not in LOOP_NODES], others)
+    except OSError as error:
+        return f"CPU placement refused ({error.strerror}): left to the OS"
+    return f"loop on CPU {min(loop)}, other nodes on CPU {','.join(str(cpu) for cpu in sorted(others))}"
+
+
 def run_processes(spec: RunSpec) -> RunOutcome:
     """Run the graph with one OS process per node; raise GraphError naming the node/topic that failed."""
+    if spec.cpu_affinity not in CPU_AFFINITIES:
+        raise GraphError(f"unknown CPU affinity '{spec.cpu_affinity}'; valid: {', '.join(CPU_AFFINITIES)}")
     check_new_bag(spec.bag)
     started = time.monotonic()
     log_dir, temporary = _logs(spec)
@@ -240,10 +276,16 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     group = ProcessGroup(log_dir)
     env = node_environment(os.environ, fastdds_profile())
     failure: str | None = None
+    placement = ["CPU placement off" if spec.cpu_affinity == "off" else "real time: CPUs left to the OS"]
+
+    def on_start() -> None:
+        if spec.cpu_affinity == "auto" and spec.mode == "lockstep":
+            placement[0] = _place_loop(group)
+
     try:
         for name in spec.nodes:
             group.start(name, [*node_command(name), *ros_args], env=env)
-        failure = _supervise(group, report_file)
+        failure = _supervise(group, report_file, on_start)
         if failure is None:
             failure = _finish(group, spec, report_file)
     finally:
@@ -259,7 +301,7 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     metrics = bag_metrics(spec) if "recorder_node" in spec.nodes else {}
     if temporary:
         shutil.rmtree(log_dir, ignore_errors=True)
-    return RunOutcome(spec, metrics, report, time.monotonic() - started, pids, group.pgid)
+    return RunOutcome(spec, metrics, report, time.monotonic() - started, pids, group.pgid, placement[0])
 
 
 def _finish(group: ProcessGroup, spec: RunSpec, report_file: Path) -> str | None:
@@ -299,16 +341,22 @@ def _raise_design_error(spec: RunSpec, log_dir: Path | None) -> None:
         raise
 
 
-def _supervise(group: ProcessGroup, report_file: Path) -> str | None:
+def _supervise(group: ProcessGroup, report_file: Path, on_start: Callable[[], None]) -> str | None:
     """Wait until the run is over; the reason for stopping early (a node died or the plant failed).
 
-    Over means the plant wrote an "ok" report (it does so before it waits for its readers' last
-    acknowledgements and exits, which run_processes then waits for) or exited 0.
+    ``on_start`` is called once the plant reports "running" (the graph is connected, t = 0). Over means
+    the plant wrote an "ok" report (it does so before it waits for its readers' last acknowledgements and
+    exits, which run_processes then waits for) or exited 0.
     """
     plant = group.nodes.get("plant_node")
+    running = False
     while True:
-        if report_file.exists() and _read_report(report_file).get("status") == "ok":
+        status = _read_report(report_file).get("status") if report_file.exists() else None
+        if status == "ok":
             return None
+        if status == "running" and not running:
+            running = True
+            on_start()
         for node in group.exited():
             if node is plant:
                 return None if node.returncode == 0 else _plant_failure(node, report_file)

@@ -143,6 +143,26 @@ class ProcessGroup:
                     pass
             self.wait([node.name for node in pending], grace)
 
+    def set_affinity(self, names: Iterable[str], cpus: set[int]) -> None:
+        """Let every thread of the named running nodes run only on ``cpus`` (threads started later inherit).
+
+        Linux keeps the CPU mask per thread, so each task of the process is set; a thread that ends while
+        this runs is no longer there to set. Raises OSError when the system refuses (e.g. a CPU not allowed).
+        """
+        for name in names:
+            node = self.nodes.get(name)
+            if node is None or node.returncode is not None:
+                continue
+            try:
+                threads = [int(tid) for tid in os.listdir(f"/proc/{node.process.pid}/task")]
+            except FileNotFoundError:
+                continue  # exited since returncode was read
+            for tid in threads:
+                try:
+                    os.sched_setaffinity(tid, cpus)
+                except ProcessLookupError:
+                    continue
+
     def close(self) -> None:
         """Stop everything still running, reap every child, sweep the group, close the logs."""
         self.stop(list(self.nodes))

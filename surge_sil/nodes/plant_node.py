@@ -15,6 +15,7 @@ logged and written to ``report_file`` at shutdown.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -128,7 +129,11 @@ class PlantNode(BenchNode):
             integer=(0, 1000),
         )
         self.report_file = declare(
-            self, "report_file", "", "write the run summary (JSON) here at shutdown", read_only=True
+            self,
+            "report_file",
+            "",
+            "write the run summary (JSON) here: status running at t = 0, the summary at shutdown",
+            read_only=True,
         )
         self.grid = SampleGrid(self.config)
         self.samples = round((duration or scenario.duration) / self.grid.dt) + 1
@@ -323,6 +328,7 @@ class PlantNode(BenchNode):
         if not gaps:
             self.start_ns = time.monotonic_ns()
             self.get_logger().info("graph connected; starting at t = 0")
+            self._write_report({"status": "running", "mode": self.mode, "samples": self.samples})
             if self.mode == "realtime":
                 self.next_event = self.start_ns
                 self._tick(self.start_ns)
@@ -398,6 +404,7 @@ class PlantNode(BenchNode):
             "wall_s": wall / 1e9,
             "steps_per_s": steps_done / (wall / 1e9) if wall else 0.0,
             "stale_messages": self.stale_messages,
+            "cpus": sorted(os.sched_getaffinity(0)),  # where this node's main thread may run
         }
         if self.mode == "realtime" and steps_done > 1:
             periods = np.diff(self.publish_ns[:steps_done]).astype(float)
@@ -418,7 +425,11 @@ class PlantNode(BenchNode):
                 f"latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us; "
                 f"{summary['late_steps']} steps held an older command"
             )
-        if self.report_file:  # whole or not at all: the launcher reads it while the plant shuts down
+        self._write_report(summary)
+
+    def _write_report(self, summary: dict[str, Any]) -> None:
+        """Replace ``report_file`` whole or not at all: the launcher reads it while the plant runs."""
+        if self.report_file:
             path = Path(self.report_file)
             partial = path.with_name(path.name + ".partial")
             partial.write_text(json.dumps(summary, indent=2))

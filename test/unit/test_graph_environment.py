@@ -1,4 +1,7 @@
-"""What `surge-sil run` hands its node processes: the package's Fast DDS profile, never over the user's."""
+"""What `surge-sil run` hands its node processes: a Fast DDS profile, and CPUs once the run starts.
+
+The package's profile is never set over the user's own.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from surge_sil.graph.launcher import FASTDDS_PROFILE_VARIABLES, fastdds_profile, node_environment
+from surge_sil.graph.launcher import (
+    FASTDDS_PROFILE_VARIABLES,
+    fastdds_profile,
+    loop_placement,
+    node_environment,
+)
 
 PROFILE = Path("/opt/surge_sil/fastdds_sil.xml")
 NAMESPACE = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
@@ -40,15 +48,36 @@ def test_explicit_fastrtps_and_missing_profile() -> None:
     assert not any(name in node_environment({}, None) for name in FASTDDS_PROFILE_VARIABLES)
 
 
-def test_the_package_profile_sets_only_a_50_ms_default_writer_heartbeat() -> None:
+def test_the_package_profile_sets_only_two_50_ms_reliable_writer_timings() -> None:
     profile = fastdds_profile()
     assert profile is not None and profile.name == "fastdds_sil.xml"
     root = ElementTree.parse(profile).getroot()
     writers = root.findall("dds:data_writer", NAMESPACE)
     assert [w.get("is_default_profile") for w in writers] == ["true"]
     assert [child.tag.split("}")[1] for child in root] == ["data_writer"]  # no participant/transport changes
-    period = writers[0].find("dds:times/dds:heartbeatPeriod", NAMESPACE)
-    assert period is not None
-    seconds = int(period.findtext("dds:sec", namespaces=NAMESPACE))
-    nanoseconds = int(period.findtext("dds:nanosec", namespaces=NAMESPACE))
-    assert seconds + nanoseconds / 1e9 == 0.05
+    times = writers[0].find("dds:times", NAMESPACE)
+    assert [child.tag.split("}")[1] for child in writers[0]] == ["times"]
+    timings = {}
+    for timing in times:
+        seconds = int(timing.findtext("dds:sec", namespaces=NAMESPACE))
+        nanoseconds = int(timing.findtext("dds:nanosec", namespaces=NAMESPACE))
+        timings[timing.tag.split("}")[1]] = seconds + nanoseconds / 1e9
+    assert timings == {"heartbeatPeriod": 0.05, "nackSupressionDuration": 0.05}
+
+
+@pytest.mark.parametrize(
+    ("allowed", "expected"),
+    [
+        ({0, 1}, ({1}, {0})),
+        ({2, 5, 7}, ({7}, {2, 5})),
+        (set(range(16)), ({15}, set(range(15)))),
+    ],
+)
+def test_the_loop_gets_the_highest_allowed_cpu_and_the_other_nodes_the_rest(
+    allowed: set[int], expected: tuple[set[int], set[int]]
+) -> None:
+    assert loop_placement(allowed) == expected
+
+
+def test_one_allowed_cpu_means_no_placement() -> None:
+    assert loop_placement({3}) is None
