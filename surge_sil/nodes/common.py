@@ -9,14 +9,16 @@ messages (checked by a unit test).
 
 from __future__ import annotations
 
+import atexit
 import math
+import os
 import signal
 import struct
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from types import FrameType
-from typing import Any
+from typing import Any, NoReturn
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -634,8 +636,24 @@ def init_ros(args: Sequence[str] | None = None) -> StopRequests:
     return stops
 
 
+def exit_process(code: int) -> NoReturn:
+    """End a node's process after its clean shutdown: atexit handlers, a flush, no interpreter teardown.
+
+    By then the node and its DDS participant are destroyed (its /dev/shm segments are gone) and ROS
+    logging is finalised, so nothing is left to release; Python's teardown of numpy, scipy and rclpy would
+    still cost ~0.15 s of CPU per node, and a run's nodes all exit at its end on a 2-core machine.
+    """
+    atexit._run_exitfuncs()  # what a normal exit runs first (e.g. coverage's data file, logging.shutdown)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None) -> int:
-    """Entry point body of a bench node: build it, spin until finished or signalled, shut down cleanly."""
+    """Entry point body of a bench node: build it, spin until finished or signalled, shut down cleanly.
+
+    Returns the exit code when the node cannot start; after a run the process ends in ``exit_process``.
+    """
     stops = init_ros(args)
     try:
         node = factory()
@@ -658,4 +676,4 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
         spinner.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    return node.exit_code
+    exit_process(node.exit_code)

@@ -40,7 +40,7 @@ from surge_sil.bags.errors import BagError
 from surge_sil.bags.schemas import TOPIC_TYPES, cdr_stamp_ns, is_stamped
 from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S, BagWriter
 from surge_sil.core.errors import SurgeSilError
-from surge_sil.nodes.common import Spinner, StopRequests
+from surge_sil.nodes.common import Spinner, StopRequests, exit_process
 
 #: Seconds the recorder lets messages accumulate between wake-ups.
 RECORD_BATCH_S = 0.02
@@ -281,7 +281,7 @@ def main(args: list[str] | None = None) -> int:
         spinner.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    exit_process(0)  # the bag is closed: skip the interpreter's teardown
 
 
 if __name__ == "__main__":
