@@ -2,14 +2,16 @@
 
 Measures, on this machine and in one go:
   1. bare rclpy relay rings (one process per hop, raw TwistStamped, the same wait-set loop the nodes use)
-     of 3 hops (the lockstep critical path plant -> sensor -> controller -> plant) and of 13 hops (every
-     delivery the graph makes per step: /clock to wave, reference and recorder; true_speed, measured_speed,
-     reference, disturbance and thrust_cmd each to its consumer and to the recorder);
+     of 3 hops (the lockstep critical path plant -> sensor -> controller -> plant), left to the OS's CPU
+     placement (the bare baseline) and all on the one CPU `surge-sil run` gives the loop's nodes; and of
+     13 hops (every delivery the graph makes per step: /clock to wave, reference and recorder;
+     true_speed, measured_speed, reference, disturbance and thrust_cmd each to its consumer and to the
+     recorder);
   2. `surge-sil run` of the 50 s noise+wave scenario (10,001 lockstep steps), one process per node, as a
      whole command (start-up and shutdown included) and per step inside the loop; then --compose;
   3. the real-time mode at 200 Hz: step-period jitter and sensor-to-command latency, p50/p99.
-Prints the ratios against the targets: graph per-step time <= 1.5x the chain's (against both rings),
-whole run >= 5x real time.
+Prints the ratios against the targets: graph per-step time <= 1.5x the chain's (against each ring),
+whole run >= 5x real time; and the multi-process run once more with --cpu-affinity off.
 
 Usage: python bench/bench_graph.py [--steps N] [--runs R] [--domain D] [--skip-realtime]
 (sets ROS_DOMAIN_ID=D, default 39, and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST for everything it starts)
@@ -26,6 +28,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from surge_sil.graph.launcher import loop_placement
 
 CRITICAL_PATH_HOPS = 3
 #: Deliveries per lockstep step: /clock x3 (wave, reference, recorder), five stamped topics x2 each.
@@ -85,12 +89,14 @@ def relay(index: int, hops: int, steps: int) -> None:
     rclpy.try_shutdown()
 
 
-def chain_step_us(hops: int, steps: int, env: dict[str, str]) -> float:
-    """Per-step (one trip round the ring) time of a ``hops``-process relay ring [us]."""
+def chain_step_us(hops: int, steps: int, env: dict[str, str], cpus: set[int] | None = None) -> float:
+    """Per-step (one trip round the ring) time of a ``hops``-process relay ring [us], on ``cpus`` if given."""
     script = str(Path(__file__).resolve())
     ring = ["--hops", str(hops), "--steps", str(steps)]
+    place = None if cpus is None else lambda: os.sched_setaffinity(0, cpus)
     relays = [
-        subprocess.Popen([sys.executable, script, "--relay", str(i), *ring], env=env) for i in range(1, hops)
+        subprocess.Popen([sys.executable, script, "--relay", str(i), *ring], env=env, preexec_fn=place)
+        for i in range(1, hops)
     ]
     try:
         head = subprocess.run(
@@ -100,6 +106,7 @@ def chain_step_us(hops: int, steps: int, env: dict[str, str]) -> float:
             text=True,
             timeout=300,
             check=True,
+            preexec_fn=place,
         )
     finally:
         for process in relays:
@@ -140,14 +147,24 @@ def main() -> None:
         relay(args.relay, args.hops, args.steps)
         return
     env = {**os.environ, "ROS_DOMAIN_ID": str(args.domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    chains = {hops: chain_step_us(hops, args.steps, env) for hops in (CRITICAL_PATH_HOPS, GRAPH_DELIVERIES)}
-    for hops, chain_us in chains.items():
-        print(f"relay ring ({hops} processes): {chain_us:.0f} us/step ({1e6 / chain_us:.0f} steps/s)")
+    chains = {f"{CRITICAL_PATH_HOPS}-hop ring": chain_step_us(CRITICAL_PATH_HOPS, args.steps, env)}
+    placement = loop_placement(os.sched_getaffinity(0))
+    if placement is not None:
+        pinned = chain_step_us(CRITICAL_PATH_HOPS, args.steps, env, placement[0])
+        chains[f"{CRITICAL_PATH_HOPS}-hop ring on CPU {min(placement[0])}"] = pinned
+    chains[f"{GRAPH_DELIVERIES}-hop ring"] = chain_step_us(GRAPH_DELIVERIES, args.steps, env)
+    for name, chain_us in chains.items():
+        print(f"relay {name}: {chain_us:.0f} us/step ({1e6 / chain_us:.0f} steps/s)")
     with tempfile.TemporaryDirectory() as scratch:
-        for label, extra in (("multi-process", []), ("composed", ["--compose"])):
+        variants = (
+            ("multi-process", []),
+            ("multi-process, --cpu-affinity off", ["--cpu-affinity", "off"]),
+            ("composed", ["--compose"]),
+        )
+        for variant, (label, extra) in enumerate(variants):
             walls, rates = [], []
             for run in range(args.runs):
-                bag = f"{scratch}/{label}{run}"
+                bag = f"{scratch}/{variant}-{run}"
                 wall, stderr = surge_sil_run(
                     ["--scenario", "noise_wave", "--bag", bag, "--format", "json", *extra], env
                 )
@@ -156,7 +173,7 @@ def main() -> None:
                 rates.append(float(loop.group(1)) if loop else float("nan"))
             wall, steps_per_s = statistics.median(walls), statistics.median(rates)
             graph_us = 1e6 / steps_per_s
-            ratios = ", ".join(f"{graph_us / us:.2f}x the {hops}-hop ring" for hops, us in chains.items())
+            ratios = ", ".join(f"{graph_us / us:.2f}x the {name}" for name, us in chains.items())
             print(
                 f"surge-sil run {label} (median of {args.runs}, whole {min(walls):.2f}-{max(walls):.2f} s): "
                 f"{steps_per_s:.0f} steps/s in the loop ({graph_us:.0f} us/step = {ratios}; target <= 1.5x); "
