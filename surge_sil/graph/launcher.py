@@ -276,11 +276,12 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     group = ProcessGroup(log_dir)
     env = node_environment(os.environ, fastdds_profile())
     failure: str | None = None
-    placement = ["CPU placement off" if spec.cpu_affinity == "off" else "real time: CPUs left to the OS"]
+    placement = "CPU placement off" if spec.cpu_affinity == "off" else "real time: CPUs left to the OS"
 
     def on_start() -> None:
+        nonlocal placement
         if spec.cpu_affinity == "auto" and spec.mode == "lockstep":
-            placement[0] = _place_loop(group)
+            placement = _place_loop(group)
 
     try:
         for name in spec.nodes:
@@ -301,7 +302,7 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     metrics = bag_metrics(spec) if "recorder_node" in spec.nodes else {}
     if temporary:
         shutil.rmtree(log_dir, ignore_errors=True)
-    return RunOutcome(spec, metrics, report, time.monotonic() - started, pids, group.pgid, placement[0])
+    return RunOutcome(spec, metrics, report, time.monotonic() - started, pids, group.pgid, placement)
 
 
 def _finish(group: ProcessGroup, spec: RunSpec, report_file: Path) -> str | None:
