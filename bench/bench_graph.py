@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from surge_sil.graph.launcher import loop_placement
+from surge_sil.graph.placement import plan_placement
 
 CRITICAL_PATH_HOPS = 3
 #: Deliveries per lockstep step: /clock x3 (wave, reference, recorder), five stamped topics x2 each.
@@ -148,10 +148,10 @@ def main() -> None:
         return
     env = {**os.environ, "ROS_DOMAIN_ID": str(args.domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     chains = {f"{CRITICAL_PATH_HOPS}-hop ring": chain_step_us(CRITICAL_PATH_HOPS, args.steps, env)}
-    placement = loop_placement(os.sched_getaffinity(0))
+    placement = plan_placement(os.sched_getaffinity(0), taken=set())
     if placement is not None:
-        pinned = chain_step_us(CRITICAL_PATH_HOPS, args.steps, env, placement[0])
-        chains[f"{CRITICAL_PATH_HOPS}-hop ring on CPU {min(placement[0])}"] = pinned
+        pinned = chain_step_us(CRITICAL_PATH_HOPS, args.steps, env, {placement[0]})
+        chains[f"{CRITICAL_PATH_HOPS}-hop ring on CPU {placement[0]}"] = pinned
     chains[f"{GRAPH_DELIVERIES}-hop ring"] = chain_step_us(GRAPH_DELIVERIES, args.steps, env)
     for name, chain_us in chains.items():
         print(f"relay {name}: {chain_us:.0f} us/step ({1e6 / chain_us:.0f} steps/s)")

@@ -52,6 +52,12 @@ def ros_env(ros_domain_id: int) -> dict[str, str]:
     return dict(os.environ)
 
 
+@pytest.fixture
+def other_ros_env(ros_env: dict[str, str]) -> dict[str, str]:
+    """``ros_env`` with a second domain of its own, for a second graph running beside this test's."""
+    return {**ros_env, "ROS_DOMAIN_ID": str(next_domain_id())}
+
+
 @pytest.fixture(scope="module")
 def module_ros_env() -> dict[str, str]:
     """Environment with a domain of its own for processes a whole test module shares (expensive runs)."""

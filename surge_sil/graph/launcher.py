@@ -26,6 +26,7 @@ from surge_sil.core.config import SilConfig, default_config_dir, validate_design
 from surge_sil.core.errors import ConfigError
 from surge_sil.core.metrics import compute_metrics
 from surge_sil.graph.errors import BagExistsError, GraphError
+from surge_sil.graph.placement import LoopClaim, claim_loop_cpu
 from surge_sil.graph.processes import NodeProcess, ProcessGroup, group_members, node_command
 
 MODES = ("lockstep", "realtime")
@@ -36,7 +37,8 @@ SOURCES = ("controller_node", "sensor_node", "reference_node", "wave_node")
 #: The nodes every step passes through (plant -> sensor -> controller -> plant), in both modes.
 LOOP_NODES = ("plant_node", "sensor_node", "controller_node")
 #: ``auto``: once a lockstep run starts, the loop's nodes share one CPU and the other nodes get the rest
-#: (real time keeps the OS's placement: its step-period jitter p50 was ~50 % higher pinned); ``off``.
+#: (graph/placement.py; real time keeps the OS's placement: its step-period jitter p50 was ~50 % higher
+#: pinned); ``off``.
 CPU_AFFINITIES = ("auto", "off")
 #: Seconds the recorder gets to see the final sample on every topic after the plant is done.
 RECORDER_FINISH_S = 10.0
@@ -238,31 +240,25 @@ def fastdds_profile() -> Path | None:
     return profile if profile.is_file() else None
 
 
-def loop_placement(allowed: set[int]) -> tuple[set[int], set[int]] | None:
-    """(CPU of the loop's nodes, CPUs of the other nodes) among ``allowed``; None with fewer than two.
-
-    A step is a chain of wake-ups (plant -> sensor -> controller -> plant), one at a time: on one CPU each
-    wake-up is a local context switch instead of a cross-CPU interrupt, and the recorder and the sources
-    keep off that CPU. The loop takes the highest-numbered CPU (CPU 0 usually serves the most interrupts).
-    """
+def _place_loop(group: ProcessGroup) -> tuple[str, LoopClaim | None]:
+    """Claim a loop CPU and move the running nodes there; a line saying where the loop runs (or why not)."""
+    allowed = os.sched_getaffinity(0)
     if len(allowed) < 2:
-        return None
-    loop = max(allowed)
-    return {loop}, allowed - {loop}
-
-
-def _place_loop(group: ProcessGroup) -> str:
-    """Apply ``loop_placement`` to the running nodes; a line saying where the loop runs (or why not)."""
-    placement = loop_placement(os.sched_getaffinity(0))
-    if placement is None:
-        return "one CPU: no placement"
-    loop, others = placement
+        return "one CPU: no placement", None
     try:
-        group.set_affinity(LOOP_NODES, loop)
-        group.set_affinity([name for name in group.nodes if name not in LOOP_NODES], others)
+        claim = claim_loop_cpu(allowed)
     except OSError as error:
-        return f"CPU placement refused ({error.strerror}): left to the OS"
-    return f"loop on CPU {min(loop)}, other nodes on CPU {','.join(str(cpu) for cpu in sorted(others))}"
+        return f"CPU placement skipped ({error.filename}: {error.strerror})", None
+    if claim is None:
+        return "every CPU holds another run's loop: placement left to the OS", None
+    try:
+        group.set_affinity(LOOP_NODES, {claim.loop})
+        group.set_affinity([name for name in group.nodes if name not in LOOP_NODES], claim.others)
+    except OSError as error:
+        claim.release()
+        return f"CPU placement refused ({error.strerror}): left to the OS", None
+    others = ",".join(str(cpu) for cpu in sorted(claim.others))
+    return f"loop on CPU {claim.loop}, other nodes on CPU {others}", claim
 
 
 def run_processes(spec: RunSpec) -> RunOutcome:
@@ -277,11 +273,12 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     env = node_environment(os.environ, fastdds_profile())
     failure: str | None = None
     placement = "CPU placement off" if spec.cpu_affinity == "off" else "real time: CPUs left to the OS"
+    claim: LoopClaim | None = None
 
     def on_start() -> None:
-        nonlocal placement
+        nonlocal placement, claim
         if spec.cpu_affinity == "auto" and spec.mode == "lockstep":
-            placement = _place_loop(group)
+            placement, claim = _place_loop(group)
 
     try:
         for name in spec.nodes:
@@ -292,6 +289,8 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     finally:
         pids = [node.process.pid for node in group.nodes.values()]
         group.close()
+        if claim is not None:
+            claim.release()
     report = _read_report(report_file)
     if failure is not None:
         if not report.get("published"):

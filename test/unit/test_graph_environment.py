@@ -1,7 +1,4 @@
-"""What `surge-sil run` hands its node processes: a Fast DDS profile, and CPUs once the run starts.
-
-The package's profile is never set over the user's own.
-"""
+"""What `surge-sil run` hands its node processes: the package's Fast DDS profile, never over the user's."""
 
 from __future__ import annotations
 
@@ -10,12 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from surge_sil.graph.launcher import (
-    FASTDDS_PROFILE_VARIABLES,
-    fastdds_profile,
-    loop_placement,
-    node_environment,
-)
+from surge_sil.graph.launcher import FASTDDS_PROFILE_VARIABLES, fastdds_profile, node_environment
 
 PROFILE = Path("/opt/surge_sil/fastdds_sil.xml")
 NAMESPACE = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
@@ -63,21 +55,3 @@ def test_the_package_profile_sets_only_two_50_ms_reliable_writer_timings() -> No
         nanoseconds = int(timing.findtext("dds:nanosec", namespaces=NAMESPACE))
         timings[timing.tag.split("}")[1]] = seconds + nanoseconds / 1e9
     assert timings == {"heartbeatPeriod": 0.05, "nackSupressionDuration": 0.05}
-
-
-@pytest.mark.parametrize(
-    ("allowed", "expected"),
-    [
-        ({0, 1}, ({1}, {0})),
-        ({2, 5, 7}, ({7}, {2, 5})),
-        (set(range(16)), ({15}, set(range(15)))),
-    ],
-)
-def test_the_loop_gets_the_highest_allowed_cpu_and_the_other_nodes_the_rest(
-    allowed: set[int], expected: tuple[set[int], set[int]]
-) -> None:
-    assert loop_placement(allowed) == expected
-
-
-def test_one_allowed_cpu_means_no_placement() -> None:
-    assert loop_placement({3}) is None
