@@ -86,7 +86,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=CPU_AFFINITIES,
         default="auto",
         help="auto (default): from t = 0 of a multi-process lockstep run, plant, sensor and controller "
-        "share one CPU and the other nodes use the rest (two or more CPUs; the loop ran ~1.7x faster on "
+        "share one CPU and the other nodes use the rest (two or more CPUs; the loop ran 1.2-1.7x faster on "
         "a 2-core VM); off: leave it to the OS",
     )
     add_config_arguments(parser)

@@ -1,7 +1,7 @@
 """CPU placement of a lockstep run: the loop's nodes get one CPU of their own, the other nodes the rest.
 
 A lockstep step is a chain of wake-ups (plant -> sensor -> controller -> plant), one at a time: on one
-CPU each is a local context switch instead of a cross-CPU interrupt (on a 2-core VM the loop ran ~1.7x
+CPU each is a local context switch instead of a cross-CPU interrupt (on a 2-core VM the loop ran 1.2-1.7x
 faster). Runs side by side on one machine must not stack their loops on the same CPU, so each run
 claims its loop CPU with an advisory lock (``flock``: released by the kernel when the run's process
 ends, however it ends) and the others' loop CPUs are left out of its placement.
