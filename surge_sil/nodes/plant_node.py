@@ -10,6 +10,9 @@ Real time: a wall-clock schedule at rate_hz steps the plant with the last comman
 newest disturbance stamped at or before the current sample (held, as on hardware), and measures the
 step-period jitter and the sensor-to-command latency (time from publishing y_k to receiving u_k),
 logged and written to ``report_file`` at shutdown.
+
+``report_file`` (both modes) says "running" from k = 0 (``surge-sil run`` places the loop's nodes on
+CPUs then) and holds the run's summary once the plant is done.
 """
 
 from __future__ import annotations
