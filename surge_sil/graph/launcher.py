@@ -349,14 +349,19 @@ def _supervise(group: ProcessGroup, report_file: Path, on_start: Callable[[], No
     exits, which run_processes then waits for) or exited 0.
     """
     plant = group.nodes.get("plant_node")
-    running = False
+    seen: tuple[int, int] | None = None  # (inode, mtime) of the report last read: the plant replaces it whole
     while True:
-        status = _read_report(report_file).get("status") if report_file.exists() else None
-        if status == "ok":
-            return None
-        if status == "running" and not running:
-            running = True
-            on_start()
+        try:
+            stat = report_file.stat()
+        except FileNotFoundError:
+            stat = None
+        if stat is not None and (stat.st_ino, stat.st_mtime_ns) != seen:
+            seen = (stat.st_ino, stat.st_mtime_ns)
+            status = _read_report(report_file).get("status")
+            if status == "ok":
+                return None
+            if status == "running":
+                on_start()
         for node in group.exited():
             if node is plant:
                 return None if node.returncode == 0 else _plant_failure(node, report_file)
