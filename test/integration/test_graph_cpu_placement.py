@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from surge_sil.core.config import default_config_files, load_config
-from surge_sil.graph.launcher import RunSpec, run
+from surge_sil.graph.launcher import RunOutcome, RunSpec, run
 from surge_sil.graph.placement import lock_directory
 
 pytestmark = [
@@ -28,7 +28,7 @@ pytestmark = [
 ]
 
 
-def _short_run(tmp_path: Path, cpu_affinity: str, mode: str = "lockstep"):
+def _short_run(tmp_path: Path, cpu_affinity: str, mode: str = "lockstep") -> RunOutcome:
     files = default_config_files()
     spec = RunSpec(
         config=load_config(files, validate_controllers=False),
