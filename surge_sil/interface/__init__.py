@@ -1,0 +1,56 @@
+"""The wire contract of the bench: topics, message types, CDR codecs and run metadata (no rclpy)."""
+
+from surge_sil.interface.codecs import (
+    NS_PER_S,
+    StampedCodec,
+    cdr_frame_id,
+    cdr_stamp_ns,
+    decode_clock,
+    decode_fixed,
+    encode_clock,
+)
+from surge_sil.interface.metadata import METADATA_PREFIX, RunMetadata
+from surge_sil.interface.topics import (
+    CLOCK,
+    DEFAULT_FIELDS,
+    FRAME_ID,
+    TOPIC_CLOCK,
+    TOPIC_DISTURBANCE,
+    TOPIC_MEASURED_SPEED,
+    TOPIC_REFERENCE,
+    TOPIC_THRUST_CMD,
+    TOPIC_TRUE_SPEED,
+    TOPIC_TYPES,
+    TOPICS,
+    TWIST_STAMPED,
+    WRENCH_STAMPED,
+    Topic,
+    readers_of,
+)
+
+__all__ = [
+    "CLOCK",
+    "DEFAULT_FIELDS",
+    "FRAME_ID",
+    "METADATA_PREFIX",
+    "NS_PER_S",
+    "TOPICS",
+    "TOPIC_CLOCK",
+    "TOPIC_DISTURBANCE",
+    "TOPIC_MEASURED_SPEED",
+    "TOPIC_REFERENCE",
+    "TOPIC_THRUST_CMD",
+    "TOPIC_TRUE_SPEED",
+    "TOPIC_TYPES",
+    "TWIST_STAMPED",
+    "WRENCH_STAMPED",
+    "RunMetadata",
+    "StampedCodec",
+    "Topic",
+    "cdr_frame_id",
+    "cdr_stamp_ns",
+    "decode_clock",
+    "decode_fixed",
+    "encode_clock",
+    "readers_of",
+]
