@@ -4,6 +4,10 @@ All six presets run in one `surge-sil run --controller all --compose` process: c
 messages travel, not what the nodes compute, and test_graph_run shows a composed bag identical to the
 multi-process one (and the multi-process bag in parity), so six multi-process runs would only add
 minutes of start-up to the 4-minute budget without testing anything more.
+
+The run uses the committed example bags' scenario and seed, so it also checks that every message of
+every preset (topic, log time, publish time, payload bytes) is still exactly what bags/ holds: a
+refactoring of the shell may change structure, never one byte the graph publishes.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
@@ -23,7 +28,8 @@ from surge_sil.core.simulate import simulate
 
 pytestmark = pytest.mark.integration
 
-SCENARIO, SEED = "noise_wave", 11
+SCENARIO, SEED = "noise_wave", 0  # the committed bags/ were recorded with these
+COMMITTED_BAGS = Path(__file__).resolve().parents[2] / "bags"
 PRESETS = tuple(load_config().controllers)
 STORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -96,3 +102,23 @@ def test_lockstep_graph_matches_sampled_simulation(composed_run: tuple[Path, dic
     metrics = offline.metrics()
     for key, value in printed[SCENARIO][preset].items():
         assert value == pytest.approx(float(metrics[key][0]), rel=1e-9, abs=1e-12), key
+
+
+def raw_messages(bag: Path) -> list[tuple[str, int, int, bytes]]:
+    """(topic, log time, publish time, payload) of every message, read with the mcap package."""
+    (path,) = bag.glob("*.mcap")
+    with path.open("rb") as stream:
+        found = [
+            (channel.topic, message.log_time, message.publish_time, bytes(message.data))
+            for _, channel, message in make_reader(stream).iter_messages(log_time_order=False)
+        ]
+    return sorted(found, key=lambda item: (item[0], item[1]))
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_lockstep_bag_equals_committed_bag(composed_run: tuple[Path, dict], preset: str) -> None:
+    root, _ = composed_run
+    recorded, committed = raw_messages(root / preset), raw_messages(COMMITTED_BAGS / preset)
+    assert len(recorded) == len(committed) == 60_006
+    mismatches = [(a[:3], b[:3]) for a, b in zip(recorded, committed, strict=True) if a != b]
+    assert not mismatches, f"{len(mismatches)} messages differ from bags/{preset}, first: {mismatches[0]}"
