@@ -15,9 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from surge_sil.bags.reader import Bag, MissingTopicError, Series, TruncatedBagWarning, open_bag
-from surge_sil.core.errors import SurgeSilError
+from surge_sil.analysis.timing import GAP_MODES, Gap, Timed, TimingError, clean
+from surge_sil.bags.reader import Bag, MissingTopicError, TruncatedBagWarning, open_bag
+from surge_sil.core.errors import MetricsError, SurgeSilError
 from surge_sil.core.metrics import METRIC_KEYS, compute_metrics
+from surge_sil.errors import ExitCode
 
 TRUE_SPEED_TOPIC = "/surge/true_speed"
 MEASURED_SPEED_TOPIC = "/surge/measured_speed"
@@ -31,13 +33,13 @@ _UNIFORM_RTOL = 1e-6
 class AnalysisError(SurgeSilError):
     """A bag's signals cannot be analysed as asked (no reference level, window outside the run, ...)."""
 
-    exit_code = 2
+    exit_code = ExitCode.USAGE
 
 
 class OutputExistsError(SurgeSilError):
     """An output file or bag is in the way; outputs are only replaced with --force (bags never)."""
 
-    exit_code = 6
+    exit_code = ExitCode.OUTPUT_EXISTS
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,8 @@ class AnalysisOptions:
     speed_field: str | None = None
     command_topic: str | None = None
     command_field: str | None = None
+    gaps: str = "refuse"  # metrics across a gap: refused, or computed as in timing.GAP_MODES
+    damaged: str = "refuse"  # a damaged chunk: refused (exit 9), or skipped and reported
 
 
 @dataclass
@@ -76,6 +80,8 @@ class Run:
     metrics: dict[str, float]
     resampled: bool = False
     warnings: list[str] = field(default_factory=list)
+    integrity: str = ""  # what the reader verified (chunk and data-section CRCs, damage)
+    gaps: str = "none"  # how gaps in the window were filled: none (there were none) or the --gaps mode
 
 
 def _parse_float(text: str | None) -> float | None:
@@ -88,24 +94,12 @@ def _parse_float(text: str | None) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _hold(series: Series, stamps_ns: np.ndarray, before: float = 0.0) -> np.ndarray:
-    """Values of ``series`` at ``stamps_ns``: exact where stamps match, else the last value at or before."""
-    if series.stamps_ns.shape == stamps_ns.shape and np.array_equal(series.stamps_ns, stamps_ns):
-        return series.values
-    index = np.searchsorted(series.stamps_ns, stamps_ns, side="right") - 1
-    return np.where(index >= 0, series.values[np.maximum(index, 0)], before)
-
-
-def _uniform_grid(stamps_ns: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Seconds since the first stamp; resampled to the median step when the recorded grid is not uniform."""
-    t = (stamps_ns - stamps_ns[0]) / 1e9
-    steps = np.diff(t)
-    dt = float(np.median(steps))
-    if dt <= 0:
-        raise AnalysisError("the speed topic's stamps do not advance")
-    if np.allclose(steps, steps.mean(), rtol=_UNIFORM_RTOL, atol=1e-12):
-        return t, False
-    return np.arange(int(t[-1] / dt) + 1) * dt, True
+def _hold(stamps_ns: np.ndarray, values: np.ndarray, grid_ns: np.ndarray, before: float = 0.0) -> np.ndarray:
+    """Values at ``grid_ns``: exact where stamps match, else the last value at or before (zero-order hold)."""
+    if stamps_ns.shape == grid_ns.shape and np.array_equal(stamps_ns, grid_ns):
+        return values
+    index = np.searchsorted(stamps_ns, grid_ns, side="right") - 1
+    return np.where(index >= 0, values[np.maximum(index, 0)], before)
 
 
 def _speed_topic(bag: Bag, options: AnalysisOptions) -> str:
@@ -134,12 +128,112 @@ def _reference_plan(bag: Bag, options: AnalysisOptions) -> tuple[float | None, s
     )
 
 
+def _grid(speed: Timed, step_time: float, limit: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(t [s since the first stamp], grid stamps [ns], resampled): a uniform grid with a sample at the step.
+
+    A recorded grid that is uniform and has a sample at ``step_time`` is kept as it is (no resampling).
+    """
+    origin = int(speed.stamps_ns[0])
+    t = (speed.stamps_ns - origin) / 1e9
+    dt = speed.period_ns / 1e9
+    steps = np.diff(t)
+    on_grid = abs(step_time / dt - round(step_time / dt)) < 1e-6
+    if on_grid and np.allclose(steps, steps.mean(), rtol=_UNIFORM_RTOL, atol=1e-12):
+        return t, speed.stamps_ns, False
+    first = -int(np.floor(step_time / dt + 1e-9))
+    last = int(np.floor((t[-1] - step_time) / dt + 1e-9))
+    if last - first + 1 > limit:
+        raise TimingError(
+            f"resampling to dt = {dt:g} s would need {last - first + 1} samples for {speed.stamps_ns.size} "
+            f"messages (the stamps span {t[-1]:g} s)"
+        )
+    grid = step_time + dt * np.arange(first, last + 1)
+    return grid, origin + np.round(grid * 1e9).astype(np.int64), True
+
+
+def _in_gaps(grid_ns: np.ndarray, gaps: list[Gap]) -> np.ndarray:
+    inside = np.zeros(grid_ns.size, dtype=bool)
+    for gap in gaps:
+        inside |= (grid_ns > gap.start_ns) & (grid_ns < gap.start_ns + gap.length_ns)
+    return inside
+
+
+def _window(bag: Bag, options: AnalysisOptions, t_end: float, dt: float, notes: list[str]) -> float:
+    """The evaluation window: --window, else the recorded surge_sil.window, else the rest of the run."""
+    step_time = options.step_time
+    if not 0 <= step_time < t_end:
+        raise AnalysisError(f"{bag.path}: --step-time {step_time:g} s is outside the run (0 to {t_end:g} s)")
+    available = float(t_end - step_time)
+    if options.window is not None:
+        window = options.window
+        if not window > 0:
+            raise AnalysisError(f"--window must be positive, got {window:g}")
+    else:
+        text = bag.custom_data.get("surge_sil.window")
+        window = _parse_float(text)
+        if text is not None and (window is None or window <= 0):
+            raise AnalysisError(
+                f"{bag.path}: the recorded surge_sil.window '{text[:40]}' is not a positive number; "
+                "give --window T"
+            )
+    if window is None:
+        return available
+    if window > available + dt / 2:
+        if bag.truncation is None and options.window is not None:
+            raise AnalysisError(
+                f"{bag.path}: window {window:g} s ends after the run ({available:g} s after the step)"
+            )
+        notes.append(
+            f"{bag.path}: window {window:g} s is longer than the recorded {available:g} s; "
+            f"using {available:g} s"
+        )
+        return available
+    return window
+
+
+def _describe_gaps(gaps: list[Gap], topic: str, origin: int, step_time: float) -> str:
+    shown = "; ".join(
+        f"{g.length_ns / 1e9:.3f} s from t = {(g.start_ns - origin) / 1e9:.3f} s" for g in gaps[:3]
+    )
+    more = f" and {len(gaps) - 3} more" if len(gaps) > 3 else ""
+    return f"'{topic}' has {len(gaps)} gap(s) in the evaluation window ({shown}{more}; t from the first sample)"
+
+
+def _integrity_notes(bag: Bag, used: set[str]) -> list[str]:
+    """What the integrity checks found, one line each (damage skipped, shortfalls against declared counts)."""
+    notes = [f"{damage.describe(bag.path)}: skipped (--damaged skip)" for damage in bag.integrity.damage]
+    for topic, (count, declared) in bag.integrity.shortfalls().items():
+        if topic in used:
+            lost = (
+                f"{declared - count} missing"
+                if count < declared
+                else f"{count - declared} more than declared"
+            )
+            notes.append(
+                f"{bag.path}: '{topic}': read {count} of the {declared} messages the bag declares ({lost})"
+            )
+    return notes
+
+
 def analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
-    """Read one bag and compute its metrics over the evaluation window."""
+    """Read one bag and compute its metrics over the evaluation window; every error names the bag."""
+    try:
+        return _analyze_bag(path, options)
+    except MetricsError as error:
+        raise AnalysisError(f"{path}: {error}") from None
+    except TimingError as error:
+        if str(path) in str(error):
+            raise
+        raise TimingError(f"{path}: {error}") from None
+
+
+def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
+    if options.gaps not in GAP_MODES:
+        raise AnalysisError(f"--gaps must be one of {', '.join(GAP_MODES)}, got '{options.gaps}'")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", TruncatedBagWarning)
-        bag = open_bag(path)
-    notes = [str(w.message) for w in caught if issubclass(w.category, TruncatedBagWarning)]
+        bag = open_bag(path, damaged=options.damaged)
+    notes = list(bag.notes) + [str(w.message) for w in caught if issubclass(w.category, TruncatedBagWarning)]
     speed_topic = _speed_topic(bag, options)
     command_topic = options.command_topic or COMMAND_TOPIC
     level, reference_topic, reference_source = _reference_plan(bag, options)
@@ -158,49 +252,78 @@ def analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
     for key in ("y", "u"):  # check both topics before reading anything, so one message names both gaps
         bag.require_topic(requests[key][0])
     series = bag.series(requests)
-    speed = series["y"]
-    if speed.stamps_ns.size < 2:
+    notes += _integrity_notes(bag, {topic for topic, _ in requests.values()})
+    if series["y"].stamps_ns.size < 2:
         raise AnalysisError(f"{bag.path}: topic '{speed_topic}' has fewer than 2 messages")
-    t, resampled = _uniform_grid(speed.stamps_ns)
-    grid_ns = speed.stamps_ns if not resampled else speed.stamps_ns[0] + np.round(t * 1e9).astype(np.int64)
-    y = (
-        speed.values
-        if not resampled
-        else np.interp(t, (speed.stamps_ns - speed.stamps_ns[0]) / 1e9, speed.values)
-    )
-    u = _hold(series["u"], grid_ns)
+    timed = {key: clean(s.stamps_ns, s.values, f"{bag.path}: '{s.topic}'") for key, s in series.items()}
+    for key in timed:
+        notes += timed[key].findings
+    speed, command = timed["y"], timed["u"]
+    origin = int(speed.stamps_ns[0])
+    step_time = options.step_time
+    t, grid_ns, resampled = _grid(speed, step_time, limit=4 * speed.stamps_ns.size + 1000)
+    dt = float(t[1] - t[0])
+    window = _window(bag, options, float(t[-1]), dt, notes)
+    window_ns = (origin + round(step_time * 1e9), origin + round((step_time + window) * 1e9))
+    across = {
+        topic: [g for g in item.gaps if g.start_ns < window_ns[1] and g.start_ns + g.length_ns > window_ns[0]]
+        for topic, item in ((speed_topic, speed), (command_topic, command))
+    }
+    across = {topic: gaps for topic, gaps in across.items() if gaps}
+    for topic, item in ((speed_topic, speed), (command_topic, command)):
+        outside = [g for g in item.gaps if g not in across.get(topic, [])]
+        if outside:
+            notes.append(
+                f"{bag.path}: '{topic}' has {len(outside)} gap(s) outside the evaluation window (ignored)"
+            )
+    if across and options.gaps == "refuse":
+        described = "; ".join(_describe_gaps(g, topic, origin, step_time) for topic, g in across.items())
+        raise TimingError(
+            f"{bag.path}: {described}: metrics across a gap would be invented; "
+            "choose how to fill it with --gaps interpolate|hold|split"
+        )
+    if across and options.gaps == "split":
+        first = min(g.start_ns for gaps in across.values() for g in gaps)
+        cut = max((first - origin) / 1e9 - step_time, 0.0)
+        if cut < 2 * dt:
+            raise TimingError(f"{bag.path}: --gaps split: the first gap starts at the step; nothing to score")
+        notes.append(
+            f"{bag.path}: --gaps split: window cut from {window:g} s to {cut:g} s at the first gap "
+            f"(t = {(first - origin) / 1e9:.3f} s)"
+        )
+        window = cut
+    relative = (speed.stamps_ns - origin) / 1e9
+    y = speed.values if not resampled else np.interp(t, relative, speed.values)
+    inside = _in_gaps(grid_ns, speed.gaps)
+    if across and options.gaps == "hold":
+        y = np.where(inside, _hold(speed.stamps_ns, speed.values, grid_ns), y)
+    if across and options.gaps in ("interpolate", "hold"):
+        how = "linear interpolation" if options.gaps == "interpolate" else "holding the last value"
+        for topic, gaps in across.items():
+            filled = sum(g.length_ns for g in gaps) / 1e9
+            kind = "speed" if topic == speed_topic else "command (always held)"
+            notes.append(
+                f"{bag.path}: --gaps {options.gaps}: {filled:.3f} s of {kind} '{topic}' "
+                f"in {len(gaps)} gap(s) "
+                f"filled by {how if topic == speed_topic else 'holding the last value'} "
+                f"({int(inside.sum()) if topic == speed_topic else 'n/a'} grid samples invented)"
+            )
+    u = _hold(command.stamps_ns, command.values, grid_ns)
     r = (
-        _hold(series["r"], grid_ns, before=float(series["r"].values[0]))
-        if "r" in series
+        _hold(timed["r"].stamps_ns, timed["r"].values, grid_ns, before=float(timed["r"].values[0]))
+        if "r" in timed
         else np.full(t.size, level)
     )
-    d = _hold(series["d"], grid_ns) if "d" in series else None
-    dt = float(t[1] - t[0])
-    step_time = options.step_time
-    if not 0 <= step_time < t[-1]:
-        raise AnalysisError(f"{bag.path}: --step-time {step_time:g} s is outside the run (0 to {t[-1]:g} s)")
-    recorded_window = _parse_float(bag.custom_data.get("surge_sil.window"))
-    window = options.window if options.window is not None else recorded_window
-    available = float(t[-1] - step_time)
-    if window is None:
-        window = available
-    elif window <= 0:
-        raise AnalysisError(f"--window must be positive, got {window:g}")
-    elif window > available + dt / 2:
-        if bag.truncation is None and options.window is not None:
-            raise AnalysisError(
-                f"{bag.path}: window {window:g} s ends after the run ({available:g} s after the step)"
-            )
-        notes.append(
-            f"{bag.path}: window {window:g} s is longer than the recorded {available:g} s; "
-            f"using {available:g} s"
-        )
-        window = available
+    d = _hold(timed["d"].stamps_ns, timed["d"].values, grid_ns) if "d" in timed else None
+    _require_finite(bag, t, step_time, window, {speed_topic: y, command_topic: u})
     metrics = compute_metrics(t, y, u, r, window, step_time=step_time)
     scenario = bag.custom_data.get("surge_sil.scenario") or FALLBACK_SCENARIO
     label = bag.custom_data.get("surge_sil.controller") or bag.name
     if resampled:
-        notes.append(f"{bag.path}: '{speed_topic}' is not uniformly sampled; resampled to dt = {dt:g} s")
+        notes.append(
+            f"{bag.path}: '{speed_topic}' resampled to a uniform grid, dt = {dt:g} s, with a sample "
+            "at the step"
+        )
     return Run(
         path=bag.path,
         scenario=scenario,
@@ -220,7 +343,21 @@ def analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
         metrics={k: float(metrics[k]) for k in METRIC_KEYS},
         resampled=resampled,
         warnings=notes,
+        integrity=bag.integrity.summary(),
+        gaps=options.gaps if across else "none",
     )
+
+
+def _require_finite(bag: Bag, t: np.ndarray, step_time: float, window: float, signals: dict) -> None:
+    """Refuse NaN/inf in the evaluation window, saying where, before the metrics see them."""
+    shown = (t >= step_time - 1e-9) & (t <= step_time + window + 1e-9)
+    for topic, values in signals.items():
+        bad = ~np.isfinite(values) & shown
+        if bad.any():
+            raise AnalysisError(
+                f"{bag.path}: '{topic}' has {int(bad.sum())} NaN/inf value(s) in the evaluation window "
+                f"(first at t = {t[np.argmax(bad)]:.3f} s)"
+            )
 
 
 def analyze_bags(paths: Sequence[Path | str], options: AnalysisOptions) -> list[Run]:

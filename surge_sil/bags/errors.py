@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from surge_sil.core.errors import SurgeSilError
+from surge_sil.errors import ExitCode
 
 
 class BagError(SurgeSilError):
@@ -23,3 +24,27 @@ class UnknownMessageTypeError(BagError):
 
 class BagWriteError(BagError):
     """The bag writer was used out of order (not open, unknown topic) or its storage failed."""
+
+
+class NotABagError(BagError):
+    """The path is neither a rosbag2 directory nor an MCAP file (or not a regular file at all)."""
+
+    exit_code = ExitCode.NOT_A_BAG
+
+
+class EmptyBagError(BagError):
+    """The bag holds no messages (or none on the topic asked for)."""
+
+    exit_code = ExitCode.EMPTY
+
+
+class MissingTopicError(BagError):
+    """A topic or field the analysis needs is not in the bag; the message lists what the bag has."""
+
+    exit_code = ExitCode.MISSING_TOPIC
+
+
+class CorruptBagError(BagError):
+    """A checksum, size or record of the bag does not hold; the message names the file and the offset."""
+
+    exit_code = ExitCode.CORRUPT_BAG

@@ -1,74 +1,64 @@
-"""Fast rosbag2/MCAP reader: topics, run metadata, raw records and vectorised time-series extraction.
+"""Bag reader: topics, run metadata, raw records and vectorised time-series extraction, trusting no file.
 
-Intact bags are read with ``rosbags`` (the fastest raw iteration we measured, ahead of the ``mcap``
-package). Fixed-layout CDR fields (TwistStamped, WrenchStamped, Odometry, Float64) are decoded with
-numpy in batches instead of one Python object per message; anything else falls back to ``rosbags``
-deserialization. A ``.mcap`` cut short (recorder killed, no footer) is salvaged by a record scan up
-to its last complete message, with a warning saying how much was lost.
+MCAP (intact, cut short or damaged) is read by ``mcap_scan.McapFile``: bounded, CRC-checked, one
+sequential pass (see there for why neither ``rosbags`` nor the ``mcap`` package). SQLite ``.db3`` bags
+are read with ``rosbags``. Fixed-layout CDR fields (TwistStamped, WrenchStamped, Odometry, Float64) are
+decoded with numpy in batches; anything else falls back to ``rosbags`` deserialization, one message at a
+time. Whatever a file holds, failures are ``BagError``s naming the file (and offset or topic).
 """
 
 from __future__ import annotations
 
-import struct
+import os
 import warnings
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from surge_sil.bags.errors import BagError
+from surge_sil.bags.errors import (
+    BagError,
+    CorruptBagError,
+    EmptyBagError,
+    MissingTopicError,
+    NotABagError,
+)
+from surge_sil.bags.integrity import (
+    MAX_YAML_BYTES,
+    DamagePolicy,
+    Integrity,
+    load_yaml,
+    open_regular,
+    read_regular,
+)
+from surge_sil.bags.mcap_scan import MCAP_MAGIC, McapFile, Truncation
+from surge_sil.interface.codecs import FIXED_LAYOUTS, decode_fixed
+from surge_sil.interface.topics import DEFAULT_FIELDS
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-FOOTER_LENGTH = 37  # opcode (1) + length (8) + summary_start, summary_offset_start (16) + crc (4) + magic (8)
+__all__ = [
+    "DEFAULT_FIELDS",
+    "FIXED_LAYOUTS",
+    "MCAP_MAGIC",
+    "Bag",
+    "CorruptBagError",
+    "EmptyBagError",
+    "MissingTopicError",
+    "NotABagError",
+    "Series",
+    "TopicInfo",
+    "TruncatedBagWarning",
+    "Truncation",
+    "decode_fixed",
+    "open_bag",
+]
+
 BATCH_MESSAGES = 65536  # decode in batches so a one-hour bag never holds all payloads at once
-
-# Default field per message type: what "the value" of a topic means when no field is given.
-DEFAULT_FIELDS = {
-    "geometry_msgs/msg/TwistStamped": "twist.linear.x",
-    "geometry_msgs/msg/WrenchStamped": "wrench.force.x",
-    "nav_msgs/msg/Odometry": "twist.twist.linear.x",
-    "std_msgs/msg/Float64": "data",
-}
-
-_AXES = ("x", "y", "z")
-
-
-def _fixed_layouts() -> dict[tuple[str, str], tuple[int, int]]:
-    """(msgtype, field) -> (strings after the stamp, offset of the float64 after the 8-aligned strings)."""
-    layouts: dict[tuple[str, str], tuple[int, int]] = {("std_msgs/msg/Float64", "data"): (-1, 0)}
-    for index, (part, axis) in enumerate((p, a) for p in ("linear", "angular") for a in _AXES):
-        layouts[("geometry_msgs/msg/TwistStamped", f"twist.{part}.{axis}")] = (1, 8 * index)
-        # Odometry: child_frame_id, then PoseWithCovariance (7 + 36 float64) before the twist.
-        layouts[("nav_msgs/msg/Odometry", f"twist.twist.{part}.{axis}")] = (2, 8 * (43 + index))
-    for index, (part, axis) in enumerate((p, a) for p in ("force", "torque") for a in _AXES):
-        layouts[("geometry_msgs/msg/WrenchStamped", f"wrench.{part}.{axis}")] = (1, 8 * index)
-    for index, name in enumerate(("position.x", "position.y", "position.z")):
-        layouts[("nav_msgs/msg/Odometry", f"pose.pose.{name}")] = (2, 8 * index)
-    return layouts
-
-
-FIXED_LAYOUTS = _fixed_layouts()
-
-
-class NotABagError(BagError):
-    """The path is neither a rosbag2 directory nor an MCAP file."""
-
-    exit_code = 3
-
-
-class EmptyBagError(BagError):
-    """The bag holds no messages (or none on the topic asked for)."""
-
-    exit_code = 4
-
-
-class MissingTopicError(BagError):
-    """A topic or field the analysis needs is not in the bag; the message lists what the bag has."""
-
-    exit_code = 5
+_NUMERIC = {
+    "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64",
+    "float32", "float64",
+}  # fmt: skip
 
 
 class TruncatedBagWarning(UserWarning):
@@ -86,383 +76,226 @@ class TopicInfo:
 
 @dataclass(frozen=True)
 class Series:
-    """A scalar time series extracted from one topic: stamps [ns] and values, sorted by stamp."""
+    """A scalar time series of one topic, in file order: header stamps [ns], log times [ns], values."""
 
     topic: str
     field: str
     msgtype: str
     stamps_ns: np.ndarray
     values: np.ndarray
-
-
-@dataclass(frozen=True)
-class Truncation:
-    """How much of a cut-short .mcap was lost."""
-
-    file_bytes: int
-    lost_bytes: int
-    recovered_messages: int
-    estimated_lost_messages: int
-
-    def describe(self, path: Path) -> str:
-        """One line for the user."""
-        head = (
-            f"{path}: MCAP file cut short (no footer; recorder killed?): "
-            f"read {self.recovered_messages} complete messages"
-        )
-        if self.lost_bytes == 0:
-            return f"{head}; it ends on a record boundary, so only messages never flushed to disk are lost"
-        return (
-            f"{head}; the last {self.lost_bytes} of {self.file_bytes} bytes were an incomplete record "
-            f"(about {self.estimated_lost_messages} messages lost)"
-        )
-
-
-@dataclass
-class _Channel:
-    topic: str
-    msgtype: str
-    schema_text: str = ""
-    count: int = 0
-
-
-@dataclass
-class _Salvage:
-    """Everything a record scan of a footer-less MCAP file found."""
-
-    channels: dict[int, _Channel] = field(default_factory=dict)
-    custom_data: dict[str, str] = field(default_factory=dict)
-    truncation: Truncation | None = None
-
-
-def _mcap_file_of(path: Path) -> Path | None:
-    """The single .mcap file of a bag directory (None when there is none)."""
-    files = sorted(path.glob("*.mcap"))
-    return files[0] if len(files) == 1 else None
-
-
-def _read_metadata_yaml(path: Path) -> dict[str, Any] | None:
-    try:
-        document = yaml.safe_load((path / "metadata.yaml").read_text())
-    except (OSError, yaml.YAMLError):
-        return None
-    info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
-    return info if isinstance(info, dict) else None
-
-
-def _custom_from_serialized_metadata(text: str) -> dict[str, str]:
-    """custom_data from the metadata YAML that rosbag2 (and rosbags) embed in the MCAP 'rosbag2' record."""
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError:
-        return {}
-    info = document.get("rosbag2_bagfile_information", document) if isinstance(document, dict) else {}
-    custom = info.get("custom_data") if isinstance(info, dict) else None
-    return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}
-
-
-def _metadata_record_custom_data(body: bytes | memoryview) -> dict[str, str]:
-    """custom_data of an MCAP Metadata record body if it is rosbag2's (name, then a string->string map)."""
-    name, offset = _string_at(body, 0)
-    if name != "rosbag2":
-        return {}
-    offset += 4  # byte length of the map
-    while offset < len(body):
-        key, offset = _string_at(body, offset)
-        value, offset = _string_at(body, offset)
-        if key == "serialized_metadata":
-            return _custom_from_serialized_metadata(value)
-    return {}
-
-
-def _has_footer(mcap_path: Path) -> bool:
-    size = mcap_path.stat().st_size
-    if size < len(MCAP_MAGIC) * 2 + FOOTER_LENGTH:
-        return False
-    with mcap_path.open("rb") as stream:
-        stream.seek(size - FOOTER_LENGTH)
-        tail = stream.read(FOOTER_LENGTH)
-    return tail[0] == 0x02 and tail[-8:] == MCAP_MAGIC
-
-
-def _string_at(data: bytes | memoryview, offset: int) -> tuple[str, int]:
-    (length,) = struct.unpack_from("<I", data, offset)
-    start = offset + 4
-    return bytes(data[start : start + length]).decode(), start + length
-
-
-def _decompress(compression: str, data: bytes, uncompressed_size: int, *, partial: bool) -> bytes:
-    """Decompress a chunk; with ``partial`` a cut-short zstd frame yields what it can."""
-    if compression == "":
-        return bytes(data)
-    if compression == "zstd":
-        try:  # the zstd module rosbags itself uses (Python 3.14's, else its backport)
-            from compression import zstd
-        except ImportError:
-            from backports import zstd
-
-        if partial:
-            return zstd.ZstdDecompressor().decompress(bytes(data))
-        return zstd.decompress(bytes(data))
-    if compression == "lz4":
-        import lz4.frame
-
-        if partial:
-            try:
-                return lz4.frame.LZ4FrameDecompressor().decompress(bytes(data))
-            except RuntimeError:
-                return b""
-        return lz4.frame.decompress(bytes(data))
-    raise BagError(f"unsupported MCAP chunk compression '{compression}'")
-
-
-class _McapScanner:
-    """Sequential record scan of an MCAP file; used for files without a footer (cut short)."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.data = path.read_bytes()
-        self.salvage = _Salvage()
-
-    def _record(
-        self, opcode: int, body: bytes | memoryview, wanted: set[int] | None
-    ) -> Iterator[tuple[int, int, bytes]]:
-        """Handle one record; yield (channel id, log time, payload) for message records."""
-        channels = self.salvage.channels
-        if opcode == 0x03:  # Schema
-            (schema_id,) = struct.unpack_from("<H", body, 0)
-            name, offset = _string_at(body, 2)
-            _, offset = _string_at(body, offset)  # schema encoding (ros2msg)
-            text, _ = _string_at(body, offset)
-            self._schemas[schema_id] = (name, text)
-        elif opcode == 0x04:  # Channel
-            channel_id, schema_id = struct.unpack_from("<HH", body, 0)
-            topic, _ = _string_at(body, 4)
-            name, text = self._schemas.get(schema_id, ("", ""))
-            channels.setdefault(channel_id, _Channel(topic, name, text))
-        elif opcode == 0x05:  # Message
-            channel_id, _, log_time = struct.unpack_from("<HIQ", body, 0)
-            self._messages += 1
-            if self._in_tail:
-                self._tail_messages += 1
-            if channel_id in channels:
-                channels[channel_id].count += 1
-            if wanted is None or channel_id in wanted:
-                yield channel_id, log_time, bytes(body[22:])
-        elif opcode == 0x0C:  # Metadata
-            self.salvage.custom_data.update(_metadata_record_custom_data(body))
-
-    def _walk(
-        self, data: bytes | memoryview, start: int, wanted: set[int] | None, top_level: bool
-    ) -> Iterator[tuple[int, int, bytes]]:
-        """Walk records from ``start``; ``self._end`` ends at the last complete one."""
-        offset = start
-        size = len(data)
-        while offset + 9 <= size:
-            opcode = data[offset]
-            (length,) = struct.unpack_from("<Q", data, offset + 1)
-            body_start = offset + 9
-            if body_start + length > size:
-                if top_level:
-                    self._tail_holds_messages = opcode in (0x05, 0x06)
-                if top_level and opcode == 0x06:
-                    yield from self._partial_chunk(data[body_start:], wanted)
-                break
-            body = data[body_start : body_start + length]
-            if opcode == 0x06 and top_level:
-                yield from self._chunk(body, wanted)
-            elif opcode in (0x02, 0x0F):  # Footer / DataEnd: the data section is over
-                offset = body_start + length
-                if top_level:
-                    self._end = offset
-                break
-            else:
-                yield from self._record(opcode, body, wanted)
-            offset = body_start + length
-            if top_level:
-                self._end = offset
-                self._complete_messages = self._messages
-                if opcode in (0x05, 0x06):
-                    self._message_bytes += 9 + length
-
-    def _chunk_header(self, body: bytes | memoryview) -> tuple[int, str, int]:
-        (uncompressed_size,) = struct.unpack_from("<Q", body, 16)
-        compression, offset = _string_at(body, 28)
-        return uncompressed_size, compression, offset + 8
-
-    def _chunk(self, body: bytes | memoryview, wanted: set[int] | None) -> Iterator[tuple[int, int, bytes]]:
-        uncompressed_size, compression, records_start = self._chunk_header(body)
-        records = _decompress(compression, body[records_start:], uncompressed_size, partial=False)
-        yield from self._walk(records, 0, wanted, top_level=False)
-
-    def _partial_chunk(
-        self, body: bytes | memoryview, wanted: set[int] | None
-    ) -> Iterator[tuple[int, int, bytes]]:
-        if len(body) < 40:
-            return
-        try:
-            uncompressed_size, compression, records_start = self._chunk_header(body)
-            records = _decompress(compression, body[records_start:], uncompressed_size, partial=True)
-        except Exception:  # noqa: BLE001 - a mangled tail is exactly what we are salvaging around
-            return
-        self._in_tail = True
-        yield from self._walk(records, 0, wanted, top_level=False)
-
-    def messages(self, wanted: set[int] | None = None) -> Iterator[tuple[int, int, bytes]]:
-        """Yield (channel id, log time, payload) of every complete message, in file order."""
-        self._schemas: dict[int, tuple[str, str]] = {}
-        self._messages = self._complete_messages = self._tail_messages = 0
-        self._in_tail = self._tail_holds_messages = False
-        self._message_bytes = 0
-        self._end = len(MCAP_MAGIC)
-        self.salvage.channels.clear()
-        if self.data[: len(MCAP_MAGIC)] != MCAP_MAGIC:
-            raise NotABagError(f"{self.path}: not an MCAP file")
-        yield from self._walk(self.data, len(MCAP_MAGIC), wanted, top_level=True)
-        lost = len(self.data) - self._end
-        # messages per byte of the complete chunk/message records (indexes hold none)
-        per_byte = self._complete_messages / max(1, self._message_bytes) if self._tail_holds_messages else 0.0
-        self.salvage.truncation = Truncation(
-            file_bytes=len(self.data),
-            lost_bytes=lost,
-            recovered_messages=self._messages,
-            estimated_lost_messages=max(0, round(lost * per_byte) - self._tail_messages),
-        )
-
-
-def _gather(buffer: np.ndarray, offsets: np.ndarray, dtype: str) -> np.ndarray:
-    """Read one little-endian scalar of ``dtype`` at each byte offset of ``buffer`` (vectorised)."""
-    width = np.dtype(dtype).itemsize
-    return buffer[offsets[:, None] + np.arange(width)].copy().view(dtype).ravel()
-
-
-def decode_fixed(
-    msgtype: str, field_path: str, payloads: Sequence[bytes], log_times: np.ndarray
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Vectorised (stamp ns, value) decode of little-endian CDR payloads; None if the layout is not fixed."""
-    layout = FIXED_LAYOUTS.get((msgtype, field_path))
-    if layout is None or not payloads:
-        return None
-    strings, value_offset = layout
-    lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
-    starts = np.concatenate(([0], np.cumsum(lengths)[:-1]))
-    buffer = np.frombuffer(b"".join(payloads), dtype=np.uint8)
-    if lengths.min() < 4 or np.any(buffer[starts] != 0) or np.any(buffer[starts + 1] != 1):
-        return None  # not plain little-endian CDR: let the generic deserializer handle it
-    if strings < 0:  # no header: value right after the encapsulation, stamp = log time
-        if lengths.min() < 12:
-            return None
-        return log_times, _gather(buffer, starts + 4, "<f8")
-    if lengths.min() < 16:
-        return None
-    body = starts + 4  # CDR alignment counts from the end of the 4-byte encapsulation header
-    seconds = _gather(buffer, body, "<i4").astype(np.int64)
-    nanoseconds = _gather(buffer, body + 4, "<u4").astype(np.int64)
-    position = np.full(len(payloads), 8, dtype=np.int64)
-    for _ in range(strings):
-        position = (position + 3) & ~3
-        if np.any(position + 4 > lengths - 4):
-            return None
-        position = position + 4 + _gather(buffer, body + position, "<u4").astype(np.int64)
-    position = ((position + 7) & ~7) + value_offset
-    if np.any(position + 8 > lengths - 4):
-        return None
-    stamps = seconds * 1_000_000_000 + nanoseconds
-    return stamps, _gather(buffer, body + position, "<f8")
+    log_times_ns: np.ndarray
 
 
 class _GenericDecoder:
     """Deserialize one message at a time with ``rosbags`` (for layouts the vectorised path does not know)."""
 
     def __init__(self, msgtype: str, schema_text: str) -> None:
-        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+        from rosbags.typesys import get_types_from_msg
 
-        self.typestore = get_typestore(Stores.ROS2_JAZZY)
-        if msgtype not in self.typestore.fielddefs and schema_text:
-            self.typestore.register(get_types_from_msg(schema_text, msgtype))
+        from surge_sil.bags.schemas import typestore
+
+        store = typestore()
+        if msgtype not in store.fielddefs:
+            from rosbags.typesys import Stores, get_typestore
+
+            store = get_typestore(Stores.ROS2_JAZZY)  # a private store: a foreign schema never leaks out
+            if schema_text:
+                store.register(get_types_from_msg(schema_text, msgtype))
+        self.typestore = store
         self.msgtype = msgtype
 
     def decode(
-        self, field_path: str, payloads: Sequence[bytes], log_times: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
+        self, field_path: str, payloads: Sequence[bytes], log_times: np.ndarray, where: str
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(stamps, values, kept mask); an undecodable payload: CorruptBagError naming ``where``."""
         stamps = np.empty(len(payloads), dtype=np.int64)
         values = np.empty(len(payloads), dtype=np.float64)
         parts = field_path.split(".")
         for index, payload in enumerate(payloads):
-            message = self.typestore.deserialize_cdr(payload, self.msgtype)
-            header = getattr(message, "header", None)
-            stamp = getattr(header, "stamp", None)
-            stamps[index] = (
-                stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None else log_times[index]
-            )
-            value: Any = message
-            for part in parts:
-                value = getattr(value, part)
-            values[index] = float(value)
-        return stamps, values
+            try:
+                message = self.typestore.deserialize_cdr(payload, self.msgtype)
+                header = getattr(message, "header", None)
+                stamp = getattr(header, "stamp", None)
+                stamps[index] = (
+                    stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None else log_times[index]
+                )
+                value: Any = message
+                for part in parts:
+                    value = getattr(value, part)
+                values[index] = float(value)
+            except Exception as error:  # noqa: BLE001 - SerdeError, struct.error, OverflowError, ...: a bad payload
+                raise CorruptBagError(
+                    f"{where}: message {index} of its batch (log time {int(log_times[index])} ns) does not "
+                    f"decode as {self.msgtype}: {type(error).__name__}: {str(error)[:120]}"
+                ) from None
+        return stamps, values, np.ones(len(payloads), dtype=bool)
 
-    def check_field(self, field_path: str) -> bool:
-        """Whether ``field_path`` names a field of the message type (checked before reading the data)."""
+    def field_problem(self, field_path: str) -> str | None:
+        """Why ``field_path`` is not a numeric scalar field of the type (None when it is)."""
         msgtype = self.msgtype
-        for part in field_path.split("."):
+        parts = field_path.split(".")
+        for position, part in enumerate(parts):
             fields = dict(self.typestore.fielddefs[msgtype][1])
             if part not in fields:
-                return False
+                return f"has no field '{field_path}'"
             kind, detail = fields[part]
-            msgtype = detail if kind == 2 else ""  # 2 = nested message (rosbags Nodetype.NAME)
-        return True
+            last = position == len(parts) - 1
+            if kind == 2:  # nested message (rosbags Nodetype.NAME)
+                if last:
+                    return f"field '{field_path}' is a {detail} message, not a number"
+                msgtype = detail
+            elif not last:
+                return f"has no field '{field_path}'"
+            elif kind != 1:  # array or sequence
+                return f"field '{field_path}' is an array, not a number; name one element's scalar field"
+            elif detail[0] not in _NUMERIC:
+                return f"field '{field_path}' is a {detail[0]}, not a number"
+        return None
+
+
+def _metadata_info(path: Path, notes: list[str]) -> dict[str, Any] | None:
+    """rosbag2_bagfile_information of ``path/metadata.yaml``; None (with a note why) if unreadable."""
+    target = path / "metadata.yaml"
+    if not os.path.lexists(target):
+        return None
+    try:
+        document = load_yaml(read_regular(target, MAX_YAML_BYTES), str(target))
+    except (NotABagError, ValueError) as error:
+        notes.append(f"{error}; its run metadata and declared message counts are not used")
+        return None
+    info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
+    if not isinstance(info, dict):
+        notes.append(f"{target}: no rosbag2_bagfile_information; its run metadata is not used")
+        return None
+    return info
+
+
+def _string_dict(value: object) -> dict[str, str]:
+    return {str(k): str(v) for k, v in value.items()} if isinstance(value, dict) else {}
+
+
+def _declared_counts(info: dict[str, Any]) -> dict[str, int]:
+    """Topic -> message_count from metadata.yaml's topics_with_message_count (malformed entries ignored)."""
+    counts: dict[str, int] = {}
+    entries = info.get("topics_with_message_count")
+    for entry in entries if isinstance(entries, list) else []:
+        topic = entry.get("topic_metadata") if isinstance(entry, dict) else None
+        name = topic.get("name") if isinstance(topic, dict) else None
+        count = entry.get("message_count") if isinstance(entry, dict) else None
+        if isinstance(name, str) and isinstance(count, int) and not isinstance(count, bool):
+            counts[name] = counts.get(name, 0) + count
+    return counts
+
+
+def _custom_from_serialized_metadata(text: str, source: str) -> dict[str, str]:
+    """custom_data from the metadata YAML that rosbag2 (and rosbags) embed in the MCAP 'rosbag2' record."""
+    if not text:
+        return {}
+    try:
+        document = load_yaml(text, source)
+    except ValueError:
+        return {}
+    info = document.get("rosbag2_bagfile_information", document) if isinstance(document, dict) else {}
+    return _string_dict(info.get("custom_data") if isinstance(info, dict) else None)
 
 
 class Bag:
-    """An opened bag: topics, run metadata, raw messages and scalar time series."""
+    """An opened bag: topics, run metadata, raw messages and scalar time series.
 
-    def __init__(self, path: Path | str) -> None:
+    ``damaged``: ``refuse`` (default) makes any damaged chunk or record an error (exit 9); ``skip``
+    leaves it out and records it in ``integrity``, where the analyzer reports it.
+    """
+
+    def __init__(self, path: Path | str, damaged: DamagePolicy = "refuse") -> None:
         self.path = Path(path)
+        self.damaged: DamagePolicy = damaged
         self.custom_data: dict[str, str] = {}
         self.truncation: Truncation | None = None
-        self._scanner: _McapScanner | None = None
+        self.notes: list[str] = []  # what a reader of the results must know (unreadable metadata, ...)
+        self.integrity = Integrity()
+        self._files: list[McapFile] = []
         self._rosbags_path: Path | None = None
         self._schemas: dict[str, str] = {}
         self.topics: dict[str, TopicInfo] = {}
-        self._open()
+        try:
+            self._open()
+        except BagError:
+            raise
+        except (OSError, RecursionError, MemoryError) as error:
+            raise NotABagError(f"{self.path}: cannot read: {error}") from None
 
     # --- opening ---------------------------------------------------------------------------------
     def _open(self) -> None:
         path = self.path
-        if not path.exists():
+        try:
+            is_dir = path.is_dir()
+            exists = is_dir or os.path.lexists(path)
+        except OSError as error:  # a symlink loop, a name too long, ...
+            raise NotABagError(f"{path}: {error.strerror or error}") from None
+        if not exists:
             raise NotABagError(f"{path}: no such file or directory")
-        metadata = _read_metadata_yaml(path) if path.is_dir() else None
-        if path.is_dir():
-            mcap_path = _mcap_file_of(path)
-            if metadata is None and mcap_path is None:
-                raise NotABagError(f"{path}: not a rosbag2 bag (no metadata.yaml and no single .mcap file)")
+        info = _metadata_info(path, self.notes) if is_dir else None
+        if is_dir:
+            mcaps = sorted(path.glob("*.mcap"))
+            db3s = sorted(path.glob("*.db3"))
+            if info is None and not mcaps and not db3s:
+                raise NotABagError(f"{path}: not a rosbag2 bag (no metadata.yaml and no .mcap file)")
+            if info is not None:
+                self.custom_data = _string_dict(info.get("custom_data"))
+                self.integrity.declared = _declared_counts(info)
+                listed = info.get("relative_file_paths")
+                if isinstance(listed, list) and all(isinstance(n, str) and "/" not in n for n in listed):
+                    ordered = [path / n for n in listed if (path / n).suffix == ".mcap"]
+                    mcaps = ordered + [m for m in mcaps if m not in ordered]
+            if not mcaps:
+                self._open_rosbags(path if info is not None else db3s[0])
+                return
         elif path.suffix == ".db3":  # a bare rosbag2 SQLite file: rosbags reads it
             self._open_rosbags(path)
-            if not self.message_count:
-                raise EmptyBagError(f"{path}: the bag holds no messages")
             return
         else:
-            mcap_path = path
-        if metadata is not None:
-            custom = metadata.get("custom_data") or {}
-            self.custom_data = {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}
-        if mcap_path is not None:
-            with mcap_path.open("rb") as stream:
-                magic = stream.read(len(MCAP_MAGIC))
-            if magic != MCAP_MAGIC:
-                what = "empty file" if not magic else "no MCAP magic"
-                raise NotABagError(f"{mcap_path}: not a rosbag2 bag or MCAP file ({what})")
-        if mcap_path is not None and not _has_footer(mcap_path):
-            self._open_salvage(mcap_path)
-        else:
-            self._open_rosbags(path if metadata is not None else mcap_path)
+            mcaps = [path]
+        self._open_mcap(mcaps)
+
+    def _open_mcap(self, paths: list[Path]) -> None:
+        counts: dict[str, int] = {}
+        types: dict[str, str] = {}
+        statistics: dict[str, int] = {}
+        for mcap_path in paths:
+            mcap = McapFile(mcap_path, self.damaged)
+            self._files.append(mcap)
+            for channel_id, count in mcap.channel_counts().items():
+                channel = mcap.channels.get(channel_id)
+                if channel is not None:
+                    counts[channel.topic] = counts.get(channel.topic, 0) + count
+                    if mcap.has_summary:
+                        statistics[channel.topic] = statistics.get(channel.topic, 0) + count
+            for channel in mcap.channels.values():
+                types.setdefault(channel.topic, channel.msgtype)
+                counts.setdefault(channel.topic, 0)
+                self._schemas.setdefault(channel.msgtype, channel.schema_text)
+            if not self.custom_data:
+                self.custom_data = _custom_from_serialized_metadata(mcap.serialized_metadata, str(mcap_path))
+            if mcap.truncation is not None:
+                self.truncation = mcap.truncation
+                warnings.warn(mcap.truncation.describe(mcap_path), TruncatedBagWarning, stacklevel=4)
+            self.integrity.damage.extend(mcap.integrity.damage)
+        if not self.integrity.declared and statistics:
+            self.integrity.declared = statistics
+        self.topics = {topic: TopicInfo(topic, types[topic], counts[topic]) for topic in types}
+        self._raise_if_refused()
         if not any(info.count for info in self.topics.values()):
-            raise EmptyBagError(f"{path}: the bag holds no messages")
+            raise EmptyBagError(f"{self.path}: the bag holds no messages")
+
+    def _raise_if_refused(self) -> None:
+        for mcap in self._files:
+            mcap.raise_if_refused()
 
     def _open_rosbags(self, path: Path) -> None:
         from rosbags.rosbag2 import Reader
-        from rosbags.rosbag2.errors import ReaderError
 
+        if path.is_file():
+            open_regular(path)[0].close()  # FIFO, device: refused before sqlite can block on it
         try:
             with Reader(path) as reader:
                 counts: dict[str, int] = {}
@@ -472,60 +305,11 @@ class Bag:
                 self.topics = {
                     c.topic: TopicInfo(c.topic, c.msgtype, counts[c.topic]) for c in reader.connections
                 }
-                custom = getattr(reader.storage, "metadata", None)
-                if not self.custom_data and custom is not None and getattr(custom, "custom", None):
-                    self.custom_data = dict(custom.custom)
-        except (ReaderError, OSError, ValueError, KeyError) as error:
-            raise NotABagError(f"{path}: cannot read bag: {error}") from None
-        if not self.custom_data and path.suffix == ".mcap":
-            self.custom_data = self._mcap_custom_data(path)
+        except Exception as error:  # noqa: BLE001 - ReaderError, sqlite3.DatabaseError, ...: not readable
+            raise NotABagError(f"{path}: cannot read bag: {type(error).__name__}: {error}") from None
         self._rosbags_path = path
-
-    @staticmethod
-    def _mcap_custom_data(path: Path) -> dict[str, str]:
-        """custom_data of a bare .mcap: rosbag2 stores its metadata YAML in a 'rosbag2' metadata record.
-
-        The summary's MetadataIndex records point at the Metadata records, so nothing else is read.
-        """
-        with path.open("rb") as stream:
-            stream.seek(-FOOTER_LENGTH, 2)
-            (summary_start,) = struct.unpack_from("<Q", stream.read(FOOTER_LENGTH), 9)
-            if not summary_start:
-                return {}
-            stream.seek(summary_start)
-            summary = stream.read()
-            offset = 0
-            while offset + 9 <= len(summary):
-                opcode = summary[offset]
-                (length,) = struct.unpack_from("<Q", summary, offset + 1)
-                if opcode == 0x0D:  # MetadataIndex: offset, length, name
-                    record_offset, record_length = struct.unpack_from("<QQ", summary, offset + 9)
-                    name, _ = _string_at(summary, offset + 25)
-                    if name == "rosbag2":
-                        stream.seek(record_offset + 9)
-                        body = stream.read(record_length - 9)
-                        return _metadata_record_custom_data(body)
-                offset += 9 + length
-        return {}
-
-    def _open_salvage(self, mcap_path: Path) -> None:
-        scanner = _McapScanner(mcap_path)
-        for _ in scanner.messages(wanted=set()):
-            pass
-        salvage = scanner.salvage
-        self._scanner = scanner
-        self.truncation = salvage.truncation
-        if not self.custom_data:
-            self.custom_data = dict(salvage.custom_data)
-        counts: dict[str, int] = {}
-        for channel in salvage.channels.values():
-            counts[channel.topic] = counts.get(channel.topic, 0) + channel.count
-            self._schemas[channel.msgtype] = channel.schema_text
-        self.topics = {
-            c.topic: TopicInfo(c.topic, c.msgtype, counts[c.topic]) for c in salvage.channels.values()
-        }
-        if self.truncation is not None:
-            warnings.warn(self.truncation.describe(mcap_path), TruncatedBagWarning, stacklevel=3)
+        if not self.message_count:
+            raise EmptyBagError(f"{self.path}: the bag holds no messages")
 
     # --- properties ------------------------------------------------------------------------------
     @property
@@ -544,27 +328,44 @@ class Bag:
 
     # --- raw messages ----------------------------------------------------------------------------
     def raw_messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
-        """Yield (topic, log time ns, serialized CDR payload) in log-time order (file order when salvaged)."""
+        """Yield (topic, log time ns, serialized CDR payload) in file order (the order the recorder wrote).
+
+        Damaged chunks are refused (``CorruptBagError`` once the pass is over) or skipped per ``damaged``.
+        """
         wanted_topics = set(self.topics) if topics is None else set(topics)
-        if self._scanner is not None:
-            channels = self._scanner.salvage.channels
-            wanted = {cid for cid, c in channels.items() if c.topic in wanted_topics}
-            names = {cid: c.topic for cid, c in channels.items()}
+        if self._rosbags_path is not None:
+            yield from self._rosbags_messages(wanted_topics)
+            return
+        self.integrity.damage.clear()
+        self.integrity.chunks = self.integrity.chunks_crc_checked = 0
+        data_crc = set()
+        for mcap in self._files:
+            names = {cid: c.topic for cid, c in mcap.channels.items()}
+            wanted = {cid for cid, topic in names.items() if topic in wanted_topics}
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", TruncatedBagWarning)
-                for channel_id, log_time, payload in self._scanner.messages(wanted):
+                for channel_id, log_time, payload in mcap.messages(wanted):
                     yield names[channel_id], log_time, payload
-            return
+            self.integrity.damage.extend(mcap.integrity.damage)
+            self.integrity.chunks += mcap.integrity.chunks
+            self.integrity.chunks_crc_checked += mcap.integrity.chunks_crc_checked
+            data_crc.add(mcap.integrity.data_crc)
+        for state in ("failed", "not reached", "absent", "ok"):
+            if state in data_crc:
+                self.integrity.data_crc = state  # the worst of the files
+                break
+        self._raise_if_refused()
+
+    def _rosbags_messages(self, wanted_topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
         from rosbags.rosbag2 import Reader
-        from rosbags.rosbag2.errors import ReaderError
 
         try:
             with Reader(self._rosbags_path) as reader:
                 connections = [c for c in reader.connections if c.topic in wanted_topics]
                 for connection, log_time, payload in reader.messages(connections=connections):
                     yield connection.topic, log_time, payload
-        except (ReaderError, OSError) as error:  # e.g. removed or rewritten since it was opened
-            raise NotABagError(f"{self.path}: cannot read bag: {error}") from None
+        except Exception as error:  # noqa: BLE001 - removed/rewritten since opened, a damaged database
+            raise CorruptBagError(f"{self.path}: cannot read bag: {type(error).__name__}: {error}") from None
 
     # --- series ----------------------------------------------------------------------------------
     def require_topic(self, topic: str) -> TopicInfo:
@@ -587,15 +388,13 @@ class Bag:
             return default
         if (info.msgtype, field_path) not in FIXED_LAYOUTS:
             try:
-                ok = _GenericDecoder(info.msgtype, self._schemas.get(info.msgtype, "")).check_field(
+                problem = _GenericDecoder(info.msgtype, self._schemas.get(info.msgtype, "")).field_problem(
                     field_path
                 )
             except Exception:  # noqa: BLE001 - unknown or unparsable type definition
-                ok = False
-            if not ok:
-                raise MissingTopicError(
-                    f"{self.path}: topic '{info.name}' ({info.msgtype}) has no field '{field_path}'"
-                )
+                problem = f"has no field '{field_path}' (its type definition cannot be read)"
+            if problem:
+                raise MissingTopicError(f"{self.path}: topic '{info.name}' ({info.msgtype}) {problem}")
         return field_path
 
     def series(self, requests: dict[str, tuple[str, str | None]]) -> dict[str, Series]:
@@ -610,19 +409,32 @@ class Bag:
         pending: dict[str, tuple[list[bytes], list[int]]] = {topic: ([], []) for topic in by_topic}
         parts: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {key: [] for key in resolved}
         decoders: dict[str, _GenericDecoder] = {}
+        read = dict.fromkeys(by_topic, 0)
 
         def flush(topic: str) -> None:
             payloads, log_times = pending[topic]
             if not payloads:
                 return
+            read[topic] += len(payloads)
             times = np.asarray(log_times, dtype=np.int64)
             for key in by_topic[topic]:
                 info, field_path = resolved[key]
                 decoded = decode_fixed(info.msgtype, field_path, payloads, times)
                 if decoded is None:
                     if topic not in decoders:
-                        decoders[topic] = _GenericDecoder(info.msgtype, self._schemas.get(info.msgtype, ""))
-                    decoded = decoders[topic].decode(field_path, payloads, times)
+                        try:
+                            decoders[topic] = _GenericDecoder(
+                                info.msgtype, self._schemas.get(info.msgtype, "")
+                            )
+                        except Exception as error:  # noqa: BLE001 - a schema that does not parse
+                            raise CorruptBagError(
+                                f"{self.path}: topic '{topic}': its {info.msgtype} schema does not parse: "
+                                f"{error}"
+                            ) from None
+                    stamps, values, _ = decoders[topic].decode(
+                        field_path, payloads, times, f"{self.path}: topic '{topic}'"
+                    )
+                    decoded = (stamps, values)
                 parts[key].append((*decoded, times))
             payloads.clear()
             log_times.clear()
@@ -635,6 +447,7 @@ class Bag:
                 flush(topic)
         for topic in by_topic:
             flush(topic)
+        self.integrity.read.update(read)
 
         result: dict[str, Series] = {}
         for key, (info, field_path) in resolved.items():
@@ -642,15 +455,13 @@ class Bag:
                 raise EmptyBagError(f"{self.path}: topic '{info.name}' has no complete messages")
             stamps = np.concatenate([p[0] for p in parts[key]])
             values = np.concatenate([p[1] for p in parts[key]])
+            log_times = np.concatenate([p[2] for p in parts[key]])
             if not np.any(stamps):  # headers left unstamped (all zero): fall back to the log time
-                stamps = np.concatenate([p[2] for p in parts[key]])
-            if stamps.size > 1 and np.any(np.diff(stamps) < 0):
-                order = np.argsort(stamps, kind="stable")
-                stamps, values = stamps[order], values[order]
-            result[key] = Series(info.name, field_path, info.msgtype, stamps, values)
+                stamps = log_times
+            result[key] = Series(info.name, field_path, info.msgtype, stamps, values, log_times)
         return result
 
 
-def open_bag(path: Path | str) -> Bag:
+def open_bag(path: Path | str, damaged: DamagePolicy = "refuse") -> Bag:
     """Open a rosbag2 directory or a bare .mcap file (salvaging a cut-short one, with a warning)."""
-    return Bag(path)
+    return Bag(path, damaged)

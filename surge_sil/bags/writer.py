@@ -7,6 +7,10 @@ Compression is MCAP chunk compression (rosbags' ``CompressionMode.STORAGE``): ea
 inside the .mcap, so the file stays a plain MCAP every MCAP reader opens, and metadata.yaml reports no
 file/message compression (as ``ros2 bag record --storage-preset-profile zstd_fast`` does).
 
+Integrity: every chunk carries its ``uncompressed_crc`` and the DataEnd record its ``data_section_crc``
+(rosbags leaves both 0; ``bags/_compat.py`` fills them in), so the reader can tell a damaged chunk from
+a good one.
+
 Crash safety: a chunk is closed and handed to the OS (no fsync: a killed process, not a power cut) when
 it holds ``chunk_messages`` messages, or by ``flush_if_due`` once it is ``chunk_period`` seconds old. A
 killed process therefore leaves an .mcap of complete records without summary or footer (and no
@@ -26,6 +30,7 @@ from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Writer, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 
+from surge_sil.bags import _compat
 from surge_sil.bags.errors import BagExistsError, BagWriteError
 from surge_sil.bags.schemas import message_definition
 
@@ -80,10 +85,10 @@ class BagWriter:
             raise BagExistsError(str(self.path)) from error
         except OSError as error:
             raise BagWriteError(f"cannot create bag '{self.path}': {error}") from error
-        storage = rosbag.storage
-        if not (hasattr(storage, "close_chunk") and hasattr(storage, "bio") and hasattr(storage, "chunk")):
+        if not _compat.has_chunk_control(rosbag.storage):
             rosbag.abort()
             raise BagWriteError("the installed rosbags has no MCAP chunk control; rosbags 0.11.x is required")
+        _compat.install_chunk_crc(rosbag.storage)
         self._rosbag = rosbag
         return self
 
@@ -124,10 +129,7 @@ class BagWriter:
         rosbag = self._require_open()
         if self._pending == 0:
             return
-        storage = rosbag.storage
-        if storage.chunk.msgs:  # rosbags also closes chunks by itself at 1 MiB
-            storage.close_chunk()
-        storage.bio.flush()
+        _compat.flush_chunk(rosbag.storage)
         self._pending = 0
 
     def flush_if_due(self) -> None:
@@ -143,12 +145,13 @@ class BagWriter:
         return {topic: self._rosbag.counts[conn.id] for topic, conn in self._connections.items()}
 
     def close(self) -> None:
-        """Write the last chunk, the MCAP summary and footer, then metadata.yaml (atomically)."""
+        """Write the last chunk, the MCAP summary, footer and metadata.yaml, then the data-section CRC."""
         rosbag = self._require_open()
         self._final_counts = self.counts
         self._rosbag = None
         try:
             rosbag.close()
+            _compat.write_data_section_crc(self.mcap_path)
         except OSError as error:
             raise BagWriteError(f"cannot finish bag '{self.path}': {error}") from error
 
