@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from surge_sil.analysis.outputs import OutputExistsError  # noqa: F401 - re-exported
 from surge_sil.analysis.timing import GAP_MODES, Gap, Timed, TimingError, clean
 from surge_sil.bags.reader import Bag, MissingTopicError, TruncatedBagWarning, open_bag
 from surge_sil.core.errors import MetricsError, SurgeSilError
@@ -34,12 +35,6 @@ class AnalysisError(SurgeSilError):
     """A bag's signals cannot be analysed as asked (no reference level, window outside the run, ...)."""
 
     exit_code = ExitCode.USAGE
-
-
-class OutputExistsError(SurgeSilError):
-    """An output file or bag is in the way; outputs are only replaced with --force (bags never)."""
-
-    exit_code = ExitCode.OUTPUT_EXISTS
 
 
 @dataclass(frozen=True)
@@ -196,7 +191,7 @@ def _describe_gaps(gaps: list[Gap], topic: str, origin: int, step_time: float) -
         f"{g.length_ns / 1e9:.3f} s from t = {(g.start_ns - origin) / 1e9:.3f} s" for g in gaps[:3]
     )
     more = f" and {len(gaps) - 3} more" if len(gaps) > 3 else ""
-    return f"'{topic}' has {len(gaps)} gap(s) in the evaluation window ({shown}{more}; t from the first sample)"
+    return f"'{topic}' has {len(gaps)} gap(s) in the evaluation window ({shown}{more}; t from its start)"
 
 
 def _integrity_notes(bag: Bag, used: set[str]) -> list[str]:

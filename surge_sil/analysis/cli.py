@@ -9,12 +9,13 @@ from pathlib import Path
 
 from surge_sil.analysis.analyzer import (
     AnalysisOptions,
-    OutputExistsError,
     Run,
     analyze_bags,
     best_entries,
     results_table,
 )
+from surge_sil.analysis.outputs import OutputPathError, check_outputs, write_atomic
+from surge_sil.analysis.timing import GAP_FACTOR, GAP_MODES
 from surge_sil.bags.reader import MCAP_MAGIC
 from surge_sil.formatting import add_format_argument, format_number, render_results
 
@@ -25,6 +26,8 @@ EXIT_CODES = """exit codes:
   4  empty bag, or the topic asked for has no messages
   5  the speed, command or reference topic/field is not in the bag (the message lists its topics)
   6  an output file exists already (use --force to replace it)
+  8  timing: a gap in the evaluation window (choose --gaps), or stamps that never advance
+  9  a damaged bag: a chunk CRC, size or record that does not hold (--damaged skip reads the rest)
 
 With several BAG arguments, plain files that are not bags (no .mcap/.db3 name, no MCAP content, e.g. the
 README.md that `bags/*` matches) are skipped with a note; every other bad BAG is an error."""
@@ -85,25 +88,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FIELD",
         help="field of the command message, e.g. wrench.force.x or data (default: per type)",
     )
+    parser.add_argument(
+        "--gaps",
+        choices=GAP_MODES,
+        default="refuse",
+        help=f"a gap (a step > {GAP_FACTOR:g} median periods) in the evaluation window: refuse the metrics "
+        "(default, exit 8), or fill it by linear interpolation, by holding the last value, or split "
+        "(score up to the first gap); the output says what was filled",
+    )
+    parser.add_argument(
+        "--damaged",
+        choices=("refuse", "skip"),
+        default="refuse",
+        help="a damaged chunk or record (CRC, size): refuse the bag (default, exit 9) or skip it and say "
+        "which messages were lost",
+    )
     parser.add_argument("--plots", type=Path, metavar="DIR", help="write PNG figures into DIR")
     parser.add_argument("--report", type=Path, metavar="FILE.html", help="write a self-contained HTML report")
     parser.add_argument("--force", action="store_true", help="replace existing output files")
     add_format_argument(parser)
     parser.set_defaults(func=run_analyze)
-
-
-def _check_outputs(args: argparse.Namespace, figure_names: Sequence[str]) -> None:
-    """Refuse, before any work, to write over existing outputs unless --force."""
-    if args.force:
-        return
-    targets = [args.report] if args.report else []
-    if args.plots:
-        if args.plots.exists() and not args.plots.is_dir():
-            raise OutputExistsError(f"{args.plots}: exists and is not a directory")
-        targets += [args.plots / f"{name}.png" for name in figure_names]
-    for target in targets:
-        if target.exists():
-            raise OutputExistsError(f"{target}: exists already; refusing to overwrite it (use --force)")
 
 
 def render_marked(runs: Sequence[Run], fmt: str) -> str:
@@ -136,10 +140,13 @@ def render_marked(runs: Sequence[Run], fmt: str) -> str:
 
 def _looks_like_a_stray_file(path: Path) -> bool:
     """A regular file that cannot be a bag by name or content (e.g. the README.md that ``bags/*`` matches)."""
-    if not path.is_file() or path.suffix in BAG_SUFFIXES:
-        return False
-    with path.open("rb") as stream:
-        return stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC
+    try:
+        if not path.is_file() or path.suffix in BAG_SUFFIXES:
+            return False
+        with path.open("rb") as stream:
+            return stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC
+    except OSError:
+        return False  # unreadable: left to the reader, which says why in one line
 
 
 def _bag_arguments(paths: list[str]) -> list[str]:
@@ -159,7 +166,7 @@ def run_analyze(args: argparse.Namespace) -> int:
     """Handler of ``surge-sil analyze``."""
     from surge_sil.analysis.plots import FIGURE_NAMES
 
-    _check_outputs(args, FIGURE_NAMES)
+    check_outputs(args.plots, args.report, FIGURE_NAMES, args.force)
     options = AnalysisOptions(
         window=args.window,
         step_time=args.step_time,
@@ -169,6 +176,8 @@ def run_analyze(args: argparse.Namespace) -> int:
         speed_field=args.speed_field,
         command_topic=args.command_topic,
         command_field=args.command_field,
+        gaps=args.gaps,
+        damaged=args.damaged,
     )
     runs = analyze_bags(_bag_arguments(args.bags), options)
     for run in runs:
@@ -180,13 +189,15 @@ def run_analyze(args: argparse.Namespace) -> int:
 
         figures = make_figures(runs)
     if args.plots:
-        args.plots.mkdir(parents=True, exist_ok=True)
+        try:
+            args.plots.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise OutputPathError(f"--plots {args.plots}: {error.strerror or error}") from None
         for name, png in figures.items():
-            (args.plots / f"{name}.png").write_bytes(png)
+            write_atomic(args.plots / f"{name}.png", png)
     if args.report:
         from surge_sil.analysis.report import build_report
 
-        args.report.parent.mkdir(parents=True, exist_ok=True)
-        args.report.write_text(build_report(runs, figures), encoding="utf-8")
+        write_atomic(args.report, build_report(runs, figures).encode("utf-8"))
     print(render_marked(runs, args.format))
     return 0

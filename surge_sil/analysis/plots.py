@@ -12,6 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from surge_sil.analysis.analyzer import Run
+from surge_sil.core.errors import SurgeSilError
 
 MAX_POINTS = 20000  # full-run panels are decimated to at most this many points per line
 ZOOM_SECONDS = 3.0
@@ -40,6 +41,11 @@ def _zoom_seconds(runs: Sequence[Run]) -> float:
     return min(ZOOM_SECONDS, duration)
 
 
+def _text(label: str) -> str:
+    """A bag-supplied label shown literally: '$' would start matplotlib mathtext (and can fail to parse)."""
+    return label.replace("$", r"\$")
+
+
 def _figure(runs: Sequence[Run], title: str, ylabel: str, signal, reference: bool = False) -> bytes:
     """A two-panel figure: the whole run on top, the first seconds after the step below."""
     import matplotlib
@@ -63,7 +69,7 @@ def _figure(runs: Sequence[Run], title: str, ylabel: str, signal, reference: boo
             "linestyle": LINE_STYLES[index % len(LINE_STYLES)],
             "zorder": 2 + roughness.index(index),
             "alpha": 0.9,
-            "label": run.label,
+            "label": _text(run.label),
         }
         t = run.t - run.step_time
         full.plot(*_decimate(t, values), linewidth=0.9, **style)
@@ -77,7 +83,7 @@ def _figure(runs: Sequence[Run], title: str, ylabel: str, signal, reference: boo
             axes.plot(
                 t[shown], run.r[shown], color="black", linestyle="--", linewidth=1.2, label="reference r"
             )
-    full.set_title(title)
+    full.set_title(_text(title))
     detail.set_title(f"first {zoom:g} s")
     for axes in (full, detail):
         axes.set_xlabel("time since step t [s]")
@@ -93,6 +99,17 @@ def _figure(runs: Sequence[Run], title: str, ylabel: str, signal, reference: boo
 
 def make_figures(runs: Sequence[Run]) -> dict[str, bytes]:
     """PNG bytes per figure: ``speed``, ``error``, ``command`` and, if recorded, ``disturbance``."""
+    try:
+        return _make_figures(runs)
+    except Exception as error:  # noqa: BLE001 - a font, backend or layout failure of matplotlib
+        raise PlotError(f"cannot draw the figures: {type(error).__name__}: {str(error)[:200]}") from None
+
+
+class PlotError(SurgeSilError):
+    """Matplotlib could not draw a figure; no partial output is written."""
+
+
+def _make_figures(runs: Sequence[Run]) -> dict[str, bytes]:
     speed_label = runs[0].speed_topic
     figures = {
         "speed": _figure(

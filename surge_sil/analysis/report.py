@@ -86,6 +86,8 @@ def _run_section(run: Run) -> str:
         ("reference", html.escape(run.reference_source)),
         ("evaluation window", f"[{run.step_time:g}, {run.step_time + run.window:g}] s"),
         ("samples", f"{run.t.size} at dt = {run.dt:g} s" + (" (resampled)" if run.resampled else "")),
+        ("integrity", html.escape(run.integrity or "not checked")),
+        ("gaps in the window", "none" if run.gaps == "none" else f"filled: --gaps {html.escape(run.gaps)}"),
     ]
     rows += [("warning", html.escape(note)) for note in run.warnings]
     body = "".join(

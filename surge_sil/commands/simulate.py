@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -14,9 +17,10 @@ from surge_sil.commands.common import (
     monte_carlo,
     select,
 )
-from surge_sil.core.errors import SimulationError
+from surge_sil.core.errors import SimulationError, SurgeSilError
 from surge_sil.core.metrics import summarize
 from surge_sil.core.simulate import MODES, simulate
+from surge_sil.errors import ExitCode
 from surge_sil.formatting import add_format_argument, render_results
 from surge_sil.parallel import ParallelMap
 
@@ -42,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--save",
-        type=argparse.FileType("xb"),
+        type=Path,
         default=None,
         metavar="RUN.npz",
         help="save every signal (t, r, y, y_m, u, d, n per scenario/preset) to a new .npz file",
@@ -51,6 +55,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_parallel_arguments(parser)
     add_format_argument(parser)
     parser.set_defaults(func=run)
+
+
+class SaveExistsError(SurgeSilError):
+    """``--save`` names a file that exists; saved runs are never overwritten."""
+
+    exit_code = ExitCode.OUTPUT_EXISTS
+
+
+def _refuse_existing_save(path: Path) -> None:
+    if os.path.lexists(path):
+        raise SaveExistsError(f"--save {path}: exists already; not overwriting it (choose another path)")
+    if not path.parent.is_dir():
+        raise SimulationError(f"--save {path}: {path.parent} is not a directory")
+
+
+def _save(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write the .npz beside ``path`` and link it into place only when complete: a failure leaves nothing."""
+    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(descriptor, "wb") as stream:
+            np.savez_compressed(stream, **arrays)
+        os.link(temporary, path)  # unlike a rename, never replaces a file created meanwhile
+    except FileExistsError:
+        raise SaveExistsError(f"--save {path}: appeared while the run was going; not overwritten") from None
+    except OSError as error:
+        raise SimulationError(f"--save {path}: {error.strerror or error}") from None
+    finally:
+        Path(temporary).unlink(missing_ok=True)
 
 
 def summarise_runs(values: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -66,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
         raise SimulationError(f"--runs must be >= 1, got {args.runs}")
     if args.window is not None and args.window <= 0:
         raise SimulationError(f"--window must be > 0, got {args.window:g}")
+    if args.save is not None:
+        _refuse_existing_save(args.save)
     config = load_from_args(args)
     scenarios = select(args.scenario, list(config.scenarios), "scenario")
     presets = select(args.controller, list(config.controllers), "controller preset")
@@ -107,7 +141,6 @@ def run(args: argparse.Namespace) -> int:
                     for name in ("t", "r", "y", "y_m", "u", "d", "n"):
                         arrays[f"{scenario}/{preset}/{name}"] = getattr(signals, name)
     if args.save:
-        np.savez_compressed(args.save, **arrays)
-        args.save.close()
+        _save(args.save, arrays)
     print(render_results(results, args.format))
     return 0
