@@ -11,6 +11,7 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -367,15 +368,21 @@ def analyze_bags(paths: Sequence[Path | str], options: AnalysisOptions) -> list[
     return sorted(runs, key=_study_order(runs))
 
 
-def _study_order(runs: Sequence[Run]):
-    """Sort key: scenarios as first given; in each, presets in the study's order, then the rest as given."""
+@cache
+def _preset_order() -> tuple[str, ...]:
+    """The study's presets in order (the configuration is read once per process)."""
     from surge_sil.core.config import load_config
     from surge_sil.core.errors import ConfigError
 
     try:
-        presets = list(load_config().controllers)
+        return tuple(load_config().controllers)
     except ConfigError:
-        presets = []
+        return ()
+
+
+def _study_order(runs: Sequence[Run]):
+    """Sort key: scenarios as first given; in each, presets in the study's order, then the rest as given."""
+    presets = list(_preset_order())
     scenarios = list(dict.fromkeys(run.scenario for run in runs))
     given = {id(run): index for index, run in enumerate(runs)}
 

@@ -31,6 +31,7 @@ __all__ = [
 
 #: metadata.yaml and the embedded rosbag2 metadata are a few KB; anything this large is not one.
 MAX_YAML_BYTES = 4 * 2**20
+MAX_YAML_DEPTH = 32  # metadata.yaml nests 5 levels deep
 
 DamagePolicy = Literal["refuse", "skip"]
 
@@ -77,14 +78,23 @@ def read_regular(path: Path, limit: int) -> bytes:
             raise NotABagError(f"{path}: cannot read: {error.strerror or error}") from None
 
 
-class _NoAliasLoader(yaml.SafeLoader):
-    """SafeLoader that refuses anchors and aliases, so a document's tree is never larger than its text."""
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 30x faster
+_OPEN = (yaml.SequenceStartEvent, yaml.MappingStartEvent)
+_CLOSE = (yaml.SequenceEndEvent, yaml.MappingEndEvent)
 
-    def compose_node(self, parent, index):  # noqa: D102 - see the class docstring
-        if self.check_event(yaml.AliasEvent):
-            event = self.peek_event()
-            raise yaml.YAMLError(f"YAML alias '*{event.anchor}' refused (bag metadata never needs one)")
-        return super().compose_node(parent, index)
+
+def _check_events(text: str | bytes) -> None:
+    """Refuse aliases and deep nesting from the event stream, before anything is constructed."""
+    depth = 0
+    for event in yaml.parse(text, Loader=_SAFE_LOADER):
+        if isinstance(event, yaml.AliasEvent):
+            raise yaml.YAMLError(f"alias '*{event.anchor}' refused (bag metadata never needs one)")
+        if isinstance(event, _OPEN):
+            depth += 1
+            if depth > MAX_YAML_DEPTH:
+                raise yaml.YAMLError(f"nested deeper than {MAX_YAML_DEPTH} levels: refused")
+        elif isinstance(event, _CLOSE):
+            depth -= 1
 
 
 def load_yaml(text: str | bytes, source: str) -> object:
@@ -92,7 +102,8 @@ def load_yaml(text: str | bytes, source: str) -> object:
     if len(text) > MAX_YAML_BYTES:
         raise ValueError(f"{source}: {len(text)} bytes of YAML is too large for bag metadata")
     try:
-        return yaml.load(text, Loader=_NoAliasLoader)  # noqa: S506 - a SafeLoader subclass
+        _check_events(text)  # without aliases the document's tree is never larger than its text
+        return yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
     except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as error:
         first = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise ValueError(f"{source}: unreadable YAML: {first}") from None
