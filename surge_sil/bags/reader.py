@@ -245,10 +245,10 @@ class Bag:
                 self.integrity.declared = _declared_counts(info)
                 listed = info.get("relative_file_paths")
                 if isinstance(listed, list) and all(isinstance(n, str) and "/" not in n for n in listed):
-                    ordered = [path / n for n in listed if (path / n).suffix == ".mcap" and path / n in mcaps]
+                    ordered = [path / n for n in listed if path / n in mcaps]
                     missing = [n for n in listed if n.endswith(".mcap") and path / n not in mcaps]
                     if missing:
-                        self.notes.append(f"{path}: metadata.yaml lists {', '.join(missing)[:200]}, not present")
+                        self.notes.append(f"{path}: metadata.yaml lists {', '.join(missing)[:200]}: absent")
                     mcaps = ordered + [m for m in mcaps if m not in ordered]
             if not mcaps:
                 self._open_rosbags(path if info is not None else db3s[0])

@@ -32,14 +32,16 @@ COMMITTED = REPO / "bags" / "mrc"
 MUTATIONS = 2000
 BUDGET_SECONDS = 60.0
 CASE_SECONDS = 5.0
-ALLOWED = {int(code) for code in EXIT_CODE_MEANINGS} - {int(ExitCode.CHECK_FAILED), int(ExitCode.INTERRUPTED)}
+UNEXPECTED = {int(ExitCode.CHECK_FAILED), int(ExitCode.INTERRUPTED)}
+ALLOWED = {int(code) for code in EXIT_CODE_MEANINGS} - UNEXPECTED
 METADATA_MUTATIONS = (
     "rosbag2_bagfile_information: {custom_data: &a [*a, *a]}\n",
     "a: &a [x, x]\nb: &b [*a, *a]\nc: [*b, *b]\n",
     "[" * 5000 + "]" * 5000,
     "rosbag2_bagfile_information: {custom_data: [1, 2], topics_with_message_count: 7}\n",
     "rosbag2_bagfile_information:\n  custom_data: {surge_sil.window: '-5', surge_sil.reference: '0'}\n",
-    "rosbag2_bagfile_information:\n  custom_data: {surge_sil.window: nan, surge_sil.scenario: '$\\frac{a}{b$'}\n",
+    "rosbag2_bagfile_information:\n"
+    "  custom_data: {surge_sil.window: nan, surge_sil.scenario: '$\\frac{a}{b$'}\n",
     "rosbag2_bagfile_information:\n  topics_with_message_count:\n"
     "  - {message_count: 99999999, topic_metadata: {name: /surge/true_speed}}\n",
     "!!python/object/apply:os.system ['echo pwned']\n",
@@ -57,12 +59,12 @@ OPTION_SETS = (
 )
 
 
-class _Hang(Exception):
+class _HangError(Exception):
     pass
 
 
 def _alarm(signum, frame):
-    raise _Hang
+    raise _HangError
 
 
 def _cut_of_committed(path: Path, seconds: float, compression: str) -> None:
@@ -170,7 +172,7 @@ def test_two_thousand_mutations_give_no_traceback_no_hang_and_documented_codes(b
             signal.setitimer(signal.ITIMER_REAL, CASE_SECONDS)
             try:
                 code = _analyze(argv)
-            except _Hang:
+            except _HangError:
                 failures.append(f"case {case}: no answer within {CASE_SECONDS} s")
                 code = -1
             except BaseException as error:  # noqa: BLE001 - exactly what must never happen
