@@ -1,0 +1,338 @@
+"""Every damaged, foreign and hostile input of issue 13, reproduced, with what `analyze` must do about it."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.stream_reader import StreamReader
+
+from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
+from surge_sil.analysis.synthetic import payloads, write_signal_bag
+from surge_sil.bags.reader import open_bag
+from surge_sil.bags.writer import BagWriter
+from surge_sil.cli import main
+from surge_sil.core.metrics import compute_metrics
+from surge_sil.errors import ExitCode
+
+REPO = Path(__file__).resolve().parents[2]
+COMMITTED = REPO / "bags" / "mrc"
+ODOMETRY, FLOAT64 = "nav_msgs/msg/Odometry", "std_msgs/msg/Float64"
+
+
+def _copy_committed(tmp_path: Path, name: str = "mrc") -> Path:
+    target = tmp_path / name
+    shutil.copytree(COMMITTED, target)
+    return target
+
+
+def _chunk_offsets(data: bytes) -> list[int]:
+    offsets, offset = [], 8
+    while offset + 9 <= len(data):
+        if data[offset] == 0x06:
+            offsets.append(offset)
+        offset += 9 + int.from_bytes(data[offset + 1 : offset + 9], "little")
+    return offsets
+
+
+def _step_response(t: np.ndarray) -> np.ndarray:
+    """A second-order step response, zeta 0.5 and wn 3 rad/s: about 16 % overshoot, rise about 0.55 s."""
+    zeta, wn = 0.5, 3.0
+    wd = wn * np.sqrt(1 - zeta**2)
+    phase = np.arccos(zeta)
+    return np.where(t >= 0, 1 - np.exp(-zeta * wn * t) * np.sin(wd * t + phase) / np.sqrt(1 - zeta**2), 0.0)
+
+
+def vehicle_bag(path: Path, dropout: tuple[float, float] | None, seconds: float = 12.0) -> None:
+    """A real-vehicle-like bag: Odometry at ~50 Hz with jitter, a Float64 command, an optional dropout."""
+    rng = np.random.default_rng(3)
+    nominal = np.arange(0.005, seconds, 0.02)  # stamps stay positive under the jitter
+    stamps_s = nominal + rng.uniform(-0.004, 0.004, nominal.size)
+    if dropout is not None:
+        stamps_s = stamps_s[(stamps_s < dropout[0]) | (stamps_s > dropout[1])]
+    stamps = np.round(stamps_s * 1e9).astype(np.int64)
+    speed = _step_response(stamps_s)
+    command = 20 + 5 * np.exp(-stamps_s)
+    odometry = payloads(ODOMETRY, stamps, speed)
+    floats = payloads(FLOAT64, stamps, command)
+    with BagWriter(path, custom_data={"surge_sil.reference": "1.0"}) as writer:
+        odom, cmd = writer.add_topic("/odom", ODOMETRY), writer.add_topic("/cmd", FLOAT64)
+        for index, stamp in enumerate(stamps.tolist()):
+            writer.write(odom, stamp + 3_000_000, odometry[index].tobytes())  # received 3 ms later
+            writer.write(cmd, stamp + 3_000_000, floats[index].tobytes())
+
+
+VEHICLE = ["--speed-topic", "/odom", "--command-topic", "/cmd"]
+
+
+def test_the_writer_writes_crcs_that_the_mcap_package_verifies(tmp_path: Path) -> None:
+    vehicle_bag(tmp_path / "v", None, seconds=2)
+    records = list(StreamReader(str(tmp_path / "v" / "v.mcap"), validate_crcs=True).records)
+    assert len(records) > 200
+    bag = open_bag(tmp_path / "v")
+    bag.series({"y": ("/odom", None)})
+    assert bag.integrity.chunks and bag.integrity.chunks_crc_checked == bag.integrity.chunks
+    assert bag.integrity.data_crc == "ok"
+
+
+def test_real_vehicle_gap_in_the_transient_is_refused_and_filled_only_when_asked(
+    tmp_path: Path, capsys
+) -> None:
+    vehicle_bag(tmp_path / "full", None)
+    vehicle_bag(tmp_path / "gap", (0.3, 2.3))
+    truth_t = np.arange(0, 10.0 + 1e-9, 1e-4)
+    truth = compute_metrics(truth_t, _step_response(truth_t), np.zeros(truth_t.size), 1.0, 10.0)
+    full = analyze_bag(
+        tmp_path / "full", AnalysisOptions(speed_topic="/odom", command_topic="/cmd", window=10)
+    )
+    assert full.metrics["rise_s"] == pytest.approx(truth["rise_s"], rel=0.03)
+    assert full.metrics["overshoot_pct"] == pytest.approx(truth["overshoot_pct"], rel=0.03)
+    assert main(["analyze", str(tmp_path / "gap"), *VEHICLE, "--window", "10"]) == ExitCode.TIMING
+    err = capsys.readouterr().err
+    assert "'/odom' has 1 gap(s) in the evaluation window (2.0" in err and "--gaps interpolate" in err
+    assert err.count("\n") == 1
+    assert main(["analyze", str(tmp_path / "gap"), *VEHICLE, "--window", "10", "--gaps", "hold"]) == 0
+    err = capsys.readouterr().err
+    assert "--gaps hold: 2.0" in err and "filled by holding the last value" in err
+    assert "grid samples invented" in err
+    assert main(["analyze", str(tmp_path / "gap"), *VEHICLE, "--gaps", "split", "--format", "json"]) == 0
+    assert "window cut from" in capsys.readouterr().err
+
+
+def test_a_chunk_with_a_flipped_byte_is_found_and_skipping_it_is_the_users_choice(
+    tmp_path: Path, capsys
+) -> None:
+    stamps = np.arange(6000, dtype=np.int64) * 5_000_000
+    write_signal_bag(
+        tmp_path / "b",
+        stamps,
+        {"/surge/true_speed": np.ones(6000), "/surge/thrust_cmd": np.ones(6000)},
+        custom_data={"surge_sil.reference": "1.0"},
+        compression="none",
+    )
+    path = tmp_path / "b" / "b.mcap"
+    data = bytearray(path.read_bytes())
+    data[_chunk_offsets(bytes(data))[3] + 200] ^= 0x10  # inside the records: a value changes, CRC catches it
+    path.write_bytes(bytes(data))
+    assert main(["analyze", str(tmp_path / "b")]) == ExitCode.CORRUPT_BAG
+    err = capsys.readouterr().err
+    assert "uncompressed_crc does not match" in err and "offset" in err and "--damaged skip" in err
+    assert main(["analyze", str(tmp_path / "b"), "--damaged", "skip"]) == ExitCode.TIMING  # a hole, refused
+    assert main(["analyze", str(tmp_path / "b"), "--damaged", "skip", "--gaps", "interpolate"]) == 0
+    err = capsys.readouterr().err
+    assert "skipped (--damaged skip)" in err and "messages" in err and "missing" in err
+
+
+def _short_message(tmp_path: Path) -> bytes:
+    """An uncompressed CRC-less chunk whose first message record is 10 bytes (shorter than its header)."""
+    stamps = np.arange(100, dtype=np.int64) * 5_000_000
+    signals = {"/surge/true_speed": np.ones(100), "/surge/thrust_cmd": np.ones(100)}
+    write_signal_bag(tmp_path / "plain", stamps, signals, compression="none")
+    data = bytearray((tmp_path / "plain" / "plain.mcap").read_bytes())
+    chunk = _chunk_offsets(bytes(data))[0]
+    data[chunk + 33 : chunk + 37] = bytes(4)  # uncompressed_crc 0: "not computed"
+    records = chunk + 9 + 40 + len("")  # chunk header: 8+8+8+4, compression "" (4), records length (8)
+    offset = records
+    while data[offset] != 0x05:
+        offset += 9 + int.from_bytes(data[offset + 1 : offset + 9], "little")
+    data[offset + 1 : offset + 9] = (10).to_bytes(8, "little")
+    return bytes(data)
+
+
+def test_damage_that_raised_tracebacks_is_a_one_line_error_naming_the_bag(tmp_path: Path) -> None:
+    data = (COMMITTED / "mrc.mcap").read_bytes()
+    chunk = _chunk_offsets(data)[1]
+    cases = {
+        "zstd-bit-flip": data[: chunk + 80] + bytes([data[chunk + 80] ^ 4]) + data[chunk + 81 :],
+        "short-message": _short_message(tmp_path),
+    }
+    for name, mutated in cases.items():
+        bag = tmp_path / name
+        bag.mkdir()
+        (bag / "x.mcap").write_bytes(mutated)
+        done = subprocess.run(
+            [sys.executable, "-m", "surge_sil.cli", "analyze", str(bag), "--reference", "1"],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        assert done.returncode == ExitCode.CORRUPT_BAG, done.stderr
+        assert "Traceback" not in done.stderr and done.stderr.count("\n") == 1 and str(bag) in done.stderr
+        if name == "short-message":
+            assert "shorter than its header" in done.stderr
+
+
+def test_message_shorter_than_its_header_and_payload_type_lies(tmp_path: Path, capsys) -> None:
+    stamps = np.arange(50, dtype=np.int64) * 20_000_000
+    rows = payloads("geometry_msgs/msg/TwistStamped", stamps, np.ones(50))
+    for name, payload_of in {
+        "huge-string": lambda k: rows[k].tobytes()[:12] + b"\xf0\xff\xff\xff" + rows[k].tobytes()[16:],
+        "float-as-twist": lambda k: payloads(FLOAT64, stamps[:1], np.ones(1))[0].tobytes(),
+    }.items():
+        with BagWriter(tmp_path / name) as writer:
+            speed = writer.add_topic("/surge/true_speed", "geometry_msgs/msg/TwistStamped")
+            cmd = writer.add_topic("/surge/thrust_cmd", "geometry_msgs/msg/WrenchStamped")
+            for k in range(50):
+                writer.write(speed, int(stamps[k]), payload_of(k) if k == 7 else rows[k].tobytes())
+                writer.write(cmd, int(stamps[k]), rows[k].tobytes())
+        assert main(["analyze", str(tmp_path / name), "--reference", "1"]) == ExitCode.CORRUPT_BAG
+        err = capsys.readouterr().err
+        assert "does not decode as geometry_msgs/msg/TwistStamped" in err and "/surge/true_speed" in err
+
+
+def test_non_scalar_speed_field_is_named(capsys) -> None:
+    assert main(["analyze", str(COMMITTED), "--speed-field", "twist.linear"]) == ExitCode.MISSING_TOPIC
+    assert "is a geometry_msgs/msg/Vector3 message, not a number" in capsys.readouterr().err
+    assert main(["analyze", str(COMMITTED), "--speed-field", "header.frame_id"]) == ExitCode.MISSING_TOPIC
+    assert "is a string, not a number" in capsys.readouterr().err
+
+
+def test_yaml_alias_bomb_is_refused_fast_with_a_warning_and_the_mcap_metadata_used(
+    tmp_path: Path, capsys
+) -> None:
+    bag = _copy_committed(tmp_path)
+    levels = ["a0: &a0 [x, x, x, x, x, x, x, x, x]"]
+    levels += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 10)]
+    (bag / "metadata.yaml").write_text(
+        "rosbag2_bagfile_information:\n  custom_data:\n    " + "\n    ".join(levels)
+    )
+    start = time.perf_counter()
+    assert main(["analyze", str(bag), "--format", "json"]) == 0
+    assert time.perf_counter() - start < 10
+    captured = capsys.readouterr()
+    assert "alias '*a0' refused" in captured.err and "not used" in captured.err
+    assert "noise_wave" in json.loads(captured.out)  # the run metadata came from the .mcap's own record
+
+
+def test_one_stamp_an_hour_late_is_dropped_and_reported(tmp_path: Path, capsys) -> None:
+    stamps = np.arange(4001, dtype=np.int64) * 5_000_000
+    speed = stamps.copy()
+    speed[2000] += 3600 * 10**9
+    rng = np.random.default_rng(1)
+    values = 1 + 0.387 * rng.standard_normal(4001)
+    bag = tmp_path / "late"
+    with BagWriter(bag) as writer:
+        y = writer.add_topic("/surge/true_speed", "geometry_msgs/msg/TwistStamped")
+        u = writer.add_topic("/surge/thrust_cmd", "geometry_msgs/msg/WrenchStamped")
+        ys = payloads("geometry_msgs/msg/TwistStamped", speed, values)
+        us = payloads("geometry_msgs/msg/WrenchStamped", stamps, np.ones(4001))
+        for k in range(4001):
+            writer.write(y, int(stamps[k]), ys[k].tobytes())
+            writer.write(u, int(stamps[k]), us[k].tobytes())
+    run = analyze_bag(bag, AnalysisOptions(reference="1.0"))
+    assert run.window == pytest.approx(20.0)
+    assert run.metrics["rms"] == pytest.approx(0.387, rel=0.05)
+    assert any("1 isolated stamp(s) far from their neighbours dropped" in note for note in run.warnings)
+
+
+def test_stamps_quantised_to_20_ms_are_spread_not_refused(tmp_path: Path) -> None:
+    true = np.arange(0, 10, 1 / 200)
+    stamps = (np.floor(true / 0.02) * 0.02 * 1e9).astype(np.int64)
+    write_signal_bag(
+        tmp_path / "q",
+        stamps,
+        {"/surge/true_speed": _step_response(true), "/surge/thrust_cmd": true},
+        custom_data={"surge_sil.reference": "1.0"},
+    )
+    run = analyze_bag(tmp_path / "q", AnalysisOptions())
+    assert any("stamps repeat (clock quantised to about 20 ms)" in note for note in run.warnings)
+    assert run.metrics["overshoot_pct"] == pytest.approx(16.3, abs=0.3)
+
+
+def test_window_starts_exactly_at_the_step_time(tmp_path: Path) -> None:
+    stamps = np.arange(500, dtype=np.int64) * 20_000_000  # 50 Hz
+    write_signal_bag(
+        tmp_path / "s",
+        stamps,
+        {"/surge/true_speed": np.ones(500), "/surge/thrust_cmd": np.ones(500)},
+        custom_data={"surge_sil.reference": "1.0"},
+    )
+    run = analyze_bag(tmp_path / "s", AnalysisOptions(step_time=0.514))
+    index = int(np.searchsorted(run.t, run.step_time - 1e-9))
+    assert run.t[index] == pytest.approx(0.514, abs=1e-12) and run.resampled
+
+
+def test_errors_name_the_bag_and_the_recorded_window(tmp_path: Path, capsys) -> None:
+    stamps = np.arange(100, dtype=np.int64) * 5_000_000
+    values = np.ones(100)
+    values[50] = np.nan
+    write_signal_bag(
+        tmp_path / "nan",
+        stamps,
+        {"/surge/true_speed": values, "/surge/thrust_cmd": np.ones(100)},
+        custom_data={"surge_sil.reference": "1.0"},
+    )
+    assert main(["analyze", str(tmp_path / "nan")]) == ExitCode.USAGE
+    assert f"{tmp_path / 'nan'}: '/surge/true_speed' has 1 NaN/inf value(s)" in capsys.readouterr().err
+    write_signal_bag(
+        tmp_path / "w",
+        stamps,
+        {"/surge/true_speed": np.ones(100), "/surge/thrust_cmd": np.ones(100)},
+        custom_data={"surge_sil.reference": "1.0", "surge_sil.window": "-5"},
+    )
+    assert main(["analyze", str(tmp_path / "w")]) == ExitCode.USAGE
+    assert "the recorded surge_sil.window '-5' is not a positive number" in capsys.readouterr().err
+
+
+def test_shortfall_against_declared_counts_is_reported_per_topic(tmp_path: Path, capsys) -> None:
+    bag = _copy_committed(tmp_path)
+    data = (bag / "mrc.mcap").read_bytes()
+    (bag / "mrc.mcap").write_bytes(data[: _chunk_offsets(data)[5]])  # the last chunk and the summary gone
+    assert main(["analyze", str(bag), "--format", "json", "--window", "40"]) == 0
+    err = capsys.readouterr().err
+    assert "'/surge/true_speed': read" in err and "of the 10001 messages the bag declares" in err
+
+
+def test_output_path_problems_are_one_line_errors_and_symlinks_are_not_written_through(
+    tmp_path: Path, capsys
+) -> None:
+    bag = str(COMMITTED)
+    (tmp_path / "dir").mkdir()
+    (tmp_path / "file").write_text("x")
+    cases = [
+        (["--report", str(tmp_path / "dir"), "--force"], ExitCode.USAGE, "is a directory"),
+        (["--report", str(tmp_path / "file" / "r.html")], ExitCode.USAGE, "is not a directory"),
+        (
+            ["--plots", str(tmp_path / "same"), "--report", str(tmp_path / "same")],
+            ExitCode.USAGE,
+            "same path",
+        ),
+    ]
+    for argv, code, message in cases:
+        assert main(["analyze", bag, *argv]) == code
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1
+    link = tmp_path / "report.html"
+    link.symlink_to(tmp_path / "elsewhere.html")  # dangling
+    assert main(["analyze", bag, "--report", str(link)]) == ExitCode.OUTPUT_EXISTS
+    assert main(["analyze", bag, "--report", str(link), "--force"]) == 0
+    assert not link.is_symlink() and link.read_text().startswith("<!DOCTYPE html>")
+    assert not (tmp_path / "elsewhere.html").exists()
+
+
+def test_mathtext_in_a_bag_name_is_drawn_literally(tmp_path: Path) -> None:
+    bag = _copy_committed(tmp_path, "$\\frac{a}{b$")
+    text = (bag / "metadata.yaml").read_text().replace("surge_sil.controller: mrc\n", "")
+    (bag / "metadata.yaml").write_text(text)
+    assert main(["analyze", str(bag), "--plots", str(tmp_path / "plots")]) == 0
+    assert (tmp_path / "plots" / "speed.png").stat().st_size > 10_000
+
+
+def test_simulate_save_onto_an_existing_file_exits_6_and_a_failed_run_leaves_nothing(tmp_path: Path) -> None:
+    existing = tmp_path / "run.npz"
+    existing.write_bytes(b"keep")
+    base = [sys.executable, "-m", "surge_sil.cli", "simulate", "--scenario", "nominal", "--controller", "mrc"]
+    done = subprocess.run([*base, "--save", str(existing)], capture_output=True, text=True, check=False)
+    assert done.returncode == ExitCode.OUTPUT_EXISTS and existing.read_bytes() == b"keep"
+    failed = tmp_path / "failed.npz"
+    done = subprocess.run(
+        [*base, "--window", "80", "--save", str(failed)], capture_output=True, text=True, check=False
+    )
+    assert done.returncode == ExitCode.USAGE and not failed.exists() and os.listdir(tmp_path) == ["run.npz"]
