@@ -26,7 +26,6 @@ INSTALL_REQUIRES = [
     "scipy",
     "PyYAML",
     "rosbags>=0.11,<0.12",  # surge_sil.bags.writer closes MCAP chunks through rosbags' MCAP storage object
-    "mcap",  # surge_sil.bags.reader reads the rosbag2 metadata record of a bare .mcap file
     "matplotlib",
     "tqdm",
     "threadpoolctl",  # tuning: one BLAS thread for the small batched products of the cost
@@ -52,6 +51,7 @@ EXTRAS_REQUIRE = {
         "distributed",
         "pytest-timeout",
         "setuptools",  # test_architecture reads setup.py through setuptools' run_setup
+        "mcap",  # the independent MCAP reader of the tests (the project reads MCAP with bags/mcap_scan.py)
         "mcap-ros2-support",
         "control",
         "ruff",

@@ -3,10 +3,13 @@
 Writes a bag with every /surge/* topic and /clock (720,001 samples each, 4.3 M messages, zstd chunks)
 through the project's writer, then runs, each in a fresh child process so neither warms the other and
 peak memory is per task: (1) iterate every raw message with ``rosbags`` (the baseline), (2) the full
-analysis (read, decode, align, metrics). Trials alternate and the fastest of each counts (the machine
-may be shared). Prints both times, the ratio (target <= 2) and the peak RSS of the analysis (< 1 GB).
+analysis (read with every chunk and data-section CRC checked, decode, timing checks, align, metrics),
+and with ``--mcap`` (3) the ``mcap`` package's stream reader with CRCs checked. Trials alternate and the
+fastest of each counts (the machine may be shared). Prints the times, the ratio (target <= 2), the
+share of the analysis spent in the integrity and timing checks, timed inside the same run (target
+<= 10 %), and the peak RSS of the analysis (target < 200 MB).
 
-    python bench/bench_analyze.py [--hours 1] [--repeat 2] [--keep DIR]
+    python bench/bench_analyze.py [--hours 1] [--repeat 2] [--keep DIR] [--mcap]
 """
 
 from __future__ import annotations
@@ -23,9 +26,10 @@ import numpy as np
 
 RATE_HZ = 200
 CHILD = r"""
-import json, resource, sys, time
+import json, resource, sys, time, types, zlib
 mode, path = sys.argv[1], sys.argv[2]
 start = time.perf_counter()
+detail = {}
 if mode == "raw":
     from rosbags.rosbag2 import Reader
     count = 0
@@ -33,10 +37,33 @@ if mode == "raw":
         for _connection, _timestamp, _data in reader.messages():
             count += 1
     detail = {"messages": count}
+elif mode == "mcap":  # the mcap package's stream reader, CRCs checked (the alternative we measured)
+    from mcap.stream_reader import StreamReader
+    count = 0
+    for record in StreamReader(path + "/" + path.rsplit("/", 1)[-1] + ".mcap", validate_crcs=True).records:
+        count += type(record).__name__ == "Message"
+    detail = {"messages": count}
 else:
-    from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
-    run = analyze_bag(path, AnalysisOptions())
-    detail = {"samples": int(run.t.size), "iae": run.metrics["iae"]}
+    from surge_sil.analysis import analyzer
+    from surge_sil.bags import mcap_scan
+    spent = {"crc": 0.0, "timing": 0.0}
+
+    def timed(function, key):
+        def wrapper(*args, **kwargs):
+            begin = time.perf_counter()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                spent[key] += time.perf_counter() - begin
+        return wrapper
+
+    # the integrity checks (every CRC) and the timing checks, timed inside this very run
+    mcap_scan.zlib = types.SimpleNamespace(crc32=timed(zlib.crc32, "crc"))
+    analyzer.clean = timed(analyzer.clean, "timing")
+    analyzer._integrity_notes = timed(analyzer._integrity_notes, "timing")
+    run = analyzer.analyze_bag(path, analyzer.AnalysisOptions())
+    detail = {"samples": int(run.t.size), "iae": run.metrics["iae"], "crc_s": spent["crc"],
+              "timing_s": spent["timing"], "integrity": run.integrity}
 seconds = time.perf_counter() - start
 print(json.dumps({"seconds": seconds, "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                   **detail}))
@@ -82,6 +109,7 @@ def main() -> int:
     parser.add_argument(
         "--repeat", type=int, default=2, help="alternating trials; the fastest of each counts"
     )
+    parser.add_argument("--mcap", action="store_true", help="also time the mcap package's stream reader")
     parser.add_argument("--write-only", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--keep", type=Path, help="write the bag here and keep it (reused if it exists)")
     args = parser.parse_args()
@@ -107,22 +135,30 @@ def main() -> int:
                 f"({sum(f.stat().st_size for f in path.iterdir()) / 1e6:.0f} MB)"
             )
         trials = [(child("raw", path), child("analyze", path)) for _ in range(args.repeat)]
+        package = child("mcap", path) if args.mcap else None
     raw = min((t[0] for t in trials), key=lambda r: r["seconds"])  # least disturbed by other load
     analysis = min((t[1] for t in trials), key=lambda r: r["seconds"])
     ratio = analysis["seconds"] / raw["seconds"]
+    checks = (analysis["crc_s"] + analysis["timing_s"]) / analysis["seconds"]
     print(
         f"rosbags raw iteration: {raw['seconds']:.2f} s for {raw['messages']} messages "
         f"(peak RSS {raw['max_rss_mb']:.0f} MB)"
     )
+    if package is not None:
+        print(f"mcap StreamReader, CRCs checked: {package['seconds']:.2f} s for {package['messages']} msgs")
     print(
         f"analyze:               {analysis['seconds']:.2f} s for {analysis['samples']} samples "
-        f"(peak RSS {analysis['max_rss_mb']:.0f} MB)"
+        f"(peak RSS {analysis['max_rss_mb']:.0f} MB); {analysis['integrity']}"
+    )
+    print(
+        f"  of which CRCs {analysis['crc_s']:.2f} s and timing checks {analysis['timing_s']:.2f} s: "
+        f"{100 * checks:.1f} % of the analysis (target <= 10 %)"
     )
     print(
         f"ratio analyze / raw iteration = {ratio:.2f} (target <= 2); "
-        f"analyze peak memory {analysis['max_rss_mb']:.0f} MB (target < 1024 MB)"
+        f"analyze peak memory {analysis['max_rss_mb']:.0f} MB (target < 200 MB)"
     )
-    return 0 if ratio <= 2.0 and analysis["max_rss_mb"] < 1024 else 1
+    return 0 if ratio <= 2.0 and checks <= 0.10 and analysis["max_rss_mb"] < 200 else 1
 
 
 if __name__ == "__main__":

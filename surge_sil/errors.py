@@ -42,10 +42,12 @@ EXIT_CODE_MEANINGS: dict[ExitCode, str] = {
         "graph failure: a node died, stopped answering or could not start (the message names it)"
     ),
     ExitCode.TIMING: (
-        "the bag's timing does not allow the metrics asked for (gaps, bad stamps; the message says where)"
+        "the bag's timing does not allow the metrics asked for: a gap in the evaluation window (choose "
+        "`--gaps interpolate|hold|split`), stamps that never advance (the message says where)"
     ),
     ExitCode.CORRUPT_BAG: (
-        "a damaged bag: a checksum, size or record that does not hold (the message says where)"
+        "a damaged bag: a chunk CRC, size or record that does not hold (the message gives the offset; "
+        "`--damaged skip` reads the rest and says what was lost)"
     ),
     ExitCode.INTERRUPTED: "interrupted (SIGINT)",
 }
