@@ -7,35 +7,15 @@ replace the exact ZOH step by RK4 on the same continuous model.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from surge_sil.core.config import ActuatorConfig, PlantConfig
-
-
-@dataclass(frozen=True)
-class StateSpace:
-    """A state-space realisation (A, B, C, D); ``dt`` is None for continuous time."""
-
-    a: np.ndarray
-    b: np.ndarray
-    c: np.ndarray
-    d: np.ndarray
-    dt: float | None = None
-
-    @property
-    def order(self) -> int:
-        """Number of states."""
-        return self.a.shape[0]
+from surge_sil.core.lti import StateSpace, sample_system, tf2ss
 
 
 def thruster_state_space(config: PlantConfig) -> StateSpace:
     """Continuous realisation of the thruster T(s) (controllable canonical form)."""
-    from scipy import signal  # lazy: node start-up time matters (see nodes that never step the plant)
-
-    a, b, c, d = signal.tf2ss(np.asarray(config.thruster_num), np.asarray(config.thruster_den))
-    return StateSpace(a, b, c, d)
+    return tf2ss(np.asarray(config.thruster_num), np.asarray(config.thruster_den))
 
 
 def plant_state_space(config: PlantConfig) -> StateSpace:
@@ -58,14 +38,6 @@ def plant_transfer_function(config: PlantConfig) -> tuple[np.ndarray, np.ndarray
     num = np.asarray(config.thruster_num, dtype=float)
     den = np.polymul(np.asarray(config.thruster_den, dtype=float), [config.mass, 0.0])
     return num, den
-
-
-def discretize_zoh(system: StateSpace, dt: float) -> StateSpace:
-    """Exact zero-order-hold discretisation (matrix exponential of the augmented system)."""
-    from scipy import signal
-
-    a, b, c, d, _ = signal.cont2discrete((system.a, system.b, system.c, system.d), dt, method="zoh")
-    return StateSpace(a, b, c, d, dt)
 
 
 class Actuator:
@@ -105,7 +77,7 @@ class Plant:
         self.config = config
         self.dt = config.dt
         self.continuous = plant_state_space(config)
-        self.discrete = discretize_zoh(self.continuous, self.dt)
+        self.discrete = sample_system(self.continuous, self.dt)
         self._a = self.discrete.a
         self._b = self.discrete.b[:, 0]
         self._c = self.discrete.c[0]

@@ -19,8 +19,9 @@ from threadpoolctl import ThreadpoolController
 from surge_sil.core.config import ControllerSpec, PlantConfig, ScenarioConfig, SilConfig
 from surge_sil.core.controllers import ContinuousController, DiscreteController, design, discretize
 from surge_sil.core.errors import SimulationError, UnknownNameError
+from surge_sil.core.lti import StateSpace, sample_system
 from surge_sil.core.metrics import compute_metrics
-from surge_sil.core.plant import Plant, StateSpace, discretize_zoh, plant_state_space
+from surge_sil.core.plant import Plant, plant_state_space
 from surge_sil.core.scenarios import Exogenous, exogenous
 
 MODES = ("continuous", "sampled")
@@ -99,16 +100,12 @@ def closed_loop(
     plant: PlantConfig, ctrl: ContinuousController, mode: str, method: str = "tustin"
 ) -> StateSpace:
     """The discrete closed loop on the plant's sample grid for ``mode``."""
-    from scipy import signal  # lazy: `surge-sil analyze`/`replay` never need scipy
-
     dt = plant.dt
     if mode == "sampled":
         law = discretize(ctrl, dt, method).system
-        return interconnect(discretize_zoh(plant_state_space(plant), dt), law)
+        return interconnect(sample_system(plant_state_space(plant), dt), law)
     if mode == "continuous":
-        loop = interconnect(plant_state_space(plant), ctrl.realisation)
-        a, b, c, d, _ = signal.cont2discrete((loop.a, loop.b, loop.c, loop.d), dt, method="zoh")
-        return StateSpace(a, b, c, d, dt)
+        return sample_system(interconnect(plant_state_space(plant), ctrl.realisation), dt)
     raise UnknownNameError("simulation mode", mode, MODES)
 
 

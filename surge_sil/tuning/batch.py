@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from surge_sil.core.plant import StateSpace
+from surge_sil.core.lti import StateSpace
 from surge_sil.core.simulate import MODES
 
 #: Lifting block length: the Toeplitz cost grows with L, the sequential loop with N/L; 32 balances them.

@@ -20,8 +20,9 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from surge_sil.core.config import ScenarioConfig, SilConfig
+from surge_sil.core.lti import sample_system
 from surge_sil.core.metrics import compute_metrics
-from surge_sil.core.plant import discretize_zoh, plant_state_space
+from surge_sil.core.plant import plant_state_space
 from surge_sil.core.scenarios import exogenous
 from surge_sil.tuning.batch import Batch, closed_loop, pid_batch, simulate_lifted
 from surge_sil.tuning.errors import TuningError, TuningNameError
@@ -93,7 +94,7 @@ class Cost:
         self.scenarios: dict[str, ScenarioConfig] = {s: config.scenarios[s] for s in names}
         self.dt = config.plant.dt
         self.plant = plant_state_space(config.plant)
-        self.plant_discrete = discretize_zoh(self.plant, self.dt)
+        self.plant_discrete = sample_system(self.plant, self.dt)
         self._build_signals()
 
     def _build_signals(self) -> None:

@@ -185,7 +185,7 @@ def test_third_party_law_plugs_in_by_entry_point(tmp_path, monkeypatch, config):
         textwrap.dedent("""
         import numpy as np
         from surge_sil.core.controllers.base import ContinuousController
-        from surge_sil.core.plant import StateSpace
+        from surge_sil.core.lti import StateSpace
         PARAMETERS = {"k": "pure gain"}
         def design(params, plant):
             k = float(params["k"])

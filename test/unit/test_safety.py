@@ -11,7 +11,8 @@ from surge_sil.core.config import load_config
 from surge_sil.core.controllers import design, discretize
 from surge_sil.core.controllers.base import DiscreteController
 from surge_sil.core.errors import ConfigError
-from surge_sil.core.plant import Plant, StateSpace
+from surge_sil.core.lti import StateSpace
+from surge_sil.core.plant import Plant
 from surge_sil.core.safety import (
     LEVEL_ERROR,
     LEVEL_OK,

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from surge_sil.core.errors import DesignError
-from surge_sil.core.plant import StateSpace
+from surge_sil.core.lti import StateSpace
 
 #: Poles closer to the origin than this count as the (allowed) integrator pole of a PI/PID law.
 INTEGRATOR_TOLERANCE = 1e-9

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from surge_sil.core.controllers.base import ContinuousController, DiscreteController
 from surge_sil.core.errors import DesignError, UnknownNameError
-from surge_sil.core.plant import StateSpace
+from surge_sil.core.lti import StateSpace, sample_system, tf2ss
 
 METHODS = ("tustin", "zoh", "matched")
 _ORIGIN = 1e-12
@@ -14,8 +16,6 @@ _ORIGIN = 1e-12
 
 def discretize(ctrl: ContinuousController, dt: float, method: str = "tustin") -> DiscreteController:
     """Discrete-time law u_k = C_d(e_k) for sample period ``dt``; refuses an unstable result."""
-    from scipy import signal  # lazy: keeps node start-up fast
-
     if method not in METHODS:
         raise UnknownNameError("discretization method", method, METHODS)
     if not dt > 0:
@@ -27,10 +27,7 @@ def discretize(ctrl: ContinuousController, dt: float, method: str = "tustin") ->
         system = _matched(ctrl, dt)
         integrator = None
     else:
-        scipy_method = "bilinear" if method == "tustin" else "zoh"
-        r = ctrl.realisation
-        a, b, c, d, _ = signal.cont2discrete((r.a, r.b, r.c, r.d), dt, method=scipy_method)
-        system = StateSpace(a, b, c, d, dt)
+        system = sample_system(ctrl.realisation, dt, method)
     if system.order:
         radius = np.abs(np.linalg.eigvals(system.a))
         if np.any(radius > 1 + 1e-9):
@@ -60,7 +57,4 @@ def _matched(ctrl: ContinuousController, dt: float) -> StateSpace:
     gain = (np.polyval(c_num, 0.0) / np.polyval(c_den, 0.0)) / (
         np.polyval(d_num, 1.0) / np.polyval(d_den, 1.0)
     )
-    from scipy import signal
-
-    a, b, c, d = signal.tf2ss(gain * num_d, den_d)
-    return StateSpace(a, b, c, d, dt)
+    return replace(tf2ss(gain * num_d, den_d), dt=dt)

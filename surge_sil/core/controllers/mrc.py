@@ -14,7 +14,7 @@ import numpy as np
 from surge_sil.core.config import PlantConfig
 from surge_sil.core.controllers.base import ContinuousController, trim_polynomial
 from surge_sil.core.errors import DesignError
-from surge_sil.core.plant import StateSpace
+from surge_sil.core.lti import StateSpace
 
 PARAMETERS = {
     "zeta": "reference-model damping ratio (> 0)",
