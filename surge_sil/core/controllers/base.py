@@ -15,13 +15,6 @@ from surge_sil.core.lti import StateSpace
 INTEGRATOR_TOLERANCE = 1e-9
 
 
-def trim_polynomial(p: np.ndarray) -> np.ndarray:
-    """Drop exact leading zeros of a polynomial (highest power first)."""
-    p = np.atleast_1d(np.asarray(p, dtype=float))
-    nonzero = np.flatnonzero(p)
-    return p[nonzero[0] :] if nonzero.size else np.zeros(1)
-
-
 @dataclass(frozen=True)
 class ContinuousController:
     """C(s) = num/den from exact polynomial algebra, with a realisation for simulation.

@@ -12,7 +12,7 @@ import numpy as np
 
 from surge_sil.core.config import PlantConfig
 from surge_sil.core.controllers.base import ContinuousController
-from surge_sil.core.controllers.mrc import _from_polynomials, require_minimum_phase
+from surge_sil.core.controllers.polynomials import controller_from_polynomials, require_minimum_phase
 from surge_sil.core.errors import DesignError
 
 PARAMETERS = {
@@ -52,4 +52,4 @@ def design_imc(params: Mapping[str, float], plant: PlantConfig) -> ContinuousCon
             f"imc: order {n} makes the controller improper; need order >= "
             f"{len(plant.thruster_den) - len(plant.thruster_num) + 1}"
         )
-    return _from_polynomials("imc", {"lambda": lam, "order": float(n)}, num, den)
+    return controller_from_polynomials("imc", {"lambda": lam, "order": float(n)}, num, den)

@@ -12,9 +12,9 @@ from collections.abc import Mapping
 import numpy as np
 
 from surge_sil.core.config import PlantConfig
-from surge_sil.core.controllers.base import ContinuousController, trim_polynomial
+from surge_sil.core.controllers.base import ContinuousController
+from surge_sil.core.controllers.polynomials import controller_from_polynomials, require_minimum_phase
 from surge_sil.core.errors import DesignError
-from surge_sil.core.lti import StateSpace
 
 PARAMETERS = {
     "zeta": "reference-model damping ratio (> 0)",
@@ -26,15 +26,6 @@ PARAMETERS = {
 def reference_model(zeta: float, wn: float, tau_f: float) -> tuple[np.ndarray, np.ndarray]:
     """M(s) as (num, den)."""
     return np.array([wn**2]), np.polymul([1.0, 2 * zeta * wn, wn**2], [tau_f, 1.0])
-
-
-def require_minimum_phase(plant: PlantConfig, law: str) -> None:
-    """Plant inversion needs num_T with all zeros in the open left half-plane."""
-    zeros = np.roots(plant.thruster_num) if len(plant.thruster_num) > 1 else np.zeros(0)
-    if np.any(zeros.real >= 0):
-        raise DesignError(
-            f"{law}: the plant has zeros {zeros} not in the left half-plane; it cannot be inverted"
-        )
 
 
 def design_mrc(params: Mapping[str, float], plant: PlantConfig) -> ContinuousController:
@@ -49,16 +40,5 @@ def design_mrc(params: Mapping[str, float], plant: PlantConfig) -> ContinuousCon
     q = np.array([tau_f, 1 + 2 * zeta * wn * tau_f, 2 * zeta * wn + wn**2 * tau_f])
     num = plant.mass * wn**2 * np.asarray(plant.thruster_den)
     den = np.polymul(np.asarray(plant.thruster_num), q)
-    return _from_polynomials("mrc", {"zeta": zeta, "wn": wn, "tau_f": tau_f}, num, den)
+    return controller_from_polynomials("mrc", {"zeta": zeta, "wn": wn, "tau_f": tau_f}, num, den)
 
-
-def _from_polynomials(
-    law: str, params: dict[str, float], num: np.ndarray, den: np.ndarray
-) -> ContinuousController:
-    from scipy import signal  # lazy: keeps node start-up fast
-
-    num, den = trim_polynomial(num), trim_polynomial(den)
-    if num.size > den.size:
-        raise DesignError(f"{law}: controller is improper")
-    a, b, c, d = signal.tf2ss(num, den)
-    return ContinuousController(law=law, params=params, num=num, den=den, realisation=StateSpace(a, b, c, d))

@@ -7,7 +7,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from surge_sil.core.config import PlantConfig
-from surge_sil.core.controllers.base import ContinuousController, trim_polynomial
+from surge_sil.core.controllers.base import ContinuousController
+from surge_sil.core.controllers.polynomials import trim_polynomial
 from surge_sil.core.errors import DesignError
 from surge_sil.core.lti import StateSpace
 
