@@ -51,7 +51,7 @@ DROP_REASONS = ("non_finite", "out_of_range", "frame_id", "missing")
 LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
 
 
-def _real(value: Any, key: str) -> float:
+def real_number(value: Any, key: str) -> float:
     """Return ``value`` as a float if it is a real number (not bool, not NaN), else raise ConfigError."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"must be a number, got {type(value).__name__} {value!r}", key=key)
@@ -73,14 +73,14 @@ class ActuatorLimits:
     tracking_time_constant: float = 0.0
 
     def __post_init__(self) -> None:
-        u_min, u_max = _real(self.u_min, "u_min"), _real(self.u_max, "u_max")
+        u_min, u_max = real_number(self.u_min, "u_min"), real_number(self.u_max, "u_max")
         if not u_min <= 0.0 <= u_max or u_min == u_max:
             raise ConfigError(
                 f"need u_min <= 0 <= u_max and u_min < u_max (0 N must be allowed), got [{u_min}, {u_max}]",
                 key="u_min/u_max",
             )
         for key in ("slew_rate", "deadband", "tracking_time_constant"):
-            number = _real(getattr(self, key), key)
+            number = real_number(getattr(self, key), key)
             if not math.isfinite(number) or number < 0.0:
                 raise ConfigError(f"must be finite and >= 0 (0 = off/default), got {number}", key=key)
             object.__setattr__(self, key, number)
@@ -261,7 +261,8 @@ class SignalCheck:
     dropped: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DROP_REASONS, 0))
 
     def __post_init__(self) -> None:
-        low, high = _real(self.minimum, f"{self.name}_min"), _real(self.maximum, f"{self.name}_max")
+        low = real_number(self.minimum, f"{self.name}_min")
+        high = real_number(self.maximum, f"{self.name}_max")
         if not low < high:
             raise ConfigError(f"need {self.name}_min < {self.name}_max, got [{low}, {high}]",
                               key=f"{self.name}_min")
@@ -292,7 +293,7 @@ class Watchdog:
     """Trip when no valid measurement came for ``timeout_s`` (0 = off); latched until fresh data."""
 
     def __init__(self, timeout_s: float) -> None:
-        timeout = _real(timeout_s, "measurement_timeout")
+        timeout = real_number(timeout_s, "measurement_timeout")
         if not math.isfinite(timeout) or timeout < 0.0:
             raise ConfigError(f"must be finite and >= 0 (0 = off), got {timeout}", key="measurement_timeout")
         self.timeout_ns = round(timeout * 1e9)
@@ -366,7 +367,7 @@ class SafetySettings:
         """Build from parameter values (missing keys take their defaults); ConfigError names the bad key."""
         merged = {name: default for name, (default, _) in SAFETY_PARAMETERS.items()}
         merged.update({key: value for key, value in values.items() if key in SAFETY_PARAMETERS})
-        timeout = _real(merged["measurement_timeout"], "measurement_timeout")
+        timeout = real_number(merged["measurement_timeout"], "measurement_timeout")
         Watchdog(timeout)
         return cls(
             ActuatorLimits.from_mapping({key: merged[key] for key in LIMIT_KEYS}),
@@ -527,66 +528,3 @@ class SafetySupervisor:
         if self.last.limited:
             return LEVEL_WARN, f"command limited ({self.last.limited})", values
         return LEVEL_OK, "ok", values
-
-
-#: Sensor fault-injection parameters (sensor_node): name -> (default, description). All off by default.
-FAULT_PARAMETERS: dict[str, tuple[float | int, str]] = {
-    "fault_nan_rate": (0.0, "NaN bursts started per second of simulated time (0 = off)"),
-    "fault_nan_length": (5, "samples per NaN burst"),
-    "fault_dropout_rate": (0.0, "dropouts (samples not published) started per second (0 = off)"),
-    "fault_dropout_length": (5, "samples per dropout"),
-    "fault_seed": (0, "seed of the fault schedule (its own generator: the noise record is unchanged)"),
-}
-
-
-class SensorFaults:
-    """A seeded schedule of NaN bursts and dropouts, one decision per sensor sample, reproducible."""
-
-    def __init__(self, dt: float, nan_rate: float = 0.0, nan_length: int = 5, dropout_rate: float = 0.0,
-                 dropout_length: int = 5, seed: int = 0) -> None:
-        for key, rate in (("fault_nan_rate", nan_rate), ("fault_dropout_rate", dropout_rate)):
-            rate = _real(rate, key)
-            if not 0.0 <= rate * dt <= 1.0:
-                raise ConfigError(f"must be in [0, 1/dt] = [0, {1 / dt:g}], got {rate}", key=key)
-        counts = (("fault_nan_length", nan_length, 1), ("fault_dropout_length", dropout_length, 1),
-                  ("fault_seed", seed, 0))
-        for key, count, least in counts:
-            if isinstance(count, bool) or not isinstance(count, int) or count < least:
-                raise ConfigError(f"must be an integer >= {least}, got {count!r}", key=key)
-        self._p_nan, self._p_drop = float(nan_rate) * dt, float(dropout_rate) * dt
-        self._nan_length, self._drop_length = nan_length, dropout_length
-        self._rng = np.random.default_rng(seed)
-        self._nan_left = self._drop_left = 0
-        self.nan_samples = self.dropped_samples = 0
-
-    @property
-    def active(self) -> bool:
-        """True when any fault can occur."""
-        return self._p_nan > 0.0 or self._p_drop > 0.0
-
-    def next(self) -> str:
-        """Decide the fate of the next sample: '' (publish as is), 'nan' (publish NaN) or 'drop' (skip)."""
-        if not self.active:
-            return ""
-        start_nan, start_drop = self._rng.random(2) < (self._p_nan, self._p_drop)
-        if self._drop_left == 0 and start_drop:
-            self._drop_left = self._drop_length
-        if self._nan_left == 0 and start_nan:
-            self._nan_left = self._nan_length
-        if self._drop_left:
-            self._drop_left -= 1
-            self.dropped_samples += 1
-            return "drop"
-        if self._nan_left:
-            self._nan_left -= 1
-            self.nan_samples += 1
-            return "nan"
-        return ""
-
-    @classmethod
-    def from_parameters(cls, dt: float, values: Mapping[str, Any]) -> SensorFaults:
-        """Build from sensor-node parameter values (missing keys take their defaults)."""
-        merged = {name: default for name, (default, _) in FAULT_PARAMETERS.items()}
-        merged.update({key: value for key, value in values.items() if key in FAULT_PARAMETERS})
-        return cls(dt, merged["fault_nan_rate"], merged["fault_nan_length"], merged["fault_dropout_rate"],
-                   merged["fault_dropout_length"], merged["fault_seed"])

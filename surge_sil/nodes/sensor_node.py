@@ -4,7 +4,7 @@ n_k comes from the core's SensorNoise(σ, seed): exactly one draw per sample, in
 the stamp of y_k (out-of-order arrivals are buffered), so a seed fixes the record exactly as in the
 offline simulator. Publishes /surge/measured_speed stamped t_k.
 
-Fault injection (off by default; ``fault_*`` parameters, surge_sil.core.safety.SensorFaults): seeded NaN
+Fault injection (off by default; ``fault_*`` parameters, surge_sil.core.faults.SensorFaults): seeded NaN
 bursts (y_m,k published as NaN) and dropouts (y_m,k not published) from a generator of their own, so the
 noise record is unchanged. Dropouts stall a lockstep run by design (the plant's step timeout names the
 topic); use them in real time.
@@ -20,7 +20,7 @@ from geometry_msgs.msg import TwistStamped
 
 from surge_sil.core.disturbances import SensorNoise
 from surge_sil.core.errors import ConfigError
-from surge_sil.core.safety import FAULT_PARAMETERS, SensorFaults
+from surge_sil.core.faults import FAULT_PARAMETERS, SensorFaults
 from surge_sil.nodes.common import (
     BENCH_QOS,
     TOPIC_MEASURED_SPEED,

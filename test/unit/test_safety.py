@@ -11,6 +11,7 @@ from surge_sil.core.config import load_config
 from surge_sil.core.controllers import design, discretize
 from surge_sil.core.controllers.base import DiscreteController
 from surge_sil.core.errors import ConfigError
+from surge_sil.core.faults import SensorFaults
 from surge_sil.core.lti import StateSpace
 from surge_sil.core.plant import Plant
 from surge_sil.core.safety import (
@@ -22,7 +23,6 @@ from surge_sil.core.safety import (
     SafeController,
     SafetySettings,
     SafetySupervisor,
-    SensorFaults,
     SignalCheck,
     Watchdog,
     default_tracking_time_constant,
