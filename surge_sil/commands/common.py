@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from surge_sil.core.config import SilConfig, load_config
-from surge_sil.core.controllers import METHODS
+from surge_sil.core.controllers import METHODS, validate_designs
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
 from surge_sil.core.simulate import simulate
 from surge_sil.parallel import ParallelMap
@@ -41,11 +41,14 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_from_args(args: argparse.Namespace, *, validate_controllers: bool = True) -> SilConfig:
-    """Load the configuration the options name (``validate_controllers``: see ``load_config``)."""
+    """Load the configuration the options name; ``validate_controllers`` designs every preset once."""
     from surge_sil.core.config import CONFIG_FILES
 
     paths = [args.config_dir / name for name in CONFIG_FILES] if args.config_dir else None
-    return load_config(paths, extra=args.params_file, validate_controllers=validate_controllers)
+    config = load_config(paths, extra=args.params_file)
+    if validate_controllers:
+        validate_designs(config)
+    return config
 
 
 def select(names: str, valid: list[str], kind: str) -> list[str]:

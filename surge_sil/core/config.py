@@ -1,7 +1,9 @@
 """Load the ROS 2 parameter-file YAML in config/ into typed, validated dataclasses.
 
 The same files are passed to the nodes with ``--params-file``; this module is how the offline tools
-read them, so both sides share one source of truth. Every refusal names the file and the key.
+read them, so both sides share one source of truth. Every refusal names the file and the key. Presets
+are checked here by law and parameter names only; designing them (stability) is
+``surge_sil.core.controllers.validate_designs``, which callers run explicitly.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from typing import Any
 
 import yaml
 
-from surge_sil.core.errors import ConfigError, UnknownNameError
+from surge_sil.core.errors import ConfigError, DesignError, UnknownNameError
+from surge_sil.core.laws import check_parameter_names
 
 CONFIG_FILES = ("plant.yaml", "scenarios.yaml", "controllers.yaml")
 PACKAGE_NAME = "surge_sil"
@@ -381,7 +384,7 @@ def scenarios_from_table(table: ParameterTable) -> dict[str, ScenarioConfig]:
 
 
 def controllers_from_table(table: ParameterTable) -> dict[str, ControllerSpec]:
-    """Build every preset listed in ``controller_names`` (law + numeric parameters)."""
+    """Build every preset listed in ``controller_names``: a known law and numeric parameters it accepts."""
     read = _Reader(table)
     names: list[str] = []
     for name in read.strings("controller_names"):
@@ -399,7 +402,12 @@ def controllers_from_table(table: ParameterTable) -> dict[str, ControllerSpec]:
             )
         law = read.string(prefix + "law")
         params = {k[len(prefix) :]: read.number(k) for k in keys if k != prefix + "law"}
-        presets[name] = ControllerSpec(name=name, law=law, params=params, source=read.source(prefix + "law"))
+        source = read.source(prefix + "law")
+        try:
+            check_parameter_names(law, params, name)
+        except (DesignError, UnknownNameError) as error:
+            raise ConfigError(str(error), source=source, key=f"controllers.{name}") from None
+        presets[name] = ControllerSpec(name=name, law=law, params=params, source=source)
     return presets
 
 
@@ -413,52 +421,36 @@ def merge_name_lists(tables: Sequence[ParameterTable], key: str) -> list[str]:
     return names
 
 
-def config_from_table(
-    table: ParameterTable, *, validate_controllers: bool = True, files: Sequence[str] = ()
-) -> SilConfig:
-    """Build and validate a SilConfig from flattened parameters (controller designs checked if asked)."""
-    config = SilConfig(
+def config_from_table(table: ParameterTable, *, files: Sequence[str] = ()) -> SilConfig:
+    """Build and validate a SilConfig from flattened parameters (presets not designed)."""
+    return SilConfig(
         plant=plant_from_table(table),
         scenarios=scenarios_from_table(table),
         controllers=controllers_from_table(table),
         files=tuple(files),
     )
-    if validate_controllers:
-        validate_designs(config)
-    return config
 
 
-def validate_designs(config: SilConfig) -> None:
-    """Design every preset once; a preset that cannot be designed raises ConfigError naming file and key."""
-    from surge_sil.core.controllers import validate_spec
-
-    for spec in config.controllers.values():
-        validate_spec(spec, config.plant)
-
-
-def config_from_mapping(
-    params: Mapping[str, Any], source: str = "ROS parameters", *, validate_controllers: bool = True
-) -> SilConfig:
+def config_from_mapping(params: Mapping[str, Any], source: str = "ROS parameters") -> SilConfig:
     """Build a SilConfig from a nested ``ros__parameters`` mapping (what the nodes hold as parameters).
 
     Dotted keys (``plant.mass``) and nested mappings are both accepted.
     """
     table: ParameterTable = {}
     _flatten("", params, source, table)
-    return config_from_table(table, validate_controllers=validate_controllers, files=(source,))
+    return config_from_table(table, files=(source,))
 
 
 def load_config(
     paths: Sequence[Path | str] | None = None,
     *,
     extra: Sequence[Path | str] = (),
-    validate_controllers: bool = True,
 ) -> SilConfig:
     """Load and validate the package config (or ``paths``), then ``extra`` files such as tuned presets.
 
     Later files override earlier ones key by key; ``controller_names`` and ``scenario_names`` are
-    merged so that an extra preset file adds presets instead of hiding the built-in ones. With
-    ``validate_controllers`` false the presets are read but not designed (``validate_designs`` later).
+    merged so that an extra preset file adds presets instead of hiding the built-in ones. The presets
+    are read, not designed (``surge_sil.core.controllers.validate_designs`` does that).
     """
     files = [Path(p) for p in (paths if paths is not None else default_config_files())] + [
         Path(p) for p in extra
@@ -471,4 +463,4 @@ def load_config(
         merged = merge_name_lists(tables, key)
         if merged:
             table[key] = Parameter(merged, table[key].source)
-    return config_from_table(table, validate_controllers=validate_controllers, files=[str(f) for f in files])
+    return config_from_table(table, files=[str(f) for f in files])

@@ -22,7 +22,8 @@ from typing import Any
 import yaml
 
 import surge_sil
-from surge_sil.core.config import SilConfig, default_config_dir, validate_designs
+from surge_sil.core.config import SilConfig, default_config_dir
+from surge_sil.core.controllers import validate_designs
 from surge_sil.core.errors import ConfigError
 from surge_sil.core.metrics import compute_metrics
 from surge_sil.graph.errors import BagExistsError, GraphError

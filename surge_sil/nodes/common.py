@@ -35,6 +35,7 @@ from rosgraph_msgs.msg import Clock
 
 from surge_sil.core.config import SilConfig, config_from_mapping
 from surge_sil.core.errors import SurgeSilError
+from surge_sil.core.laws import law_parameters
 
 TOPIC_REFERENCE = "/surge/reference"
 TOPIC_TRUE_SPEED = "/surge/true_speed"
@@ -187,8 +188,6 @@ def _config_keys(node: Node, with_presets: bool) -> list[tuple[str, str]]:
         ]
     presets = _probe_list(node, "controller_names") if with_presets else []
     if presets:
-        from surge_sil.core.controllers import law_parameters
-
         for preset in presets:
             law = _probe(node, f"controllers.{preset}.law", f"preset {preset}: control law name")
             keys.append((f"controllers.{preset}.law", f"preset {preset}: control law name"))
@@ -240,7 +239,12 @@ def declare_config(node: Node, *, presets: bool = False) -> SilConfig:
         value = _probe(node, name, description)
         if value is not None:
             values[name] = list(value) if isinstance(value, (list, tuple)) else value
-    return config_from_mapping(values, f"{node.get_name()} parameters", validate_controllers=presets)
+    config = config_from_mapping(values, f"{node.get_name()} parameters")
+    if presets:
+        from surge_sil.core.controllers import validate_designs
+
+        validate_designs(config)
+    return config
 
 
 def declare(

@@ -28,6 +28,7 @@ from surge_sil.bags.reader import Bag, open_bag
 from surge_sil.bags.schemas import TOPIC_TYPES, cdr_stamp_ns
 from surge_sil.bags.writer import BagWriter
 from surge_sil.core.config import default_config_files, load_config
+from surge_sil.core.controllers import validate_designs
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.formatting import render_results
 
@@ -131,7 +132,9 @@ def run_regression(args: argparse.Namespace) -> int:
     if args.out.exists():
         raise OutputExistsError(f"{args.out}: exists already; refusing to overwrite it")
     config_files = args.config or default_config_files()
-    spec = load_config(config_files).controller(args.controller)  # unknown preset: clear error, no process
+    config = load_config(config_files)
+    validate_designs(config)
+    spec = config.controller(args.controller)  # unknown preset: clear error, no process
     bag = open_bag(args.bag)
     inputs = _inputs_by_stamp(bag)
     recorded = bag.series({"u": (COMMAND_TOPIC, None)})["u"]

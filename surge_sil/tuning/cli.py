@@ -12,6 +12,7 @@ from tqdm import tqdm
 
 from surge_sil.commands.common import add_config_arguments, load_from_args, refuse_existing
 from surge_sil.core.config import SilConfig, load_config
+from surge_sil.core.controllers import validate_designs
 from surge_sil.core.simulate import MODES
 from surge_sil.formatting import add_format_argument, format_number, render_results, render_table, to_json
 from surge_sil.parallel import ParallelMap
@@ -216,6 +217,7 @@ def run_evaluate(args: argparse.Namespace, config: SilConfig, settings: TuningSe
     if target.suffix in (".yaml", ".yml") or target.is_file():
         presets = preset_names_in(target)
         config = load_config(config.files, extra=[target])
+        validate_designs(config)
     else:
         presets = [args.evaluate]
     evaluated = evaluate_presets(config, settings, presets)

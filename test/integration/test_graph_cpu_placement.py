@@ -31,7 +31,7 @@ pytestmark = [
 def _short_run(tmp_path: Path, cpu_affinity: str, mode: str = "lockstep") -> RunOutcome:
     files = default_config_files()
     spec = RunSpec(
-        config=load_config(files, validate_controllers=False),
+        config=load_config(files),
         config_files=files,
         scenario="noise_wave",
         controller="pid_woa",

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
 from surge_sil.core.config import CONFIG_FILES, config_from_mapping, default_config_dir, load_config
+from surge_sil.core.controllers import validate_designs
 from surge_sil.core.errors import ConfigError
 
 
@@ -71,9 +74,43 @@ def test_impossible_values_name_file_and_key(tmp_path, file, path, value, key, f
     else:
         paths = copy_config(tmp_path, _set(file, path, value))
     with pytest.raises(ConfigError) as caught:
-        load_config(paths)
+        validate_designs(load_config(paths))
     message = str(caught.value)
     assert str(tmp_path / file) in message and f"key '{key}'" in message and re.search(fragment, message)
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "fragment"),
+    [
+        (("controllers", "imc", "law"), "lqr", "unknown controller law 'lqr'; valid: imc, mrc, pid"),
+        (
+            ("controllers", "imc", "gain"),
+            1.0,
+            r"imc: unknown parameter\(s\) gain for law 'imc'; valid: lambda, order",
+        ),
+    ],
+)
+def test_law_and_parameter_names_are_refused_when_the_config_is_read(tmp_path, path, value, fragment):
+    paths = copy_config(tmp_path, _set("controllers.yaml", path, value))
+    with pytest.raises(ConfigError, match=fragment) as caught:
+        load_config(paths)
+    assert str(caught.value).startswith(f"{tmp_path / 'controllers.yaml'}, key 'controllers.imc': ")
+
+
+def test_reading_the_config_designs_nothing(tmp_path):
+    """An undesignable preset loads and validate_designs refuses it; loading never imports the designs."""
+    config = load_config(
+        copy_config(tmp_path, _set("controllers.yaml", ("controllers", "mrc", "tau_f"), 0.0))
+    )
+    assert config.controller("mrc").params["tau_f"] == 0.0
+    with pytest.raises(ConfigError, match="key 'controllers.mrc': mrc: tau_f must be > 0"):
+        validate_designs(config)
+    code = (
+        "import sys; from surge_sil.core.config import load_config; load_config(); "
+        "print(sorted(m for m in sys.modules if m.startswith(('surge_sil.core.controllers', 'scipy'))))"
+    )
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert loaded.stdout.strip() == "[]"
 
 
 def test_not_yaml_and_missing_file(tmp_path):
@@ -110,5 +147,5 @@ def test_config_from_mapping_accepts_dotted_ros_parameters():
     for name in CONFIG_FILES:
         document.update(yaml.safe_load((default_config_dir() / name).read_text())["/**"]["ros__parameters"])
     flat = {"plant.mass": 3.0}
-    config = config_from_mapping(document | flat, validate_controllers=False)
+    config = config_from_mapping(document | flat)
     assert config.plant.mass == 3.0

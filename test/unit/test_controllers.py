@@ -15,6 +15,7 @@ from surge_sil.core.controllers import available_laws, design, design_law, discr
 from surge_sil.core.controllers.imc import imc_filter
 from surge_sil.core.controllers.mrc import reference_model
 from surge_sil.core.errors import DesignError, UnknownNameError
+from surge_sil.core.laws import BUILTIN_LAWS
 from surge_sil.core.plant import plant_transfer_function
 
 OMEGA = np.logspace(-3, 3, 400)
@@ -176,6 +177,13 @@ def test_unknown_law_lists_valid_ones(config):
     with pytest.raises(UnknownNameError, match="valid: imc, mrc, pid"):
         design(ControllerSpec("x", "lqr", {}), config.plant)
     assert law_parameters("mrc") == {k: law_parameters("mrc")[k] for k in ("zeta", "wn", "tau_f")}
+
+
+def test_the_law_table_names_exactly_what_each_designer_takes(config):
+    """core.laws (read by config and the nodes without design code) agrees with the designers."""
+    for spec in config.controllers.values():
+        assert set(design(spec, config.plant).params) == set(law_parameters(spec.law)), spec.name
+    assert {spec.law for spec in config.controllers.values()} == set(BUILTIN_LAWS)
 
 
 def test_third_party_law_plugs_in_by_entry_point(tmp_path, monkeypatch, config):

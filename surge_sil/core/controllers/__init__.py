@@ -1,22 +1,22 @@
-"""Controller laws: a registry of designers (pid, mrc, imc, entry points), design and discretisation.
+"""Controller laws: the designers (pid, mrc, imc, entry points), design-time checks and discretisation.
 
-Third parties add a law by exposing, in the entry-point group ``surge_sil.controllers``, a callable
-``design(params, plant) -> ContinuousController`` (optionally with a ``PARAMETERS`` dict on its module).
+Law names and their parameters are in ``surge_sil.core.laws`` (read by config validation without any
+design code); a third-party law plugs in there by entry point. ``validate_designs`` is the design-time
+check of a loaded config: callers that must refuse an undesignable preset up front call it explicitly.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Mapping
-from importlib.metadata import entry_points
 
-from surge_sil.core.config import ControllerSpec, PlantConfig
+from surge_sil.core.config import ControllerSpec, PlantConfig, SilConfig
 from surge_sil.core.controllers.base import ContinuousController, DiscreteController, check_design
 from surge_sil.core.controllers.discretize import METHODS, discretize
 from surge_sil.core.controllers.imc import design_imc
 from surge_sil.core.controllers.mrc import design_mrc
 from surge_sil.core.controllers.pid import design_pid
 from surge_sil.core.errors import ConfigError, DesignError, UnknownNameError
+from surge_sil.core.laws import check_parameter_names, law_parameters, plugin_designer, plugin_designers
 from surge_sil.core.plant import plant_transfer_function
 
 __all__ = [
@@ -28,37 +28,23 @@ __all__ = [
     "design_law",
     "discretize",
     "law_parameters",
+    "validate_designs",
     "validate_spec",
 ]
 
-ENTRY_POINT_GROUP = "surge_sil.controllers"
 Designer = Callable[[Mapping[str, float], PlantConfig], ContinuousController]
 _BUILTIN: dict[str, Designer] = {"pid": design_pid, "mrc": design_mrc, "imc": design_imc}
 
 
 def available_laws() -> dict[str, Designer]:
     """Built-in laws plus every law registered under the ``surge_sil.controllers`` entry-point group."""
-    laws = dict(_BUILTIN)
-    for entry in entry_points(group=ENTRY_POINT_GROUP):
-        if entry.name not in laws:
-            laws[entry.name] = entry.load()
-    return laws
-
-
-def law_parameters(law: str) -> dict[str, str]:
-    """Parameter names (and descriptions) a law accepts, from its module's ``PARAMETERS``; {} if unknown."""
-    designer = _designer(law)
-    module = importlib.import_module(designer.__module__)
-    return dict(getattr(module, "PARAMETERS", {}))
+    return {**_BUILTIN, **plugin_designers()}
 
 
 def _designer(law: str) -> Designer:
     if law in _BUILTIN:  # no entry-point scan on the hot path (it reads every installed distribution)
         return _BUILTIN[law]
-    laws = available_laws()
-    if law not in laws:
-        raise UnknownNameError("controller law", law, list(laws))
-    return laws[law]
+    return plugin_designer(law)
 
 
 def design_law(
@@ -66,13 +52,7 @@ def design_law(
 ) -> ContinuousController:
     """Design a law for the plant and check controller and closed-loop stability."""
     designer = _designer(law)
-    accepted = law_parameters(law)
-    unknown = sorted(set(params) - set(accepted)) if accepted else []
-    if unknown:
-        raise DesignError(
-            f"{name or law}: unknown parameter(s) {', '.join(unknown)} for law '{law}'; "
-            f"valid: {', '.join(accepted)}"
-        )
+    check_parameter_names(law, params, name or law)
     ctrl = designer(params, plant)
     if name:
         ctrl = ContinuousController(
@@ -95,8 +75,14 @@ def design(spec: ControllerSpec, plant: PlantConfig) -> ContinuousController:
 
 
 def validate_spec(spec: ControllerSpec, plant: PlantConfig) -> None:
-    """Config-time check of a preset: the message names the file and the preset's key."""
+    """Design-time check of a preset: the message names the file and the preset's key."""
     try:
         design(spec, plant)
     except (DesignError, UnknownNameError) as error:
         raise ConfigError(str(error), source=spec.source, key=f"controllers.{spec.name}") from None
+
+
+def validate_designs(config: SilConfig) -> None:
+    """Design every preset once; a preset that cannot be designed raises ConfigError naming file and key."""
+    for spec in config.controllers.values():
+        validate_spec(spec, config.plant)

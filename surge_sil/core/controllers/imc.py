@@ -15,11 +15,6 @@ from surge_sil.core.controllers.base import ContinuousController
 from surge_sil.core.controllers.polynomials import controller_from_polynomials, require_minimum_phase
 from surge_sil.core.errors import DesignError
 
-PARAMETERS = {
-    "lambda": "IMC filter time constant [s] (> 0)",
-    "order": "IMC filter order n (whole number >= 1)",
-}
-
 
 def imc_filter(lam: float, order: int) -> tuple[np.ndarray, np.ndarray]:
     """Q(s) = 1/(λs + 1)ⁿ as (num, den)."""

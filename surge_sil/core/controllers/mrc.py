@@ -16,12 +16,6 @@ from surge_sil.core.controllers.base import ContinuousController
 from surge_sil.core.controllers.polynomials import controller_from_polynomials, require_minimum_phase
 from surge_sil.core.errors import DesignError
 
-PARAMETERS = {
-    "zeta": "reference-model damping ratio (> 0)",
-    "wn": "reference-model natural frequency [rad/s] (> 0)",
-    "tau_f": "properness roll-off time constant [s] (> 0)",
-}
-
 
 def reference_model(zeta: float, wn: float, tau_f: float) -> tuple[np.ndarray, np.ndarray]:
     """M(s) as (num, den)."""
@@ -41,4 +35,3 @@ def design_mrc(params: Mapping[str, float], plant: PlantConfig) -> ContinuousCon
     num = plant.mass * wn**2 * np.asarray(plant.thruster_den)
     den = np.polymul(np.asarray(plant.thruster_num), q)
     return controller_from_polynomials("mrc", {"zeta": zeta, "wn": wn, "tau_f": tau_f}, num, den)
-

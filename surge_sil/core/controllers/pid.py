@@ -12,13 +12,6 @@ from surge_sil.core.controllers.polynomials import trim_polynomial
 from surge_sil.core.errors import DesignError
 from surge_sil.core.lti import StateSpace
 
-PARAMETERS = {
-    "kp": "proportional gain",
-    "ki": "integral gain [1/s]",
-    "kd": "derivative gain [s]",
-    "tf": "derivative filter time constant [s] (> 0)",
-}
-
 
 def design_pid(params: Mapping[str, float], plant: PlantConfig | None = None) -> ContinuousController:
     """PID law; the realisation is parallel form, state 0 = integrator when Ki ≠ 0."""
