@@ -8,7 +8,14 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["EXIT_CODE_MEANINGS", "ExitCode", "SurgeSilError"]
+__all__ = [
+    "EXIT_CODE_MEANINGS",
+    "ExitCode",
+    "OutputExistsError",
+    "SurgeSilError",
+    "exit_code_epilog",
+    "exit_code_table",
+]
 
 
 class ExitCode(IntEnum):
@@ -29,15 +36,22 @@ class ExitCode(IntEnum):
 
 #: What each code means to a user (README's table is this, in this order).
 EXIT_CODE_MEANINGS: dict[ExitCode, str] = {
-    ExitCode.OK: "success (a cut-short bag is analysed with a warning)",
+    ExitCode.OK: "success (a bag cut short is analysed up to its last complete message, with a warning)",
     ExitCode.CHECK_FAILED: "a check failed: `replay --controller` above `--tolerance`, a campaign gate",
     ExitCode.USAGE: (
-        "bad option, unknown name (the valid ones are listed), invalid configuration, unstable design"
+        "bad option or value, unknown name (the valid ones are listed), invalid configuration, unstable "
+        "design, signals that cannot be scored as asked (e.g. a window outside the run)"
     ),
-    ExitCode.NOT_A_BAG: "not a bag",
-    ExitCode.EMPTY: "empty bag or topic",
-    ExitCode.MISSING_TOPIC: "a bag without the speed or command topic (the message lists the topics it has)",
-    ExitCode.OUTPUT_EXISTS: "an output that already exists (pass `--force`, or choose another path)",
+    ExitCode.NOT_A_BAG: "not a bag: no such path, or neither a rosbag2 directory nor an MCAP file",
+    ExitCode.EMPTY: "an empty bag, or a topic asked for has no messages",
+    ExitCode.MISSING_TOPIC: (
+        "a bag without a topic or field the command needs (speed, command, reference; the message lists "
+        "the topics it has)"
+    ),
+    ExitCode.OUTPUT_EXISTS: (
+        "an output that already exists (choose another path, or pass `--force` for a file; a bag is never "
+        "overwritten)"
+    ),
     ExitCode.GRAPH_FAILED: (
         "graph failure: a node died, stopped answering or could not start (the message names it)"
     ),
@@ -56,4 +70,29 @@ EXIT_CODE_MEANINGS: dict[ExitCode, str] = {
 class SurgeSilError(Exception):
     """Base of every error that is the user's to fix; printed in one line, the process exits ``exit_code``."""
 
-    exit_code: int = ExitCode.USAGE
+    exit_code: ExitCode = ExitCode.USAGE
+
+
+class OutputExistsError(SurgeSilError):
+    """An output file or bag is in the way; files are replaced only with ``--force``, bags never."""
+
+    exit_code = ExitCode.OUTPUT_EXISTS
+
+
+def _cell(text: str) -> str:
+    """Text as one Markdown table cell (a ``|`` would end it)."""
+    return text.replace("|", "\\|")
+
+
+def exit_code_table() -> str:
+    """README's exit-code table, as Markdown (a test checks that README holds exactly this)."""
+    rows = ["| code | meaning |", "|---|---|"]
+    rows += [f"| {int(code)} | {_cell(meaning)} |" for code, meaning in EXIT_CODE_MEANINGS.items()]
+    return "\n".join(rows)
+
+
+def exit_code_epilog(codes: tuple[ExitCode, ...]) -> str:
+    """The "exit codes:" paragraph of a subcommand's ``--help``: ``codes`` with their meanings."""
+    width = max(len(str(int(code))) for code in codes)
+    lines = [f"  {int(code):<{width}}  {EXIT_CODE_MEANINGS[code]}" for code in codes]
+    return "\n".join(["exit codes:", *lines])

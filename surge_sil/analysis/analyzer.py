@@ -22,12 +22,25 @@ from surge_sil.bags.reader import Bag, MissingTopicError, TruncatedBagWarning, o
 from surge_sil.core.errors import MetricsError, SurgeSilError
 from surge_sil.core.metrics import METRIC_KEYS, compute_metrics
 from surge_sil.errors import ExitCode
+from surge_sil.interface import (
+    TOPIC_DISTURBANCE,
+    TOPIC_MEASURED_SPEED,
+    TOPIC_REFERENCE,
+    TOPIC_THRUST_CMD,
+    TOPIC_TRUE_SPEED,
+    RunMetadata,
+)
 
-TRUE_SPEED_TOPIC = "/surge/true_speed"
-MEASURED_SPEED_TOPIC = "/surge/measured_speed"
-COMMAND_TOPIC = "/surge/thrust_cmd"
-REFERENCE_TOPIC = "/surge/reference"
-DISTURBANCE_TOPIC = "/surge/disturbance"
+__all__ = [
+    "AnalysisError",
+    "AnalysisOptions",
+    "Run",
+    "analyze_bag",
+    "analyze_bags",
+    "best_entries",
+    "results_table",
+]
+
 FALLBACK_SCENARIO = "bag"
 _UNIFORM_RTOL = 1e-6
 
@@ -79,10 +92,14 @@ class Run:
     integrity: str = ""  # what the reader verified (chunk and data-section CRCs, damage)
     gaps: str = "none"  # how gaps in the window were filled: none (there were none) or the --gaps mode
 
+    @property
+    def metadata(self) -> RunMetadata:
+        """The run metadata the bag recorded (every field None for a foreign bag)."""
+        return RunMetadata.from_custom_data(self.custom_data)
 
-def _parse_float(text: str | None) -> float | None:
-    if text is None:
-        return None
+
+def _parse_float(text: str) -> float | None:
+    """A finite number given as text, else None (``--reference`` is a level or a topic name)."""
     try:
         value = float(text)
     except ValueError:
@@ -103,7 +120,7 @@ def _speed_topic(bag: Bag, options: AnalysisOptions) -> str:
         return options.speed_topic
     if options.error not in ("true", "measured"):
         raise AnalysisError(f"--error must be 'true' or 'measured', got '{options.error}'")
-    return TRUE_SPEED_TOPIC if options.error == "true" else MEASURED_SPEED_TOPIC
+    return TOPIC_TRUE_SPEED if options.error == "true" else TOPIC_MEASURED_SPEED
 
 
 def _reference_plan(bag: Bag, options: AnalysisOptions) -> tuple[float | None, str | None, str]:
@@ -113,13 +130,14 @@ def _reference_plan(bag: Bag, options: AnalysisOptions) -> tuple[float | None, s
         if level is not None:
             return level, None, f"{level:g} (--reference)"
         return None, options.reference, f"topic {options.reference}"
-    if REFERENCE_TOPIC in bag.topics and bag.topics[REFERENCE_TOPIC].count:
-        return None, REFERENCE_TOPIC, f"topic {REFERENCE_TOPIC}"
-    level = _parse_float(bag.custom_data.get("surge_sil.reference"))
+    if TOPIC_REFERENCE in bag.topics and bag.topics[TOPIC_REFERENCE].count:
+        return None, TOPIC_REFERENCE, f"topic {TOPIC_REFERENCE}"
+    level = RunMetadata.from_custom_data(bag.custom_data).reference_level
+    key = RunMetadata.key("reference")
     if level is not None:
-        return level, None, f"{level:g} (recorded surge_sil.reference)"
+        return level, None, f"{level:g} (recorded {key})"
     raise MissingTopicError(
-        f"{bag.path}: no reference: no topic {REFERENCE_TOPIC} and no numeric surge_sil.reference metadata; "
+        f"{bag.path}: no reference: no topic {TOPIC_REFERENCE} and no numeric {key} metadata; "
         f"give --reference VALUE or --reference TOPIC (the bag has: {bag.describe_topics()})"
     )
 
@@ -165,12 +183,12 @@ def _window(bag: Bag, options: AnalysisOptions, t_end: float, dt: float, notes: 
         if not window > 0:
             raise AnalysisError(f"--window must be positive, got {window:g}")
     else:
-        text = bag.custom_data.get("surge_sil.window")
+        text = RunMetadata.from_custom_data(bag.custom_data).window
         window = _parse_float(text)
         if text is not None and (window is None or window <= 0):
             raise AnalysisError(
-                f"{bag.path}: the recorded surge_sil.window '{text[:40]}' is not a positive number; "
-                "give --window T"
+                f"{bag.path}: the recorded {RunMetadata.key('window')} '{text[:40]}' is not a positive "
+                "number; give --window T"
             )
     if window is None:
         return available
@@ -231,7 +249,7 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
         bag = open_bag(path, damaged=options.damaged)
     notes = list(bag.notes) + [str(w.message) for w in caught if issubclass(w.category, TruncatedBagWarning)]
     speed_topic = _speed_topic(bag, options)
-    command_topic = options.command_topic or COMMAND_TOPIC
+    command_topic = options.command_topic or TOPIC_THRUST_CMD
     level, reference_topic, reference_source = _reference_plan(bag, options)
     requests: dict[str, tuple[str, str | None]] = {
         "y": (speed_topic, options.speed_field),
@@ -240,11 +258,11 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
     if reference_topic is not None:
         requests["r"] = (reference_topic, None)
     if (
-        DISTURBANCE_TOPIC in bag.topics
-        and bag.topics[DISTURBANCE_TOPIC].count
-        and command_topic != DISTURBANCE_TOPIC
+        TOPIC_DISTURBANCE in bag.topics
+        and bag.topics[TOPIC_DISTURBANCE].count
+        and command_topic != TOPIC_DISTURBANCE
     ):
-        requests["d"] = (DISTURBANCE_TOPIC, None)
+        requests["d"] = (TOPIC_DISTURBANCE, None)
     for key in ("y", "u"):  # check both topics before reading anything, so one message names both gaps
         bag.require_topic(requests[key][0])
     series = bag.series(requests)
@@ -313,8 +331,9 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
     d = _hold(timed["d"].stamps_ns, timed["d"].values, grid_ns) if "d" in timed else None
     _require_finite(bag, t, step_time, window, {speed_topic: y, command_topic: u})
     metrics = compute_metrics(t, y, u, r, window, step_time=step_time)
-    scenario = bag.custom_data.get("surge_sil.scenario") or FALLBACK_SCENARIO
-    label = bag.custom_data.get("surge_sil.controller") or bag.name
+    recorded = RunMetadata.from_custom_data(bag.custom_data)
+    scenario = recorded.scenario or FALLBACK_SCENARIO
+    label = recorded.controller or bag.name
     if resampled:
         notes.append(
             f"{bag.path}: '{speed_topic}' resampled to a uniform grid, dt = {dt:g} s, with a sample "
@@ -387,7 +406,7 @@ def _study_order(runs: Sequence[Run]):
     given = {id(run): index for index, run in enumerate(runs)}
 
     def key(run: Run) -> tuple[int, int, int]:
-        controller = run.custom_data.get("surge_sil.controller", "")
+        controller = run.metadata.controller or ""
         rank = presets.index(controller) if controller in presets else len(presets)
         return scenarios.index(run.scenario), rank, given[id(run)]
 

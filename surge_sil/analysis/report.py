@@ -13,6 +13,8 @@ from surge_sil.analysis.analyzer import Run, best_entries, results_table
 from surge_sil.core.metrics import METRIC_KEYS, METRIC_LABELS
 from surge_sil.formatting import format_number
 
+__all__ = ["FIGURE_CAPTIONS", "build_report"]
+
 _STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
 table { border-collapse: collapse; margin: 1em 0; font-size: 0.92em; }
@@ -29,17 +31,18 @@ FIGURE_CAPTIONS = {
     "command": "Controller output u(t) (the thrust command, without the wave force).",
     "disturbance": "Wave disturbance force d(t) added at the plant input.",
 }
-_METADATA_KEYS = (
-    ("surge_sil.controller", "controller"),
-    ("surge_sil.controller_params", "controller parameters"),
-    ("surge_sil.scenario", "scenario"),
-    ("surge_sil.seed", "seed"),
-    ("surge_sil.dt", "dt [s]"),
-    ("surge_sil.mode", "mode"),
-    ("surge_sil.discretization", "discretization"),
-    ("surge_sil.reference", "reference"),
-    ("surge_sil.window", "window [s]"),
-    ("surge_sil.version", "version"),
+#: RunMetadata fields shown for each run, in this order, with their titles.
+_METADATA_TITLES = (
+    ("controller", "controller"),
+    ("controller_params", "controller parameters"),
+    ("scenario", "scenario"),
+    ("seed", "seed"),
+    ("dt", "dt [s]"),
+    ("mode", "mode"),
+    ("discretization", "discretization"),
+    ("reference", "reference"),
+    ("window", "window [s]"),
+    ("version", "version"),
 )
 
 
@@ -75,10 +78,11 @@ def _pretty_params(text: str) -> str:
 
 def _run_section(run: Run) -> str:
     rows = [("bag", f"<code>{html.escape(str(run.path.resolve()))}</code>")]
-    for key, title in _METADATA_KEYS:
-        if key in run.custom_data:
-            value = run.custom_data[key]
-            value = _pretty_params(value) if key == "surge_sil.controller_params" else value
+    metadata = run.metadata
+    for name, title in _METADATA_TITLES:
+        value = getattr(metadata, name)
+        if value is not None:
+            value = _pretty_params(value) if name == "controller_params" else value
             rows.append((title, html.escape(value)))
     rows += [
         ("speed topic", html.escape(run.speed_topic)),

@@ -12,11 +12,19 @@ from pathlib import Path
 
 import numpy as np
 
-from surge_sil.bags.reader import DEFAULT_FIELDS, FIXED_LAYOUTS
-from surge_sil.bags.schemas import CLOCK, TOPIC_TYPES, typestore
+from surge_sil.bags.schemas import typestore
 from surge_sil.bags.writer import BagWriter
+from surge_sil.interface import (
+    CLOCK,
+    DEFAULT_FIELDS,
+    FIXED_LAYOUTS,
+    FRAME_ID,
+    NS_PER_S,
+    TOPIC_CLOCK,
+    TOPIC_TYPES,
+)
 
-FRAME_ID = "base_link"
+__all__ = ["payloads", "write_signal_bag"]
 
 
 def _template(msgtype: str, frame_id: str) -> bytes:
@@ -60,7 +68,7 @@ def payloads(
     """(N, size) uint8 array: row k is the CDR of ``msgtype`` at ``stamps_ns[k]`` holding ``values[k]``."""
     template = np.frombuffer(_template(msgtype, frame_id), dtype=np.uint8)
     rows = np.tile(template, (len(stamps_ns), 1))
-    seconds, nanoseconds = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+    seconds, nanoseconds = np.divmod(np.asarray(stamps_ns, dtype=np.int64), NS_PER_S)
     rows[:, 4:8] = seconds.astype("<i4").view(np.uint8).reshape(-1, 4)
     rows[:, 8:12] = nanoseconds.astype("<u4").view(np.uint8).reshape(-1, 4)
     offset = _value_offset(msgtype, frame_id)
@@ -83,8 +91,8 @@ def write_signal_bag(
     topics = {topic: TOPIC_TYPES[topic] for topic in signals}
     rows = {topic: payloads(msgtype, stamps_ns, signals[topic]) for topic, msgtype in topics.items()}
     if clock:
-        topics["/clock"] = CLOCK
-        rows["/clock"] = payloads(CLOCK, stamps_ns, None)
+        topics[TOPIC_CLOCK] = CLOCK
+        rows[TOPIC_CLOCK] = payloads(CLOCK, stamps_ns, None)
     with BagWriter(path, custom_data=custom_data, compression=compression, chunk_messages=1000) as writer:
         connections = [(writer.add_topic(topic, msgtype), rows[topic]) for topic, msgtype in topics.items()]
         for index, stamp in enumerate(stamps_ns.tolist()):

@@ -2,19 +2,33 @@
 
 from __future__ import annotations
 
-from surge_sil.core.errors import SurgeSilError
-from surge_sil.errors import ExitCode
+from surge_sil.errors import ExitCode, OutputExistsError, SurgeSilError
+
+__all__ = [
+    "BagError",
+    "BagExistsError",
+    "BagWriteError",
+    "CorruptBagError",
+    "EmptyBagError",
+    "MissingTopicError",
+    "NotABagError",
+    "UnknownMessageTypeError",
+]
 
 
 class BagError(SurgeSilError):
     """A bag cannot be written or read as asked."""
 
 
-class BagExistsError(BagError):
+class BagExistsError(BagError, OutputExistsError):
     """The bag directory exists already; bags are never overwritten, so earlier runs are not lost."""
 
-    def __init__(self, path: str) -> None:
-        super().__init__(f"bag '{path}' exists already; refusing to overwrite it (choose another --bag path)")
+    exit_code = ExitCode.OUTPUT_EXISTS
+
+    def __init__(self, path: str, message: str | None = None) -> None:
+        super().__init__(
+            message or f"bag '{path}' exists already; refusing to overwrite it (choose another --bag path)"
+        )
         self.path = path
 
 

@@ -1,12 +1,17 @@
-"""Errors raised by the offline core; every user-facing failure is a ``SurgeSilError``."""
+"""Errors raised by the offline core; every user-facing failure is a ``SurgeSilError`` (exit code 2)."""
 
 from __future__ import annotations
 
+from surge_sil.errors import SurgeSilError
 
-class SurgeSilError(Exception):
-    """Base of every error that is the user's to fix; the CLI prints it in one line, exits ``exit_code``."""
-
-    exit_code: int = 2
+__all__ = [
+    "ConfigError",
+    "DesignError",
+    "MetricsError",
+    "SimulationError",
+    "SurgeSilError",
+    "UnknownNameError",
+]
 
 
 class ConfigError(SurgeSilError):

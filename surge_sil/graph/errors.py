@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from surge_sil.core.errors import SurgeSilError
+from surge_sil.bags.errors import BagExistsError
+from surge_sil.errors import ExitCode, SurgeSilError
+
+__all__ = ["BagExistsError", "GraphError"]
 
 
 class GraphError(SurgeSilError):
-    """The graph did not run to the end: a node failed, timed out or could not start (exit code 3)."""
+    """The graph did not run to the end: a node failed, timed out or could not start."""
 
-    exit_code = 3
-
-
-class BagExistsError(SurgeSilError):
-    """The bag directory already exists; runs never overwrite a bag."""
+    exit_code = ExitCode.GRAPH_FAILED

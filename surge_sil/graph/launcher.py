@@ -172,7 +172,9 @@ def write_run_parameters(spec: RunSpec, directory: Path) -> tuple[list[str], Pat
 def check_new_bag(bag: Path) -> None:
     """Refuse to overwrite: the bag directory must not exist yet (its parent is created)."""
     if bag.exists():
-        raise BagExistsError(f"{bag}: already exists; runs never overwrite a bag, choose another --bag")
+        raise BagExistsError(
+            str(bag), f"{bag}: already exists; runs never overwrite a bag, choose another --bag"
+        )
     bag.parent.mkdir(parents=True, exist_ok=True)
 
 

@@ -1,6 +1,7 @@
 """The wire contract of the bench: topics, message types, CDR codecs and run metadata (no rclpy)."""
 
 from surge_sil.interface.codecs import (
+    FIXED_LAYOUTS,
     NS_PER_S,
     StampedCodec,
     cdr_frame_id,
@@ -13,7 +14,11 @@ from surge_sil.interface.metadata import METADATA_PREFIX, RunMetadata
 from surge_sil.interface.topics import (
     CLOCK,
     DEFAULT_FIELDS,
+    FLOAT64,
     FRAME_ID,
+    HEADER,
+    ODOMETRY,
+    TIME,
     TOPIC_CLOCK,
     TOPIC_DISTURBANCE,
     TOPIC_MEASURED_SPEED,
@@ -31,9 +36,14 @@ from surge_sil.interface.topics import (
 __all__ = [
     "CLOCK",
     "DEFAULT_FIELDS",
+    "FIXED_LAYOUTS",
+    "FLOAT64",
     "FRAME_ID",
+    "HEADER",
     "METADATA_PREFIX",
     "NS_PER_S",
+    "ODOMETRY",
+    "TIME",
     "TOPICS",
     "TOPIC_CLOCK",
     "TOPIC_DISTURBANCE",

@@ -13,7 +13,9 @@ __all__ = [
     "DEFAULT_FIELDS",
     "FLOAT64",
     "FRAME_ID",
+    "HEADER",
     "ODOMETRY",
+    "TIME",
     "TOPICS",
     "TOPIC_CLOCK",
     "TOPIC_DISTURBANCE",
@@ -33,6 +35,9 @@ WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 ODOMETRY = "nav_msgs/msg/Odometry"
 FLOAT64 = "std_msgs/msg/Float64"
 CLOCK = "rosgraph_msgs/msg/Clock"
+#: The two types a stamped message can begin with (what ``codecs.cdr_stamp_ns`` reads).
+HEADER = "std_msgs/msg/Header"
+TIME = "builtin_interfaces/msg/Time"
 
 TOPIC_REFERENCE = "/surge/reference"
 TOPIC_TRUE_SPEED = "/surge/true_speed"

@@ -36,6 +36,7 @@ from rosgraph_msgs.msg import Clock
 from surge_sil.core.config import SilConfig, config_from_mapping
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.core.laws import law_parameters
+from surge_sil.errors import ExitCode
 
 TOPIC_REFERENCE = "/surge/reference"
 TOPIC_TRUE_SPEED = "/surge/true_speed"
@@ -67,9 +68,9 @@ SOURCE_BATCH_S = 0.010
 
 
 class NodeFailure(SurgeSilError):  # noqa: N818 - name used by the nodes and controller_safety
-    """A node cannot go on (a participant is missing, a parameter is invalid); exit code 3."""
+    """A node cannot go on (a participant is missing, a parameter is invalid): a graph failure."""
 
-    exit_code = 3
+    exit_code = ExitCode.GRAPH_FAILED
 
 
 # --- CDR codecs --------------------------------------------------------------------------------------
@@ -545,7 +546,7 @@ class BenchNode(Node):
         if self._next_match_poll is not None and now_ns >= self._next_match_poll:
             self._poll_gates()
 
-    def fail(self, reason: str, exit_code: int = 3) -> None:
+    def fail(self, reason: str, exit_code: int = NodeFailure.exit_code) -> None:
         """End the node with an error that names what went wrong."""
         self.get_logger().error(reason)
         self.failure = reason

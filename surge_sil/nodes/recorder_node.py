@@ -37,9 +37,10 @@ from rclpy.signals import SignalHandlerOptions
 
 import surge_sil
 from surge_sil.bags.errors import BagError
-from surge_sil.bags.schemas import TOPIC_TYPES, cdr_stamp_ns, is_stamped
+from surge_sil.bags.schemas import is_stamped
 from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S, BagWriter
 from surge_sil.core.errors import SurgeSilError
+from surge_sil.interface import TOPIC_TYPES, cdr_stamp_ns
 from surge_sil.nodes.common import Spinner, StopRequests, exit_process
 
 #: Seconds the recorder lets messages accumulate between wake-ups.

@@ -18,19 +18,16 @@ from pathlib import Path
 
 import numpy as np
 
-from surge_sil.analysis.analyzer import (
-    COMMAND_TOPIC,
-    MEASURED_SPEED_TOPIC,
-    REFERENCE_TOPIC,
-    OutputExistsError,
-)
 from surge_sil.bags.reader import Bag, open_bag
-from surge_sil.bags.schemas import TOPIC_TYPES, cdr_stamp_ns
 from surge_sil.bags.writer import BagWriter
 from surge_sil.core.config import default_config_files, load_config
 from surge_sil.core.controllers import validate_designs
-from surge_sil.core.errors import SurgeSilError
+from surge_sil.errors import OutputExistsError, SurgeSilError
 from surge_sil.formatting import render_results
+from surge_sil.interface import TOPIC_MEASURED_SPEED as MEASURED_SPEED_TOPIC
+from surge_sil.interface import TOPIC_REFERENCE as REFERENCE_TOPIC
+from surge_sil.interface import TOPIC_THRUST_CMD as COMMAND_TOPIC
+from surge_sil.interface import TOPIC_TYPES, cdr_stamp_ns, decode_fixed
 
 STARTUP_TIMEOUT_S = 30.0
 INPUT_TOPICS = (REFERENCE_TOPIC, MEASURED_SPEED_TOPIC)
@@ -154,8 +151,6 @@ def run_regression(args: argparse.Namespace) -> int:
             commands = drive(inputs, out, process, args.timeout)
     finally:
         _stop(process)
-    from surge_sil.bags.reader import decode_fixed
-
     stamps = np.array(sorted(commands), dtype=np.int64)
     _, new_u = decode_fixed(
         TOPIC_TYPES[COMMAND_TOPIC], "wrench.force.x", [commands[s] for s in stamps], stamps

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from surge_sil.core.errors import SurgeSilError, UnknownNameError
+from surge_sil.core.errors import UnknownNameError
+from surge_sil.errors import SurgeSilError
+
+__all__ = ["TuningError", "TuningNameError"]
 
 
 class TuningError(SurgeSilError):

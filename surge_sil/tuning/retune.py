@@ -119,3 +119,20 @@ def retune_mrc(
         best_overshoot=float(overshoot[i, j]),
         overshoot_max=retune.overshoot_max,
     )
+
+
+def explain(coarse: GridResult, fine: GridResult) -> str:
+    """Why the fine-grid optimum differs from the coarse (paper) one, from the grids themselves."""
+    spacing = float(np.diff(coarse.wn).mean()) if coarse.wn.size > 1 else float("nan")
+    saving = 100.0 * (1.0 - fine.best_u2 / coarse.best_u2)
+    first_feasible = coarse.wn[np.argmax(coarse.feasible.any(axis=1))]
+    edge = " and at the lower tau_f edge of the grid" if np.isclose(fine.best_tau, fine.tau.min()) else ""
+    return (
+        "∫u² falls as wn falls and as tau_f grows, while the overshoot grows with both changes, so the "
+        f"optimum sits on the OS = {coarse.overshoot_max:g} % boundary. The coarse grid steps wn by "
+        f"{spacing:.3f} rad/s and its first column with a feasible point is wn = {first_feasible:.4f}; its "
+        f"optimum (wn, tau_f) = ({coarse.best_wn:.4f}, {coarse.best_tau:g}) is its feasible point next "
+        f"to the boundary. The fine grid follows the boundary to wn = {fine.best_wn:.4f}, tau_f = "
+        f"{fine.best_tau:g}{edge}, with {saving:.1f} % less ∫u²: ({coarse.best_wn:.2f}, {coarse.best_tau:g}) "
+        "is what the coarse grid can resolve, not the optimum of the stated problem."
+    )

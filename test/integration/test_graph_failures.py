@@ -83,7 +83,7 @@ def test_missing_node_fails_with_one_line_naming_its_topic(
         env=ros_env,
         timeout=60,
     )
-    assert result.returncode == 3
+    assert result.returncode == 7
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
     assert lines[0].startswith("surge-sil run: error: plant_node failed: graph not connected after 2 s")
@@ -103,7 +103,7 @@ def test_node_dying_mid_run_ends_the_run_with_the_topic_it_stopped(
     wait_for_line(plant_log, "graph connected", 30)
     node_processes.nodes["wave_node"].process.send_signal(signal.SIGKILL)
     plant = node_processes.nodes["plant_node"].process
-    assert plant.wait(timeout=10) == 3
+    assert plant.wait(timeout=10) == 7
     log = plant_log.read_text()
     assert "step timeout: waited 1 s for /surge/disturbance stamped" in log
     assert "/surge/thrust_cmd" not in log.split("step timeout")[1].splitlines()[0]
@@ -228,7 +228,7 @@ def test_existing_bag_is_never_overwritten(tmp_path: Path, ros_env, leftover_pro
     bag.mkdir()
     (bag / "keep.txt").write_text("mine")
     result = surge_sil("run", "--duration", "1", "--bag", str(bag), env=ros_env, timeout=60)
-    assert result.returncode == 2
+    assert result.returncode == 6
     assert (
         result.stderr.strip() == f"surge-sil run: error: {bag}: already exists; runs never overwrite a bag, "
         "choose another --bag"
@@ -264,9 +264,9 @@ def test_a_preset_that_cannot_be_designed_stops_the_run_and_leaves_no_bag(
 @pytest.mark.parametrize(
     ("node", "parameter", "exit_code"),
     [
-        ("wave_node", "lookahead:=-1", 3),  # outside the descriptor's integer range
-        ("controller_node", "reference_lookahead:=abc", 3),  # wrong type
-        ("plant_node", "step_timeout:=0.0", 3),
+        ("wave_node", "lookahead:=-1", 7),  # outside the descriptor's integer range
+        ("controller_node", "reference_lookahead:=abc", 7),  # wrong type
+        ("plant_node", "step_timeout:=0.0", 7),
         ("recorder_node", "chunk_messages:=abc", 2),
         ("replay_node", "rate:=fast", 2),
     ],

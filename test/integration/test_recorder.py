@@ -357,7 +357,7 @@ def test_sigkill_after_a_quiet_chunk_period_loses_nothing(tmp_path: Path, proces
 def test_existing_bag_path_is_refused_in_one_line(tmp_path: Path, processes: Processes) -> None:
     (tmp_path / "taken").mkdir()
     recorder = processes.recorder(tmp_path / "taken")
-    assert recorder.wait(timeout=20) == 2
+    assert recorder.wait(timeout=20) == 6
     assert recorder.stdout.read().strip() == (
         f"recorder_node: bag '{tmp_path / 'taken'}' exists already; refusing to overwrite it "
         "(choose another --bag path)"

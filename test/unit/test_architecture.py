@@ -69,18 +69,24 @@ def is_ros_runtime(module: str) -> bool:
     return top in ROS_RUNTIME_MODULES or top.endswith(ROS_INTERFACE_SUFFIXES)
 
 
+#: What the core may import of the rest of the package: leaf modules without rclpy (the exit-code table,
+#: the wire contract) and the package metadata (`from surge_sil import __version__`).
+CORE_MAY_IMPORT = ("surge_sil.core", "surge_sil.errors", "surge_sil.interface", "surge_sil.__version__")
+
+
+def within(module: str, packages: tuple[str, ...] | str) -> bool:
+    """True when ``module`` is one of ``packages`` or inside one of them."""
+    packages = (packages,) if isinstance(packages, str) else packages
+    return any(module == package or module.startswith(package + ".") for package in packages)
+
+
 def core_import_violations() -> list[str]:
-    """Imports from surge_sil/core that reach ROS or the shell (surge_sil outside core)."""
+    """Imports from surge_sil/core that reach ROS or the shell (surge_sil outside CORE_MAY_IMPORT)."""
     violations = []
     for path in python_files(CORE_DIR):
         source = path.read_text(encoding="utf-8")
         for line, module in imported_modules(source, module_name(path), path.name == "__init__.py"):
-            outside_core = module.startswith("surge_sil.") and not (
-                module == "surge_sil.core" or module.startswith("surge_sil.core.")
-            )
-            # `from surge_sil import __version__` is the package metadata, not the shell.
-            if module in ("surge_sil.__version__",):
-                outside_core = False
+            outside_core = module.startswith("surge_sil.") and not within(module, CORE_MAY_IMPORT)
             if is_ros_runtime(module) or outside_core:
                 violations.append(f"{path.relative_to(REPO)}:{line}: imports {module}")
     return violations

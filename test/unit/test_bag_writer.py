@@ -17,9 +17,10 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
 from surge_sil.bags.errors import BagExistsError, BagWriteError, UnknownMessageTypeError
-from surge_sil.bags.schemas import CLOCK, TOPIC_TYPES, TWIST_STAMPED, WRENCH_STAMPED, cdr_stamp_ns, is_stamped
+from surge_sil.bags.schemas import is_stamped
 from surge_sil.bags.schemas import typestore as jazzy_typestore
 from surge_sil.bags.writer import BagWriter
+from surge_sil.interface import CLOCK, TOPIC_TYPES, TWIST_STAMPED, WRENCH_STAMPED, cdr_stamp_ns
 
 DT_NS = 5_000_000
 STORE = jazzy_typestore()
@@ -157,7 +158,7 @@ def test_refuses_to_overwrite_an_existing_directory_and_leaves_it_untouched(tmp_
     (existing / "keep.txt").write_text("earlier run")
     with pytest.raises(BagExistsError, match="exists already; refusing to overwrite") as caught:
         BagWriter(existing).open()
-    assert caught.value.exit_code == 2
+    assert caught.value.exit_code == 6
     assert [p.name for p in existing.iterdir()] == ["keep.txt"]
 
 

@@ -13,15 +13,10 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from surge_sil.analysis.synthetic import write_signal_bag
-from surge_sil.bags.reader import (
-    EmptyBagError,
-    MissingTopicError,
-    NotABagError,
-    TruncatedBagWarning,
-    decode_fixed,
-    open_bag,
-)
+from surge_sil.bags.errors import EmptyBagError, MissingTopicError, NotABagError
+from surge_sil.bags.reader import TruncatedBagWarning, open_bag
 from surge_sil.bags.writer import BagWriter
+from surge_sil.interface import decode_fixed
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 T = STORE.types

@@ -93,7 +93,7 @@ def test_text_report_and_evaluate_of_name_and_file(capsys, tmp_path):
     batched = Cost(load_config(), load_settings())(np.array([[122.659, 0.0, 0.023, 3.5256]]))[0]
     assert evaluated == pytest.approx(batched, rel=1e-9)
     code, _, err = run_cli(capsys, "tune", "--method", "pso", "--out", str(out), *QUICK)
-    assert code == 2 and "already exists" in err
+    assert code == 6 and "already exists" in err
 
 
 def test_retune_cli_reports_coarse_and_fine(capsys):

@@ -7,9 +7,8 @@ import pytest
 
 from surge_sil.core.config import ControllerSpec, load_config
 from surge_sil.core.simulate import simulate
-from surge_sil.tuning.cli import explain
 from surge_sil.tuning.errors import TuningError
-from surge_sil.tuning.retune import linspace_grid, parse_linspace, parse_steps, retune_mrc, step_grid
+from surge_sil.tuning.retune import explain, linspace_grid, parse_linspace, parse_steps, retune_mrc, step_grid
 from surge_sil.tuning.settings import load_settings
 
 

@@ -7,9 +7,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from surge_sil.commands.common import add_config_arguments, load_from_args
+from surge_sil.cli.arguments import add_config_arguments, add_format_argument, load_from_args
 from surge_sil.core.config import CONFIG_FILES, default_config_files
-from surge_sil.formatting import add_format_argument, render_results
+from surge_sil.errors import ExitCode, exit_code_epilog
+from surge_sil.formatting import render_results
 from surge_sil.graph.launcher import (
     CPU_AFFINITIES,
     MODES,
@@ -22,6 +23,15 @@ from surge_sil.graph.launcher import (
     run,
 )
 
+#: The codes ``surge-sil run`` can end with.
+EXIT_CODES = (
+    ExitCode.OK,
+    ExitCode.USAGE,
+    ExitCode.OUTPUT_EXISTS,
+    ExitCode.GRAPH_FAILED,
+    ExitCode.INTERRUPTED,
+)
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``run`` subcommand."""
@@ -31,6 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Start plant, wave, sensor, reference, controller and recorder nodes (one OS process "
         "each, or --compose for one process), run the scenario in lockstep or real time, "
         "stop every process, and print the metrics of the bag written.",
+        epilog=exit_code_epilog(EXIT_CODES),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--scenario", default="noise_wave", help="scenario name (default: noise_wave)")
     parser.add_argument("--controller", default="mrc", help="preset name or 'all' (one run per preset)")
@@ -159,4 +171,4 @@ def handle(args: argparse.Namespace) -> int:
         results[args.scenario][preset] = outcome.metrics
         print(_timing_line(outcome), file=sys.stderr)
     print(render_results(results, args.format))
-    return 0
+    return ExitCode.OK

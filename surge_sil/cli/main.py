@@ -1,4 +1,4 @@
-"""The ``surge-sil`` command: one entry point, one subcommand module per feature."""
+"""The ``surge-sil`` entry point: one module per subcommand, imported only when it is the one asked for."""
 
 from __future__ import annotations
 
@@ -7,16 +7,18 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from surge_sil.core.errors import SurgeSilError
+from surge_sil.errors import ExitCode, SurgeSilError
+
+__all__ = ["SUBCOMMANDS", "build_parser", "main"]
 
 # Subcommand -> module; each module exposes ``register(subparsers)`` that adds its parser and sets ``func``.
 SUBCOMMANDS = {
-    "simulate": "surge_sil.commands.simulate",
-    "reproduce": "surge_sil.commands.reproduce",
-    "run": "surge_sil.graph.cli",
-    "analyze": "surge_sil.analysis.cli",
-    "replay": "surge_sil.replay.cli",
-    "tune": "surge_sil.tuning.cli",
+    "simulate": "surge_sil.cli.simulate",
+    "reproduce": "surge_sil.cli.reproduce",
+    "run": "surge_sil.cli.run",
+    "analyze": "surge_sil.cli.analyze",
+    "replay": "surge_sil.cli.replay",
+    "tune": "surge_sil.cli.tune",
 }
 
 
@@ -39,16 +41,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     chosen = words[0] if words and words[0] in SUBCOMMANDS else None
     args = build_parser(chosen).parse_args(words)
     try:
-        return int(args.func(args) or 0)
+        return int(args.func(args) or ExitCode.OK)
     except SurgeSilError as error:
         print(f"surge-sil {args.command}: error: {error}", file=sys.stderr)
         return error.exit_code
     except KeyboardInterrupt:
         print(f"surge-sil {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
     except BrokenPipeError:
-        return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+        return ExitCode.OK

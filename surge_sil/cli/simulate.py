@@ -10,18 +10,18 @@ from typing import Any
 
 import numpy as np
 
-from surge_sil.commands.common import (
+from surge_sil.cli.arguments import (
     add_config_arguments,
+    add_format_argument,
     add_parallel_arguments,
     load_from_args,
-    monte_carlo,
     select,
 )
-from surge_sil.core.errors import SimulationError, SurgeSilError
-from surge_sil.core.metrics import summarize
+from surge_sil.core.errors import SimulationError
 from surge_sil.core.simulate import MODES, simulate
-from surge_sil.errors import ExitCode
-from surge_sil.formatting import add_format_argument, render_results
+from surge_sil.errors import ExitCode, OutputExistsError
+from surge_sil.formatting import render_results
+from surge_sil.montecarlo import monte_carlo, summarise_runs
 from surge_sil.parallel import ParallelMap
 
 
@@ -57,15 +57,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-class SaveExistsError(SurgeSilError):
-    """``--save`` names a file that exists; saved runs are never overwritten."""
-
-    exit_code = ExitCode.OUTPUT_EXISTS
-
-
 def _refuse_existing_save(path: Path) -> None:
     if os.path.lexists(path):
-        raise SaveExistsError(f"--save {path}: exists already; not overwriting it (choose another path)")
+        raise OutputExistsError(f"--save {path}: exists already; not overwriting it (choose another path)")
     if not path.parent.is_dir():
         raise SimulationError(f"--save {path}: {path.parent} is not a directory")
 
@@ -78,18 +72,11 @@ def _save(path: Path, arrays: dict[str, np.ndarray]) -> None:
             np.savez_compressed(stream, **arrays)
         os.link(temporary, path)  # unlike a rename, never replaces a file created meanwhile
     except FileExistsError:
-        raise SaveExistsError(f"--save {path}: appeared while the run was going; not overwritten") from None
+        raise OutputExistsError(f"--save {path}: appeared while the run was going; not overwritten") from None
     except OSError as error:
         raise SimulationError(f"--save {path}: {error.strerror or error}") from None
     finally:
         Path(temporary).unlink(missing_ok=True)
-
-
-def summarise_runs(values: dict[str, np.ndarray]) -> dict[str, Any]:
-    """One run's metrics as floats, several runs' as mean/std pairs."""
-    if next(iter(values.values())).size == 1:
-        return {key: float(np.asarray(value)[0]) for key, value in values.items()}
-    return summarize(values)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -143,4 +130,4 @@ def run(args: argparse.Namespace) -> int:
     if args.save:
         _save(args.save, arrays)
     print(render_results(results, args.format))
-    return 0
+    return ExitCode.OK

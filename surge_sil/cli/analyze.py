@@ -17,20 +17,36 @@ from surge_sil.analysis.analyzer import (
 from surge_sil.analysis.outputs import OutputPathError, check_outputs, write_atomic
 from surge_sil.analysis.timing import GAP_FACTOR, GAP_MODES
 from surge_sil.bags.reader import MCAP_MAGIC
-from surge_sil.formatting import add_format_argument, format_number, render_results
+from surge_sil.cli.arguments import add_format_argument
+from surge_sil.errors import ExitCode, exit_code_epilog
+from surge_sil.formatting import format_number, render_results
+from surge_sil.interface import (
+    TOPIC_MEASURED_SPEED,
+    TOPIC_REFERENCE,
+    TOPIC_THRUST_CMD,
+    TOPIC_TRUE_SPEED,
+    RunMetadata,
+)
 
-EXIT_CODES = """exit codes:
-  0  success (also for a bag cut short: analysed up to its last complete message, with a warning)
-  2  bad option or value, or signals that cannot be scored (e.g. window outside the run)
-  3  not a bag: no such path, or neither a rosbag2 directory nor an MCAP file
-  4  empty bag, or the topic asked for has no messages
-  5  the speed, command or reference topic/field is not in the bag (the message lists its topics)
-  6  an output file exists already (use --force to replace it)
-  8  timing: a gap in the evaluation window (choose --gaps), or stamps that never advance
-  9  a damaged bag: a chunk CRC, size or record that does not hold (--damaged skip reads the rest)
+#: The codes ``surge-sil analyze`` can end with.
+EXIT_CODES = (
+    ExitCode.OK,
+    ExitCode.USAGE,
+    ExitCode.NOT_A_BAG,
+    ExitCode.EMPTY,
+    ExitCode.MISSING_TOPIC,
+    ExitCode.OUTPUT_EXISTS,
+    ExitCode.TIMING,
+    ExitCode.CORRUPT_BAG,
+    ExitCode.INTERRUPTED,
+)
+EPILOG = (
+    exit_code_epilog(EXIT_CODES)
+    + """
 
 With several BAG arguments, plain files that are not bags (no .mcap/.db3 name, no MCAP content, e.g. the
 README.md that `bags/*` matches) are skipped with a note; every other bad BAG is an error."""
+)
 
 BEST_MARK = "*"
 BAG_SUFFIXES = (".mcap", ".db3")
@@ -44,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Compute the study's metrics (SPEC §5) for each bag (a rosbag2 directory or a bare "
         ".mcap), one row per bag labelled by its recorded controller and scenario; the best entry of each "
         "column is marked. Foreign bags (e.g. a real BlueROV2 run) work with the topic/field options.",
-        epilog=EXIT_CODES,
+        epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 directory or .mcap file")
@@ -52,7 +68,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--window",
         type=float,
         metavar="T",
-        help="evaluation window Tw [s] (default: the recorded surge_sil.window, else the run)",
+        help=f"evaluation window Tw [s] (default: the recorded {RunMetadata.key('window')}, else the run)",
     )
     parser.add_argument(
         "--step-time",
@@ -64,7 +80,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--reference",
         metavar="VALUE|TOPIC",
-        help="step level [m/s] or reference topic (default: /surge/reference, else metadata)",
+        help=f"step level [m/s] or reference topic (default: {TOPIC_REFERENCE}, else metadata)",
     )
     parser.add_argument(
         "--error",
@@ -75,14 +91,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--speed-topic",
         metavar="TOPIC",
-        help="speed topic (default: /surge/true_speed or /surge/measured_speed per --error)",
+        help=f"speed topic (default: {TOPIC_TRUE_SPEED} or {TOPIC_MEASURED_SPEED} per --error)",
     )
     parser.add_argument(
         "--speed-field",
         metavar="FIELD",
         help="field of the speed message, e.g. twist.twist.linear.x (default: per type)",
     )
-    parser.add_argument("--command-topic", metavar="TOPIC", help="command topic (default: /surge/thrust_cmd)")
+    parser.add_argument(
+        "--command-topic", metavar="TOPIC", help=f"command topic (default: {TOPIC_THRUST_CMD})"
+    )
     parser.add_argument(
         "--command-field",
         metavar="FIELD",
@@ -200,4 +218,4 @@ def run_analyze(args: argparse.Namespace) -> int:
 
         write_atomic(args.report, build_report(runs, figures).encode("utf-8"))
     print(render_marked(runs, args.format))
-    return 0
+    return ExitCode.OK

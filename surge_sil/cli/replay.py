@@ -7,18 +7,21 @@ import sys
 from pathlib import Path
 
 from surge_sil.bags.reader import open_bag
-from surge_sil.formatting import add_format_argument
+from surge_sil.cli.arguments import add_format_argument
+from surge_sil.errors import ExitCode, exit_code_epilog
 from surge_sil.replay.player import DEFAULT_DELAY_S, PlaybackOptions, ReplayError
 
-EXIT_CODES = """exit codes:
-  0  success (regression: max |du| within --tolerance, if given)
-  1  regression: max |du| exceeds --tolerance
-  2  bad option or value; controller node failed or timed out
-  3  not a bag: no such path, or neither a rosbag2 directory nor an MCAP file
-  4  empty bag, or a topic asked for has no messages
-  5  a topic the regression needs is not in the bag (the message lists its topics)
-  6  the --bag output exists already
-  130  interrupted"""
+#: The codes ``surge-sil replay`` can end with.
+EXIT_CODES = (
+    ExitCode.OK,
+    ExitCode.CHECK_FAILED,
+    ExitCode.USAGE,
+    ExitCode.NOT_A_BAG,
+    ExitCode.EMPTY,
+    ExitCode.MISSING_TOPIC,
+    ExitCode.OUTPUT_EXISTS,
+    ExitCode.INTERRUPTED,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -30,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "recorded timing, like `ros2 bag play`. With --controller P --bag OUT: feed the recorded measured "
         "speed and reference through controller_node P in lockstep on bag time, record its commands to OUT "
         "and report max |du| against the commands recorded in BAG.",
-        epilog=EXIT_CODES,
+        epilog=exit_code_epilog(EXIT_CODES),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("bag", metavar="BAG", type=Path, help="rosbag2 directory or .mcap file")
@@ -129,4 +132,4 @@ def run_replay(args: argparse.Namespace) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
-    return 0
+    return ExitCode.OK

@@ -10,17 +10,18 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from surge_sil.commands.common import add_config_arguments, load_from_args, refuse_existing
+from surge_sil.cli.arguments import add_config_arguments, add_format_argument, load_from_args, refuse_existing
 from surge_sil.core.config import SilConfig, load_config
 from surge_sil.core.controllers import validate_designs
 from surge_sil.core.simulate import MODES
-from surge_sil.formatting import add_format_argument, format_number, render_results, render_table, to_json
+from surge_sil.errors import ExitCode
+from surge_sil.formatting import format_number, render_results, render_table, to_json
 from surge_sil.parallel import ParallelMap
 from surge_sil.tuning.cost import COST_METRICS
 from surge_sil.tuning.errors import TuningError, TuningNameError
 from surge_sil.tuning.methods import METHODS, population_size
 from surge_sil.tuning.retune import (
-    GridResult,
+    explain,
     linspace_grid,
     parse_linspace,
     parse_steps,
@@ -155,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         write_preset(args.out, result)
     print(render_tune(result, args.format, args.out))
-    return 0
+    return ExitCode.OK
 
 
 def parts_results(name: str, parts: dict[str, dict[str, float]]) -> dict[str, dict[str, dict[str, float]]]:
@@ -247,7 +248,7 @@ def run_evaluate(args: argparse.Namespace, config: SilConfig, settings: TuningSe
             for preset, entry in evaluated.items()
         ]
         print("\n\n".join(blocks))
-    return 0
+    return ExitCode.OK
 
 
 def _grid(args_value: str | None, default: tuple, parse: Any, build: Any) -> np.ndarray:
@@ -304,7 +305,7 @@ def run_retune(args: argparse.Namespace, config: SilConfig, settings: TuningSett
                 }
             )
         )
-        return 0
+        return ExitCode.OK
     table = [["grid", "wn [rad/s]", "tau_f [s]", "∫u²dt", "OS [%]", "points", "feasible"]]
     table += [
         [
@@ -321,7 +322,7 @@ def run_retune(args: argparse.Namespace, config: SilConfig, settings: TuningSett
     fmt = "markdown" if args.format == "markdown" else "csv" if args.format == "csv" else "text"
     if fmt == "csv":
         print(render_table(table, "csv"))
-        return 0
+        return ExitCode.OK
     print(
         f"MRC-R* retune on '{rt.scenario}' ({mode}): minimise ∫u² dt subject to "
         f"OS <= {rt.overshoot_max:g} %, "
@@ -329,21 +330,4 @@ def run_retune(args: argparse.Namespace, config: SilConfig, settings: TuningSett
     )
     print(render_table(table, fmt))
     print("\n" + explanation)
-    return 0
-
-
-def explain(coarse: GridResult, fine: GridResult) -> str:
-    """Why the fine-grid optimum differs from the coarse (paper) one, from the grids themselves."""
-    spacing = float(np.diff(coarse.wn).mean()) if coarse.wn.size > 1 else float("nan")
-    saving = 100.0 * (1.0 - fine.best_u2 / coarse.best_u2)
-    first_feasible = coarse.wn[np.argmax(coarse.feasible.any(axis=1))]
-    edge = " and at the lower tau_f edge of the grid" if np.isclose(fine.best_tau, fine.tau.min()) else ""
-    return (
-        "∫u² falls as wn falls and as tau_f grows, while the overshoot grows with both changes, so the "
-        f"optimum sits on the OS = {coarse.overshoot_max:g} % boundary. The coarse grid steps wn by "
-        f"{spacing:.3f} rad/s and its first column with a feasible point is wn = {first_feasible:.4f}; its "
-        f"optimum (wn, tau_f) = ({coarse.best_wn:.4f}, {coarse.best_tau:g}) is its feasible point next "
-        f"to the boundary. The fine grid follows the boundary to wn = {fine.best_wn:.4f}, tau_f = "
-        f"{fine.best_tau:g}{edge}, with {saving:.1f} % less ∫u²: ({coarse.best_wn:.2f}, {coarse.best_tau:g}) "
-        "is what the coarse grid can resolve, not the optimum of the stated problem."
-    )
+    return ExitCode.OK

@@ -1,0 +1,90 @@
+"""Options and checks shared by the subcommands: config files, output format, workers, name selection."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from surge_sil.core.config import SilConfig, load_config
+from surge_sil.core.controllers import METHODS
+from surge_sil.core.errors import UnknownNameError
+from surge_sil.errors import OutputExistsError, SurgeSilError
+from surge_sil.formatting import FORMATS
+
+__all__ = [
+    "add_config_arguments",
+    "add_format_argument",
+    "add_parallel_arguments",
+    "load_from_args",
+    "refuse_existing",
+    "select",
+]
+
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--config-dir`` / ``--params-file``: where the plant, scenarios and presets come from."""
+    parser.add_argument(
+        "--config-dir",
+        type=Path,
+        default=None,
+        help="directory with plant.yaml, scenarios.yaml, controllers.yaml (default: the package's)",
+    )
+    parser.add_argument(
+        "--params-file",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="extra ROS 2 parameter file loaded last (e.g. a tuned preset); repeatable",
+    )
+    parser.add_argument(
+        "--discretization",
+        choices=METHODS,
+        default="tustin",
+        help="controller discretisation in sampled mode (default: tustin)",
+    )
+
+
+def load_from_args(args: argparse.Namespace, *, validate_controllers: bool = True) -> SilConfig:
+    """Load the configuration the options name; ``validate_controllers`` designs every preset once."""
+    from surge_sil.core.config import CONFIG_FILES
+
+    paths = [args.config_dir / name for name in CONFIG_FILES] if args.config_dir else None
+    config = load_config(paths, extra=args.params_file)
+    if validate_controllers:
+        from surge_sil.core.controllers import validate_designs
+
+        validate_designs(config)
+    return config
+
+
+def add_format_argument(parser: argparse.ArgumentParser) -> None:
+    """Add the ``--format text|json|csv|markdown`` option every result-printing subcommand shares."""
+    parser.add_argument("--format", choices=FORMATS, default="text", help="output format (default: text)")
+
+
+def add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--workers N`` (local processes) and ``--scheduler ADDRESS`` (a Dask distributed cluster)."""
+    parser.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    parser.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address, e.g. tcp://host:8786"
+    )
+
+
+def select(names: str, valid: list[str], kind: str) -> list[str]:
+    """Expand ``all`` or a comma-separated list, refusing unknown names with the valid ones listed."""
+    if names == "all":
+        return list(valid)
+    chosen = [name.strip() for name in names.split(",") if name.strip()]
+    for name in chosen:
+        if name not in valid:
+            raise UnknownNameError(kind, name, valid)
+    if not chosen:
+        raise SurgeSilError(f"no {kind} given")
+    return chosen
+
+
+def refuse_existing(path: Path | None, force: bool) -> None:
+    """Never write over an existing output file unless --force is given."""
+    if path is not None and path.exists() and not force:
+        raise OutputExistsError(f"{path}: already exists; choose another path or pass --force")

@@ -1,1 +1,0 @@
-"""Subcommands of ``surge-sil`` that run on the offline core only."""

@@ -1,0 +1,69 @@
+"""One table of exit codes: README shows it, every error class takes its code from it, the CLI exits so."""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import surge_sil
+from surge_sil.errors import EXIT_CODE_MEANINGS, ExitCode, SurgeSilError, exit_code_table
+
+README = Path(__file__).resolve().parents[2] / "README.md"
+# ``python -m surge_sil.cli`` runs the CLI when imported.
+NOT_IMPORTED = re.compile(r"\.__main__$")
+
+
+def readme_exit_code_table() -> str:
+    """The Markdown table under README's "## Exit codes" heading."""
+    section = README.read_text(encoding="utf-8").split("## Exit codes\n", 1)[1]
+    lines = section.strip().splitlines()
+    end = next(index for index, line in enumerate(lines) if not line.startswith("|"))
+    return "\n".join(lines[:end])
+
+
+def test_readme_exit_code_table_is_the_enum() -> None:
+    assert readme_exit_code_table() == exit_code_table()
+    assert list(EXIT_CODE_MEANINGS) == sorted(ExitCode), "every code has a meaning, in code order"
+
+
+def all_error_classes() -> set[type[SurgeSilError]]:
+    """Every SurgeSilError subclass defined in the package (the nodes' included)."""
+    for module in pkgutil.walk_packages(surge_sil.__path__, "surge_sil."):
+        if not NOT_IMPORTED.search(module.name):
+            importlib.import_module(module.name)
+    found, pending = set(), [SurgeSilError]
+    while pending:
+        for subclass in pending.pop().__subclasses__():
+            if subclass.__module__.startswith("surge_sil.") and subclass not in found:
+                found.add(subclass)
+                pending.append(subclass)
+    return found
+
+
+def test_every_error_class_exits_with_a_code_of_the_table() -> None:
+    classes = all_error_classes()
+    assert len(classes) > 10
+    loose = {cls.__qualname__: cls.exit_code for cls in classes if not isinstance(cls.exit_code, ExitCode)}
+    assert loose == {}, "give exit codes as ExitCode members"
+    assert {cls.__name__ for cls in classes if cls.exit_code == ExitCode.GRAPH_FAILED} >= {"GraphError"}
+    assert all(error.exit_code == ExitCode.OUTPUT_EXISTS for error in classes if "Exists" in error.__name__)
+
+
+def test_sigint_ends_the_cli_with_the_interrupted_code() -> None:
+    process = subprocess.Popen(
+        [sys.executable, "-m", "surge_sil.cli", "reproduce", "--runs", "100000"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(3.0)  # past the imports, into the simulations
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == ExitCode.INTERRUPTED == 130
+    assert stderr.strip() == "surge-sil reproduce: interrupted"
