@@ -13,6 +13,9 @@ import numpy as np
 
 from surge_sil.analysis.analyzer import Run
 from surge_sil.core.errors import SurgeSilError
+from surge_sil.interface import TOPIC_DISTURBANCE
+
+__all__ = ["FIGURE_NAMES", "make_figures"]
 
 MAX_POINTS = 20000  # full-run panels are decimated to at most this many points per line
 ZOOM_SECONDS = 3.0
@@ -131,6 +134,6 @@ def _make_figures(runs: Sequence[Run]) -> dict[str, bytes]:
     }
     if any(run.d is not None for run in runs):
         figures["disturbance"] = _figure(
-            runs, "Wave disturbance d(t) (/surge/disturbance)", "force d [N]", lambda run: run.d
+            runs, f"Wave disturbance d(t) ({TOPIC_DISTURBANCE})", "force d [N]", lambda run: run.d
         )
     return figures

@@ -9,6 +9,7 @@ from pathlib import Path
 from surge_sil.bags.reader import open_bag
 from surge_sil.cli.arguments import add_format_argument
 from surge_sil.errors import ExitCode, exit_code_epilog
+from surge_sil.interface import TOPIC_CLOCK
 from surge_sil.replay.player import DEFAULT_DELAY_S, PlaybackOptions, ReplayError
 
 #: The codes ``surge-sil replay`` can end with.
@@ -50,7 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="OLD:=NEW",
         help="publish topic OLD as NEW (repeatable)",
     )
-    parser.add_argument("--clock", action="store_true", help="publish /clock from bag time")
+    parser.add_argument("--clock", action="store_true", help=f"publish {TOPIC_CLOCK} from bag time")
     parser.add_argument(
         "--delay",
         type=float,

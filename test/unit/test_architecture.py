@@ -6,6 +6,8 @@ import ast
 import importlib
 import importlib.metadata
 import os
+import re
+import subprocess
 import sys
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
@@ -70,8 +72,14 @@ def is_ros_runtime(module: str) -> bool:
 
 
 #: What the core may import of the rest of the package: leaf modules without rclpy (the exit-code table,
-#: the wire contract) and the package metadata (`from surge_sil import __version__`).
-CORE_MAY_IMPORT = ("surge_sil.core", "surge_sil.errors", "surge_sil.interface", "surge_sil.__version__")
+#: the wire contract, the lazy package face) and the package metadata (`from surge_sil import __version__`).
+CORE_MAY_IMPORT = (
+    "surge_sil.core",
+    "surge_sil.errors",
+    "surge_sil.interface",
+    "surge_sil._lazy",
+    "surge_sil.__version__",
+)
 
 
 def within(module: str, packages: tuple[str, ...] | str) -> bool:
@@ -338,3 +346,277 @@ def test_every_imported_library_is_a_declared_requirement(
             if not dists & declared:
                 undeclared.setdefault(module, sorted(dists) or ["<not installed>"])
     assert undeclared == {}, "add these to setup.py (module: distributions that provide it)"
+
+
+# --- the package's import graph ----------------------------------------------------------------------
+
+LAUNCH_DIR = REPO / "launch"
+
+
+def package_modules() -> dict[str, Path]:
+    """Every module of surge_sil by dotted name (a package by its own name, for its __init__.py)."""
+    return {module_name(path): path for path in python_files(PACKAGE_DIR)}
+
+
+def import_graph(modules: dict[str, Path] | None = None) -> dict[str, set[str]]:
+    """Module -> the package modules it imports, function-level imports included.
+
+    ``from X import Y`` imports module X.Y when there is one, else X; a parent package counts only where
+    it is named (importing X.Y runs X/__init__.py first, but that is no cycle while X does not import X.Y).
+    """
+    modules = package_modules() if modules is None else modules
+    graph: dict[str, set[str]] = {}
+    for module, path in modules.items():
+        targets: set[str] = set()
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                targets.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(parts + ([node.module] if node.module else []))
+                else:
+                    base = node.module or ""
+                for alias in node.names:
+                    targets.add(f"{base}.{alias.name}" if f"{base}.{alias.name}" in modules else base)
+        graph[module] = {target for target in targets if target in modules and target != module}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """One cycle (as a path that returns to its start) per strongly connected component (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    components: list[set[str]] = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for target in sorted(graph.get(node, ())):
+            if target not in index:
+                visit(target)
+                low[node] = min(low[node], low[target])
+            elif target in on_stack:
+                low[node] = min(low[node], index[target])
+        if low[node] == index[node]:
+            component = set()
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.add(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                components.append(component)
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return [shortest_cycle(graph, component) for component in components]
+
+
+def shortest_cycle(graph: dict[str, set[str]], component: set[str]) -> list[str]:
+    """A shortest cycle through the first member of ``component`` (breadth-first, inside it)."""
+    start = min(component)
+    paths = {start: [start]}
+    frontier = [start]
+    while frontier:
+        following = []
+        for node in frontier:
+            for target in sorted(graph[node] & component):
+                if target == start:
+                    return [*paths[node], start]
+                if target not in paths:
+                    paths[target] = [*paths[node], target]
+                    following.append(target)
+        frontier = following
+    raise AssertionError(f"no cycle through {start}")  # a component of two or more always has one
+
+
+def top_level(module: str) -> str:
+    """The part of surge_sil a module is in: its subpackage (surge_sil.nodes) or itself (surge_sil.errors)."""
+    return ".".join(module.split(".")[:2])
+
+
+def package_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:
+    """Top-level part -> the other top-level parts its modules import."""
+    parts: dict[str, set[str]] = {}
+    for module, targets in graph.items():
+        parts.setdefault(top_level(module), set()).update(
+            top_level(target) for target in targets if top_level(target) != top_level(module)
+        )
+    return parts
+
+
+def describe(found: list[list[str]]) -> list[str]:
+    return [" -> ".join(cycle) for cycle in found]
+
+
+def test_no_import_cycle_between_modules() -> None:
+    assert describe(cycles(import_graph())) == []
+
+
+def test_no_import_cycle_between_packages() -> None:
+    assert describe(cycles(package_graph(import_graph()))) == []
+
+
+#: Package -> packages it must never import (the shell's layers; the core's rule is above).
+FORBIDDEN_IMPORTS = {
+    "surge_sil.nodes": ("surge_sil.replay", "surge_sil.graph", "surge_sil.cli"),
+    "surge_sil.bags": ("surge_sil.nodes", "surge_sil.graph", "surge_sil.replay", "surge_sil.cli"),
+}
+#: Leaves that every layer may import: they import nothing of surge_sil but themselves.
+LEAVES = ("surge_sil.errors", "surge_sil.interface", "surge_sil.formatting", "surge_sil._lazy")
+
+
+def layer_violations(graph: dict[str, set[str]]) -> list[str]:
+    """``importer imports target`` for every import FORBIDDEN_IMPORTS or LEAVES rule out."""
+    found = []
+    for module, targets in sorted(graph.items()):
+        for package, forbidden in FORBIDDEN_IMPORTS.items():
+            if within(module, package):
+                found += [f"{module} imports {t}" for t in sorted(targets) if within(t, forbidden)]
+        leaf = next((leaf for leaf in LEAVES if within(module, leaf)), None)
+        if leaf is not None:
+            found += [f"{module} imports {t}" for t in sorted(targets) if not within(t, leaf)]
+    return found
+
+
+def test_layers_import_only_downwards() -> None:
+    assert layer_violations(import_graph()) == []
+
+
+def test_import_graph_scans_find_cycles_and_layer_breaks(tmp_path: Path) -> None:
+    """The graph sees function-level and relative imports; cycles and forbidden imports are reported."""
+    files = {
+        "surge_sil/__init__.py": "",
+        "surge_sil/nodes/__init__.py": "",
+        "surge_sil/nodes/a.py": "def f():\n    from surge_sil.replay import b\n",
+        "surge_sil/replay/__init__.py": "",
+        "surge_sil/replay/b.py": "from ..nodes.a import f\nfrom surge_sil.replay import c\n",
+        "surge_sil/replay/c.py": "import surge_sil.replay.b\n",
+        "surge_sil/errors.py": "from surge_sil.replay import c\n",
+    }
+    modules = {}
+    for name, text in files.items():
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+        modules[".".join(Path(name).with_suffix("").parts).removesuffix(".__init__")] = path
+    graph = import_graph(modules)
+    assert graph["surge_sil.nodes.a"] == {"surge_sil.replay.b"}
+    assert graph["surge_sil.replay.b"] == {"surge_sil.nodes.a", "surge_sil.replay.c"}
+    assert describe(cycles(graph)) == ["surge_sil.nodes.a -> surge_sil.replay.b -> surge_sil.nodes.a"]
+    assert describe(cycles(package_graph(graph))) == [
+        "surge_sil.nodes -> surge_sil.replay -> surge_sil.nodes"
+    ]
+    assert layer_violations(graph) == [
+        "surge_sil.errors imports surge_sil.replay.c",
+        "surge_sil.nodes.a imports surge_sil.replay.b",
+    ]
+
+
+# --- one spelling of each wire fact ------------------------------------------------------------------
+
+INTERFACE_DIR = PACKAGE_DIR / "interface"
+#: A ROS message type as written in code: package/msg/Name of a real interface package.
+MESSAGE_TYPE = r"[a-z][a-z0-9_]*_(?:msgs|interfaces)/msg/[A-Z]\w*"
+
+
+def wire_fact_pattern() -> re.Pattern[str]:
+    """Any topic name, message type or run-metadata key, as a token inside a string."""
+    from surge_sil.interface import TOPICS, RunMetadata
+
+    others = [re.escape(topic.name) for topic in TOPICS if not topic.name.startswith("/surge/")]
+    topics = [r"/surge/\w+", *others]  # any bench topic, a new one included
+    keys = [re.escape(RunMetadata.key(name)) for name in RunMetadata.names()]
+    return re.compile(rf"(?<![\w/])(?:{'|'.join(topics)}|{MESSAGE_TYPE}|{'|'.join(keys)})(?![\w/])")
+
+
+def docstring_nodes(tree: ast.AST) -> set[int]:
+    """The ids of the docstring constants of a module, its classes and functions (documentation, not code)."""
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                found.add(id(first.value))
+    return found
+
+
+def wire_literals(source: str, pattern: re.Pattern[str]) -> list[tuple[int, str]]:
+    """(line, fact) of each wire fact spelled in a string literal or f-string part (docstrings aside)."""
+    tree = ast.parse(source)
+    skipped = docstring_nodes(tree)
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in skipped:
+            found += [(node.lineno, match) for match in pattern.findall(node.value)]
+    return sorted(found)
+
+
+def test_each_wire_fact_is_spelled_only_in_the_interface() -> None:
+    """Topic names, message types and ``surge_sil.*`` metadata keys: one home, surge_sil/interface/."""
+    pattern = wire_fact_pattern()
+    files = [path for path in python_files(PACKAGE_DIR) if INTERFACE_DIR not in path.parents]
+    files += python_files(LAUNCH_DIR)
+    spelled = [
+        f"{path.relative_to(REPO)}:{line}: {fact}"
+        for path in files
+        for line, fact in wire_literals(path.read_text(encoding="utf-8"), pattern)
+    ]
+    assert spelled == [], "import these from surge_sil.interface"
+
+
+def test_wire_fact_scan_finds_literals_and_skips_docs() -> None:
+    source = (
+        '"""Reads /surge/true_speed."""\n'
+        'A = "/surge/reference"\nB = f"no topic /clock in {x}"\nC = "geometry_msgs/msg/TwistStamped"\n'
+        'D = {"surge_sil.window": 1, "surge_sil.controllers": 2, "surge_sil.nodes.plant_node": 3}\n'
+        'E = "/surge/new_topic"\nF = "/clockwork pkg/msg/Name"\n'
+        "def f():\n    \"\"\"Publishes /surge/thrust_cmd.\"\"\"\n"
+    )
+    assert wire_literals(source, wire_fact_pattern()) == [
+        (2, "/surge/reference"),
+        (3, "/clock"),
+        (4, "geometry_msgs/msg/TwistStamped"),
+        (5, "surge_sil.window"),
+        (6, "/surge/new_topic"),
+    ]
+
+
+# --- package faces -------------------------------------------------------------------------------------
+
+FACES = (
+    "surge_sil",
+    "surge_sil.interface",
+    "surge_sil.core",
+    "surge_sil.bags",
+    "surge_sil.analysis",
+    "surge_sil.tuning",
+    "surge_sil.cli",
+)
+
+
+@pytest.mark.parametrize("package", FACES)
+def test_package_face_names_resolve(package: str) -> None:
+    face = importlib.import_module(package)
+    assert face.__all__ and len(set(face.__all__)) == len(face.__all__)
+    assert [name for name in face.__all__ if not hasattr(face, name)] == []
+
+
+def test_faces_and_the_cli_load_no_heavy_library_until_used() -> None:
+    """``import surge_sil.core`` or ``surge_sil.bags.errors`` must not cost scipy's or rosbags' start-up."""
+    probe = (
+        "import sys\n"
+        + "".join(f"import {package}\n" for package in FACES)
+        + "import surge_sil.bags.errors, surge_sil.core.errors, surge_sil.tuning.errors\n"
+        "print(sorted(m for m in ('scipy', 'rosbags', 'matplotlib', 'rclpy', 'yaml') if m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
