@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from surge_sil.core.config import SilConfig, load_config
-from surge_sil.core.controllers import METHODS
 from surge_sil.core.errors import UnknownNameError
 from surge_sil.errors import OutputExistsError, SurgeSilError
 from surge_sil.formatting import FORMATS
+
+if TYPE_CHECKING:
+    from surge_sil.core.config import SilConfig
 
 __all__ = [
     "add_config_arguments",
@@ -23,6 +25,8 @@ __all__ = [
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     """``--config-dir`` / ``--params-file``: where the plant, scenarios and presets come from."""
+    from surge_sil.core.controllers import METHODS  # imported here: analyze and replay need no core
+
     parser.add_argument(
         "--config-dir",
         type=Path,
@@ -47,7 +51,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_from_args(args: argparse.Namespace, *, validate_controllers: bool = True) -> SilConfig:
     """Load the configuration the options name; ``validate_controllers`` designs every preset once."""
-    from surge_sil.core.config import CONFIG_FILES
+    from surge_sil.core.config import CONFIG_FILES, load_config
 
     paths = [args.config_dir / name for name in CONFIG_FILES] if args.config_dir else None
     config = load_config(paths, extra=args.params_file)
