@@ -98,8 +98,10 @@ class Run:
         return RunMetadata.from_custom_data(self.custom_data)
 
 
-def _parse_float(text: str) -> float | None:
+def _parse_float(text: str | None) -> float | None:
     """A finite number given as text, else None (``--reference`` is a level or a topic name)."""
+    if text is None:
+        return None
     try:
         value = float(text)
     except ValueError:
