@@ -2,22 +2,18 @@
 
 from __future__ import annotations
 
+import runpy
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = "surge_sil"
 VERSION = "0.1.0"  # keep equal to package.xml <version> and surge_sil.__version__ (checked by a test)
 
-NODE_EXECUTABLES = (
-    "plant_node",
-    "wave_node",
-    "sensor_node",
-    "reference_node",
-    "controller_node",
-    "recorder_node",
-    "replay_node",
-)
+# The node executables' table (surge_sil/nodes/registry.py) is plain data: read without importing the package.
+REGISTRY = Path(__file__).resolve().parent / PACKAGE / "nodes" / "registry.py"
+NODE_EXECUTABLES = runpy.run_path(str(REGISTRY))["NODE_EXECUTABLES"]
 
 # A real Jazzy install gets rclpy and the message packages from apt (package.xml exec_depends),
 # so no ROS wheel is a hard requirement; the `jazzy` extra brings the pip wheels of the same release.
@@ -63,7 +59,7 @@ EXTRAS_REQUIRE = {
 
 CONSOLE_SCRIPTS = [
     "surge-sil = surge_sil.cli:main",
-    *(f"{name} = surge_sil.nodes.{name}:main" for name in NODE_EXECUTABLES),
+    *(f"{entry.name} = {entry.module}:main" for entry in NODE_EXECUTABLES),
 ]
 
 CONTROLLER_DESIGNS = [

@@ -43,7 +43,9 @@ def relay(index: int, hops: int, steps: int) -> None:
     from geometry_msgs.msg import TwistStamped
     from rclpy.node import Node
 
-    from surge_sil.nodes.common import BENCH_QOS, Spinner, StampedCodec, init_ros
+    from surge_sil.interface import StampedCodec
+    from surge_sil.nodes.spinning import Spinner, init_ros
+    from surge_sil.nodes.wire import BENCH_QOS
 
     stops = init_ros([])
     node = Node(f"bench_chain{index}")

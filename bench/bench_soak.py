@@ -29,7 +29,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 
-from surge_sil.nodes.common import BENCH_QOS, StampedCodec
+from surge_sil.interface import StampedCodec
+from surge_sil.nodes.wire import BENCH_QOS
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = [f"{ROOT}/config/{name}.yaml" for name in ("plant", "scenarios", "controllers")]

@@ -10,7 +10,7 @@ from surge_sil.bags.reader import open_bag
 from surge_sil.cli.arguments import add_format_argument
 from surge_sil.errors import ExitCode, exit_code_epilog
 from surge_sil.interface import TOPIC_CLOCK
-from surge_sil.replay.player import DEFAULT_DELAY_S, PlaybackOptions, ReplayError
+from surge_sil.nodes.playback import DEFAULT_DELAY_S, PlaybackOptions, ReplayError
 
 #: The codes ``surge-sil replay`` can end with.
 EXIT_CODES = (

@@ -124,13 +124,13 @@ def _bags(args: argparse.Namespace, presets: list[str]) -> tuple[dict[str, Path]
 def _timing_line(outcome: RunOutcome) -> str:
     report = outcome.plant_report
     line = (
-        f"{outcome.spec.controller}: {report.get('published', 0)} samples, {outcome.wall_s:.2f} s wall "
-        f"({report.get('steps_per_s', 0.0):.0f} steps/s in the loop), bag {outcome.spec.bag}"
+        f"{outcome.spec.controller}: {report.published} samples, {outcome.wall_s:.2f} s wall "
+        f"({report.steps_per_s:.0f} steps/s in the loop), bag {outcome.spec.bag}"
     )
     if outcome.placement:
         line += f"; {outcome.placement}"
-    if "jitter_us" in report:
-        jitter, latency = report["jitter_us"], report["latency_us"]
+    if report.jitter_us is not None and report.latency_us is not None:
+        jitter, latency = report.jitter_us, report.latency_us
         line += (
             f"; step-period jitter p50 {jitter['p50']:.0f} us p99 {jitter['p99']:.0f} us; "
             f"sensor-to-command latency p50 {latency['p50']:.0f} us p99 {latency['p99']:.0f} us"

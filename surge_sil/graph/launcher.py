@@ -13,7 +13,7 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -25,10 +25,21 @@ import surge_sil
 from surge_sil.core.config import SilConfig, default_config_dir
 from surge_sil.core.controllers import validate_designs
 from surge_sil.core.errors import ConfigError
-from surge_sil.core.metrics import compute_metrics
 from surge_sil.graph.errors import BagExistsError, GraphError
 from surge_sil.graph.placement import LoopClaim, claim_loop_cpu
-from surge_sil.graph.processes import NodeProcess, ProcessGroup, group_members, node_command
+from surge_sil.graph.processes import ProcessGroup, alive, group_members, node_command
+from surge_sil.graph.supervisor import OWNER_EXIT_S, Ending, LocalNodes, ProcessNodes, RunRoles, supervise
+from surge_sil.interface import (
+    TOPIC_CLOCK,
+    TOPIC_DISTURBANCE,
+    TOPIC_MEASURED_SPEED,
+    TOPIC_REFERENCE,
+    TOPIC_THRUST_CMD,
+    TOPIC_TRUE_SPEED,
+    TOPICS,
+    readers_of,
+)
+from surge_sil.interface.report import PlantReport
 
 MODES = ("lockstep", "realtime")
 #: The graph's nodes in start order: the two that import scipy (slowest to start) first. Order does not
@@ -41,10 +52,8 @@ LOOP_NODES = ("plant_node", "sensor_node", "controller_node")
 #: (graph/placement.py; real time keeps the OS's placement: its step-period jitter p50 was ~50 % higher
 #: pinned); ``off``.
 CPU_AFFINITIES = ("auto", "off")
-#: Seconds the recorder gets to see the final sample on every topic after the plant is done.
-RECORDER_FINISH_S = 10.0
-#: Seconds the plant gets to shut down (acknowledged publishers, report) once the run is over.
-PLANT_EXIT_S = 10.0
+#: Topics a lockstep bag must hold exactly N samples of (what the metrics are computed from).
+LOCKSTEP_COUNTED = (TOPIC_TRUE_SPEED, TOPIC_THRUST_CMD)
 #: Samples the wave and reference nodes publish ahead of /clock in lockstep (200 ms at 200 Hz): their
 #: values depend on t_k only, and the plant and controller buffer by stamp, so the loop stops waiting on
 #: them; the controller is told, so that early references never look like time passing to its watchdog.
@@ -90,17 +99,30 @@ class RunOutcome:
 
     spec: RunSpec
     metrics: dict[str, float]
-    plant_report: dict[str, Any]
+    plant_report: PlantReport
     wall_s: float
     pids: list[int] = field(default_factory=list)
     pgid: int | None = None
     placement: str = ""
 
 
-def node_parameters(spec: RunSpec, report_file: Path) -> dict[str, dict[str, Any]]:
-    """Parameters of a run on top of the config files: ``**`` (every node) and one section per node."""
-    recording = "recorder_node" in spec.nodes
-    readers = 1 + int(recording)
+def expected_readers(spec: RunSpec) -> dict[str, int]:
+    """Matched readers each topic waits for before its publisher goes on (interface.TOPICS' readers).
+
+    Every node of the graph is expected (a missing one is named by the plant's connection timeout);
+    the recorder only when the run records.
+    """
+    graph = [name for name in NODES if name != "recorder_node" or "recorder_node" in spec.nodes]
+    return {topic.name: readers_of(topic.name, graph) for topic in TOPICS}
+
+
+def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[str, Any]]:
+    """Parameters of a run on top of the config files: ``**`` (every node) and one section per node.
+
+    The one table of the graph's wiring: ``surge-sil run`` writes it to run.yaml, launch/sil.launch.py
+    passes it to its nodes. Without ``report_file`` the plant writes no report.
+    """
+    readers = expected_readers(spec)
     scenario = spec.config.scenario(spec.scenario)
     preset = spec.config.controller(spec.controller)
     shared = {
@@ -114,12 +136,13 @@ def node_parameters(spec: RunSpec, report_file: Path) -> dict[str, dict[str, Any
         "step_timeout": float(spec.step_timeout),
         "connect_timeout": float(spec.connect_timeout),
         "real_time_factor": float(spec.real_time_factor),
-        "expected_subscribers": readers,
-        "expected_clock_subscribers": 2 + int(recording),
-        "report_file": str(report_file),
+        "expected_subscribers": readers[TOPIC_TRUE_SPEED],
+        "expected_clock_subscribers": readers[TOPIC_CLOCK],
     }
+    if report_file is not None:
+        plant["report_file"] = str(report_file)
     lookahead = LOCKSTEP_LOOKAHEAD if spec.mode == "lockstep" else 0
-    source = {"lookahead": lookahead, "expected_subscribers": readers}
+    source = {"lookahead": lookahead}
     if spec.duration is not None:
         plant["duration"] = source["duration"] = float(spec.duration)
     window = min(scenario.window, (spec.samples - 1) * spec.config.plant.dt)
@@ -139,13 +162,13 @@ def node_parameters(spec: RunSpec, report_file: Path) -> dict[str, dict[str, Any
     }
     sections = {
         "plant_node": plant,
-        "wave_node": {"seed": spec.seed, **source},
-        "sensor_node": {"seed": spec.seed, "expected_subscribers": readers},
-        "reference_node": dict(source),
+        "wave_node": {"seed": spec.seed, **source, "expected_subscribers": readers[TOPIC_DISTURBANCE]},
+        "sensor_node": {"seed": spec.seed, "expected_subscribers": readers[TOPIC_MEASURED_SPEED]},
+        "reference_node": {**source, "expected_subscribers": readers[TOPIC_REFERENCE]},
         "controller_node": {
             "controller": spec.controller,
             "discretization": spec.discretization,
-            "expected_subscribers": readers,
+            "expected_subscribers": readers[TOPIC_THRUST_CMD],
             "reference_lookahead": lookahead,
         },
         "recorder_node": recorder,
@@ -188,29 +211,21 @@ def default_run_dir(scenario: str, controller: str, root: Path = Path("runs")) -
 
 
 def bag_metrics(spec: RunSpec) -> dict[str, float]:
-    """The study's metrics of the recorded true speed and command (same keys as ``simulate``)."""
+    """The study's metrics of the recorded bag, by the analyzer's own rules (its one window rule)."""
+    from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
     from surge_sil.bags.reader import open_bag
 
-    scenario = spec.config.scenario(spec.scenario)
-    series = open_bag(spec.bag).series({"y": ("/surge/true_speed", None), "u": ("/surge/thrust_cmd", None)})
-    y, u = series["y"], series["u"]
-    if not (len(y.values) == len(u.values) == spec.samples) and spec.mode == "lockstep":
-        raise GraphError(
-            f"{spec.bag}: expected {spec.samples} samples, the bag has {len(y.values)} true speeds "
-            f"and {len(u.values)} commands"
-        )
-    count = min(len(y.values), len(u.values))
-    t = y.stamps_ns[:count] / 1e9
-    window = min(scenario.window, float(t[-1] - t[0]))
-    metrics = compute_metrics(t - t[0], y.values[:count], u.values[:count], scenario.reference, window)
-    return {key: float(value) for key, value in metrics.items()}
+    if spec.mode == "lockstep":
+        topics = open_bag(spec.bag).topics
+        counts = {topic: topics[topic].count if topic in topics else 0 for topic in LOCKSTEP_COUNTED}
+        if any(count != spec.samples for count in counts.values()):
+            found = " and ".join(f"{count} on {topic}" for topic, count in counts.items())
+            raise GraphError(f"{spec.bag}: expected {spec.samples} samples, the bag has {found}")
+    return analyze_bag(spec.bag, AnalysisOptions()).metrics
 
 
-def _read_report(path: Path) -> dict[str, Any]:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
+def _read_report(path: Path) -> PlantReport:
+    return PlantReport.read(path) or PlantReport(status="failed", mode="", samples=0, reason="no report")
 
 
 def _logs(spec: RunSpec) -> tuple[Path, bool]:
@@ -286,9 +301,9 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     try:
         for name in spec.nodes:
             group.start(name, [*node_command(name), *ros_args], env=env)
-        failure = _supervise(group, report_file, on_start)
-        if failure is None:
-            failure = _finish(group, spec, report_file)
+        failure = supervise(
+            ProcessNodes(group, report_file), _roles(spec), on_start, lambda e: _plant_failure(e, report_file)
+        )
     finally:
         pids = [node.process.pid for node in group.nodes.values()]
         group.close()
@@ -296,7 +311,7 @@ def run_processes(spec: RunSpec) -> RunOutcome:
             claim.release()
     report = _read_report(report_file)
     if failure is not None:
-        if not report.get("published"):
+        if not report.published:
             _raise_design_error(spec, log_dir if temporary else None)
         if temporary:
             failure += f" (node logs in {log_dir})"
@@ -307,24 +322,10 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     return RunOutcome(spec, metrics, report, time.monotonic() - started, pids, group.pgid, placement)
 
 
-def _finish(group: ProcessGroup, spec: RunSpec, report_file: Path) -> str | None:
-    """Stop a run that is over; the reason if the recorder or the plant did not end cleanly.
-
-    The recorder never shuts down while a writer does: in lockstep it stops by itself after the final
-    sample, before the sources are stopped; in real time it is told to once the writers are gone.
-    """
-    recorder = group.nodes.get("recorder_node")
+def _roles(spec: RunSpec) -> RunRoles:
+    """The plant owns the loop; the recorder records; every other node is a source stopped at the end."""
     lockstep = spec.mode == "lockstep"
-    if recorder is not None and lockstep and not group.wait([recorder.name], RECORDER_FINISH_S):
-        group.stop([recorder.name])
-    group.stop(SOURCES)  # the plant may still be shutting down meanwhile (see _supervise)
-    plant = group.nodes["plant_node"]
-    plant_ok = group.wait([plant.name], PLANT_EXIT_S) and plant.returncode == 0
-    if recorder is not None:
-        group.stop([recorder.name])  # a no-op once it has exited
-        if recorder.returncode != 0:
-            return f"recorder_node exited with code {recorder.returncode}: {recorder.last_line()}"
-    return None if plant_ok else _plant_failure(plant, report_file)
+    return RunRoles(owner="plant_node", sources=SOURCES, recorder="recorder_node", lockstep=lockstep)
 
 
 def _raise_design_error(spec: RunSpec, log_dir: Path | None) -> None:
@@ -344,68 +345,31 @@ def _raise_design_error(spec: RunSpec, log_dir: Path | None) -> None:
         raise
 
 
-def _supervise(group: ProcessGroup, report_file: Path, on_start: Callable[[], None]) -> str | None:
-    """Wait until the run is over; the reason for stopping early (a node died or the plant failed).
-
-    ``on_start`` is called once the plant reports "running" (the graph is connected, t = 0). Over means
-    the plant wrote an "ok" report (it does so before it waits for its readers' last acknowledgements and
-    exits, which run_processes then waits for) or exited 0.
-    """
-    plant = group.nodes.get("plant_node")
-    seen: tuple[int, int] | None = None  # (inode, mtime) of the report last read: the plant replaces it whole
-    while True:
-        try:
-            stat = report_file.stat()
-        except FileNotFoundError:
-            stat = None
-        if stat is not None and (stat.st_ino, stat.st_mtime_ns) != seen:
-            seen = (stat.st_ino, stat.st_mtime_ns)
-            status = _read_report(report_file).get("status")
-            if status == "ok":
-                return None
-            if status == "running":
-                on_start()
-        for node in group.exited():
-            if node is plant:
-                return None if node.returncode == 0 else _plant_failure(node, report_file)
-            if node.name == "recorder_node" and node.returncode == 0:
-                continue  # finished recording (it stops by itself after the final sample)
-            return f"{node.name} exited with code {node.returncode} before the run ended: {node.last_line()}"
-        if plant is None:
-            return "no plant_node in the graph"
-        time.sleep(0.01)
-
-
-def _plant_failure(plant: NodeProcess, report_file: Path) -> str:
+def _plant_failure(ending: Ending | None, report_file: Path) -> str:
     """Why the plant ended badly: the reason in its report, else its last log line."""
-    if plant.returncode is None:
-        return f"plant_node did not exit within {PLANT_EXIT_S:g} s of the end of the run"
-    report = _read_report(report_file)
-    return f"plant_node failed: {report.get('reason') or plant.last_line()}"
+    if ending is None:
+        return f"plant_node did not exit within {OWNER_EXIT_S:g} s of the end of the run"
+    report = PlantReport.read(report_file)
+    return f"plant_node failed: {(report.reason if report is not None else '') or ending.reason}"
 
 
 def leftover_processes(outcome: RunOutcome) -> list[int]:
     """PIDs of the run's processes still alive (there should be none once a run has returned)."""
-    alive = [pid for pid in outcome.pids if Path(f"/proc/{pid}").exists() and not _zombie(pid)]
+    running = [pid for pid in outcome.pids if alive(pid)]
     if outcome.pgid is not None:
-        alive += [pid for pid in group_members(outcome.pgid) if pid not in alive]
-    return alive
-
-
-def _zombie(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat[stat.rfind(")") + 2 :].startswith("Z")
+        running += [pid for pid in group_members(outcome.pgid) if pid not in running]
+    return running
 
 
 def run_composed(spec: RunSpec) -> RunOutcome:
     """Run the same node classes in this process on one spin loop; the bag equals the multi-process one."""
+    import importlib
+
     import rclpy
     from rclpy.context import Context
 
-    from surge_sil.nodes.common import Spinner
+    from surge_sil.nodes.registry import node_entry
+    from surge_sil.nodes.spinning import Spinner
 
     check_new_bag(spec.bag)
     validate_designs(spec.config)
@@ -418,32 +382,15 @@ def run_composed(spec: RunSpec) -> RunOutcome:
     failure: str | None = None
     try:
         for name in spec.nodes:
-            nodes.append(_node_class(name)(context=context))
-        plant = next((n for n in nodes if n.get_name() == "plant_node"), None)
-        recorder = next((n for n in nodes if n.get_name() == "recorder_node"), None)
-        if plant is None:
-            raise GraphError("no plant_node in the graph")
-        spinner = Spinner(nodes)
-        bench = [n for n in nodes if hasattr(n, "finished")]
-        spinner.spin_until(lambda: plant.finished or any(n.finished for n in bench if n is not plant))
-        if not plant.finished or plant.exit_code:
-            culprit = plant if plant.failure else next(n for n in bench if n.finished)
-            failure = f"{culprit.get_name()} failed: {culprit.failure}"
-        elif recorder is not None:
-            # In lockstep the recorder knows the final sample; in real time, what is in flight is drained.
-            deadline = time.monotonic() + (RECORDER_FINISH_S if spec.mode == "lockstep" else 0.0)
-            spinner.spin_until(lambda: recorder.complete or time.monotonic() > deadline)
-            spinner.drain_idle()
-        for node in bench:
-            node.complete_pending()
-            node.wait_for_acks(0.5)
-        plant.close()
-        spinner.shutdown()
+            entry = node_entry(name)
+            nodes.append(getattr(importlib.import_module(entry.module), entry.node_class)(context=context))
+        local = LocalNodes(nodes, Spinner(nodes))
+        try:
+            failure = supervise(local, _roles(spec))
+        finally:
+            local.close()
     finally:
         for node in nodes:
-            finish = getattr(node, "finish", None)
-            if finish is not None:
-                finish()
             node.destroy_node()
         context.try_shutdown()
     report = _read_report(report_file)
@@ -453,14 +400,6 @@ def run_composed(spec: RunSpec) -> RunOutcome:
         raise GraphError(failure)
     metrics = bag_metrics(spec) if "recorder_node" in spec.nodes else {}
     return RunOutcome(spec, metrics, report, time.monotonic() - started, [os.getpid()], None)
-
-
-def _node_class(name: str) -> type:
-    import importlib
-
-    module = importlib.import_module(f"surge_sil.nodes.{name}")
-    class_name = "".join(part.capitalize() for part in name.split("_")[:-1]) + "Node"
-    return getattr(module, class_name)
 
 
 def run(spec: RunSpec, *, compose: bool = False) -> RunOutcome:

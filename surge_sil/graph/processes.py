@@ -37,19 +37,29 @@ def node_command(executable: str) -> list[str]:
     return [sys.executable, "-m", f"surge_sil.nodes.{executable}"]
 
 
+def proc_stat(pid: int) -> tuple[str, int] | None:
+    """(state letter, process group id) of ``pid`` from /proc/<pid>/stat; None when it is gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat[stat.rfind(")") + 2 :].split()  # the command name in (...) may hold spaces
+    return fields[0], int(fields[2])
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (exists and is not a zombie)."""
+    stat = proc_stat(pid)
+    return stat is not None and stat[0] != "Z"
+
+
 def group_members(pgid: int) -> list[int]:
     """PIDs of live (non-zombie) processes in process group ``pgid``, from /proc."""
     members = []
     for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-        except OSError:
-            continue
-        fields = stat[stat.rfind(")") + 2 :].split()
-        if fields[0] != "Z" and int(fields[2]) == pgid:
-            members.append(int(entry.name))
+        if entry.name.isdigit() and (stat := proc_stat(int(entry.name))) is not None:
+            if stat[0] != "Z" and stat[1] == pgid:
+                members.append(int(entry.name))
     return members
 
 

@@ -10,7 +10,7 @@ Run-time swaps: setting ``controller`` (a preset name, or ``custom`` for ``law``
 unstable designs with the core's reason) and then switches bumplessly: the new law's state is chosen
 so that it continues from the last command (DiscreteController.bumpless_from).
 
-Safety (surge_sil/nodes/controller_safety.py over surge_sil/core/safety.py): limits and anti-windup,
+Safety (surge_sil/nodes/controller_io.py over surge_sil/core/safety.py): limits and anti-windup,
 validated inputs (NaN/inf, out of range, wrong frame_id: dropped and counted), a watchdog, arming via
 ``~/enable`` and ``~/status``. In real time (never in lockstep, where y_{k+1} cannot precede u_k) a
 measurement that never came is skipped when a later one arrives, and a reference for a later sample
@@ -35,21 +35,11 @@ from surge_sil.core.controllers import (
     law_parameters,
 )
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
-from surge_sil.nodes.common import (
-    BENCH_QOS,
-    TOPIC_MEASURED_SPEED,
-    TOPIC_REFERENCE,
-    TOPIC_THRUST_CMD,
-    BenchNode,
-    SampleGrid,
-    accept,
-    check_finite,
-    declare,
-    declare_config,
-    refuse,
-    run_node,
-)
-from surge_sil.nodes.controller_safety import ControllerSafety
+from surge_sil.interface import TOPIC_MEASURED_SPEED, TOPIC_REFERENCE, TOPIC_THRUST_CMD
+from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
+from surge_sil.nodes.controller_io import ControllerIO
+from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, refuse
+from surge_sil.nodes.wire import BENCH_QOS
 
 CUSTOM = "custom"
 GAINS_PREFIX = "gains."
@@ -79,16 +69,12 @@ class ControllerNode(BenchNode):
                                            "lookahead); r_k then proves only that t_(k - this) has come",
                                            read_only=True, integer=(0, 100_000))
         self.law = self.build_law(name, law, self._gains(), method)
-        self.pending_law: DiscreteController | None = None
-        self.safety = ControllerSafety(self, self.law, self.grid.dt, self.grid.dt_ns)
-        self.references: dict[int, float] = {}
-        self.measurements: dict[int, float] = {}
-        self.next_sample = 0
+        self.io = ControllerIO(self, self.law, self.grid.dt, self.grid.dt_ns)
+        self.join = StampJoin([TOPIC_REFERENCE, TOPIC_MEASURED_SPEED])
         self.zeroed_sample = -1  # sample already answered with the watchdog's 0 N (real time)
-        self.publisher = self.create_publisher(self.safety.command_message_type(), TOPIC_THRUST_CMD,
-                                               BENCH_QOS)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self.publisher = self.create_publisher(self.io.command_message_type(), TOPIC_THRUST_CMD, BENCH_QOS)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self.open_when_matched([self.publisher], expected, self._listen)
         self.get_logger().info(f"controller {self.describe()}")
 
@@ -134,75 +120,83 @@ class ControllerNode(BenchNode):
         return f"{law.name or CUSTOM} ({law.law}, {law.method}): {params}"
 
     # --- parameters ------------------------------------------------------------------------------
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Validate a change by designing the law it asks for; the swap happens after it is accepted."""
+    def _requested_law(self, parameters: list[Parameter]) -> DiscreteController | None:
+        """The law a change asks for, designed (None when it leaves the law alone); SurgeSilError: why not.
+
+        A pure function of the node's parameters with ``parameters`` applied: the validate callback calls
+        it to refuse a bad design, the apply callback calls it again for the law to swap in.
+        """
         changed = {p.name: p.value for p in parameters}
-        for parameter in parameters:
-            if parameter.name.startswith(GAINS_PREFIX):
-                reason = check_finite(parameter)
-                if reason:
-                    return refuse(reason)
         if not ({"controller", "law", "discretization"} & changed.keys()
                 or any(n.startswith(GAINS_PREFIX) for n in changed)):
-            return accept()
+            return None
         name = changed.get("controller", self.get_parameter("controller").value)
         law = changed.get("law", self.get_parameter("law").value)
         method = changed.get("discretization", self.get_parameter("discretization").value)
         gains = self._gains({n: v for n, v in changed.items() if n.startswith(GAINS_PREFIX)})
         if name != CUSTOM and "controller" not in changed and "discretization" not in changed:
-            return accept()  # law/gains edits only matter to the custom controller
-        try:
-            if name == CUSTOM and law not in self.laws:
-                raise UnknownNameError("controller law", law, self.laws)
-            if method not in METHODS:
-                raise UnknownNameError("discretization method", method, METHODS)
-            self.pending_law = self.build_law(name, law, gains, method)
-        except SurgeSilError as error:
-            self.pending_law = None
-            return refuse(str(error))
-        return accept()
+            return None  # law/gains edits only matter to the custom controller
+        if name == CUSTOM and law not in self.laws:
+            raise UnknownNameError("controller law", law, self.laws)
+        if method not in METHODS:
+            raise UnknownNameError("discretization method", method, METHODS)
+        return self.build_law(name, law, gains, method)
 
-    def _after_set_parameters(self, parameters: list[Parameter]) -> None:
-        if self.pending_law is None:
-            return
-        self.swap_law(self.pending_law)
-        self.pending_law = None
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """The one check of a change: finite gains, a law that can be designed, limits that fit it."""
+        for parameter in parameters:
+            if parameter.name.startswith(GAINS_PREFIX):
+                reason = check_finite(parameter)
+                if reason:
+                    return refuse(reason)
+        try:
+            law = self._requested_law(parameters)
+        except SurgeSilError as error:
+            return refuse(str(error))
+        reason = self.io.check(parameters, law)
+        return refuse(reason) if reason else accept()
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        """The one apply of an accepted change: the new law (bumpless), then limits, ranges and options."""
+        law = self._requested_law(parameters)  # the parameters are set now; validated, so it designs
+        if law is not None:
+            self.swap_law(law)
+        self.io.apply(parameters, None)
 
     def swap_law(self, law: DiscreteController) -> None:
         """Switch to ``law`` without a bump: at the next step it continues from the last command."""
-        self.safety.replace_law(law)
+        self.io.replace_law(law)
         self.law = law
-        self.get_logger().info(f"switched at sample {self.next_sample} to {self.describe()}")
+        self.get_logger().info(f"switched at sample {self.join.next} to {self.describe()}")
 
     # --- samples ---------------------------------------------------------------------------------
     def _listen(self) -> None:
-        if self.safety.sync == "latest":
-            self.safety.subscribe(TOPIC_REFERENCE, self.safety.on_latest_reference,
-                                  TOPIC_MEASURED_SPEED, self.safety.on_latest_measurement)
+        if self.io.sync == "latest":
+            self.io.subscribe(TOPIC_REFERENCE, self.io.on_latest_reference,
+                                  TOPIC_MEASURED_SPEED, self.io.on_latest_measurement)
         else:
-            self.safety.subscribe(TOPIC_REFERENCE, self._on_reference,
+            self.io.subscribe(TOPIC_REFERENCE, self._on_reference,
                                   TOPIC_MEASURED_SPEED, self._on_measurement)
 
-    def _store(self, stamp: int, value: float, buffer: dict[int, float], topic: str) -> None:
+    def _store(self, stamp: int, value: float, topic: str) -> None:
+        join = self.join
         k = self.grid.index(stamp)
-        if k is None or k < self.next_sample:
-            if k is not None and buffer is self.measurements:
-                self.safety.late_measurement(stamp, value)
+        if k is None or not join.put(topic, k, value):
+            if k is not None and topic == TOPIC_MEASURED_SPEED:
+                self.io.late_measurement(stamp, value)
                 return
             self.get_logger().warning(f"ignoring {topic} stamped {stamp} ns (off the grid or repeated)",
                                       throttle_duration_sec=1.0)
             return
-        buffer[k] = value
-        if k > self.next_sample:
-            self._catch_up(k, buffer is self.measurements)
-        while self.next_sample in self.references and self.next_sample in self.measurements:
-            k = self.next_sample
+        if k > join.next:
+            self._catch_up(k, topic == TOPIC_MEASURED_SPEED)
+        while join.ready():
+            k, (reference, measurement) = join.take()
             stamp = self.grid.stamp(k)
             self.follow_time(stamp)
-            command = self.safety.update(stamp, self.references.pop(k), self.measurements.pop(k))
+            command = self.io.update(stamp, reference, measurement)
             if k != self.zeroed_sample:
-                self.safety.publish(self.publisher, stamp, command)
-            self.next_sample = k + 1
+                self.io.publish(self.publisher, stamp, command)
 
     def _catch_up(self, k: int, measured: bool) -> None:
         """Real time only: sample k arrived while an earlier one still waits for its measurement.
@@ -212,39 +206,41 @@ class ControllerNode(BenchNode):
         t_(k-L) has come) runs the watchdog at that time: once it trips, 0 N is commanded for that sample,
         which still takes its measurement if it comes (feeding the watchdog) but publishes nothing more.
         """
+        join = self.join
         if measured:
-            while self.next_sample < k and self.next_sample not in self.measurements:
-                self.references.pop(self.next_sample, None)
-                self.safety.supervisor.measurement.drop("missing")
-                self.next_sample += 1
+            first = join.next
+            while join.next < k and not join.has(TOPIC_MEASURED_SPEED, join.next):
+                self.io.supervisor.measurement.drop("missing")
+                join.next += 1
+            if join.next > first:
+                join.skip_to(join.next)  # drop the skipped samples' references
             return
         k -= self.reference_lookahead
-        if k <= self.next_sample:
+        if k <= join.next:
             return
-        zero = self.safety.watchdog_tick(self.grid.stamp(k))
+        zero = self.io.watchdog_tick(self.grid.stamp(k))
         if zero is not None:
-            for j in range(self.next_sample, k):
-                self.references.pop(j, None)
-            self.safety.publish(self.publisher, self.grid.stamp(k), zero)
-            self.next_sample = self.zeroed_sample = k
+            self.io.publish(self.publisher, self.grid.stamp(k), zero)
+            join.skip_to(k)
+            self.zeroed_sample = k
 
     def _on_reference(self, stamp: int, value: float) -> None:
-        self._store(stamp, value, self.references, TOPIC_REFERENCE)
+        self._store(stamp, value, TOPIC_REFERENCE)
 
     def _on_measurement(self, stamp: int, value: float) -> None:
-        self._store(stamp, value, self.measurements, TOPIC_MEASURED_SPEED)
+        self._store(stamp, value, TOPIC_MEASURED_SPEED)
 
     # --- time-driven work ------------------------------------------------------------------------
     def deadline_ns(self) -> int | None:
         """Output-gate polling, ~/status, and in sync 'latest' the loop period."""
         gate = super().deadline_ns()
-        own = self.safety.deadline_ns()
+        own = self.io.deadline_ns()
         return own if gate is None else min(gate, own)
 
     def on_deadline(self, now_ns: int) -> None:
         """Poll the output gate; publish ~/status; step the law in sync 'latest'."""
         super().on_deadline(now_ns)
-        self.safety.on_deadline(now_ns, self.publisher)
+        self.io.on_deadline(now_ns, self.publisher)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -17,13 +17,12 @@ CPUs then) and holds the run's summary once the plant is done.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
 from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
+from dataclasses import replace
+from typing import Any, Protocol
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped, WrenchStamped
@@ -33,24 +32,19 @@ from rclpy.qos import ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from surge_sil.core.plant import Plant
-from surge_sil.nodes.common import (
-    BENCH_QOS,
+from surge_sil.interface import (
     NS_PER_S,
     TOPIC_CLOCK,
     TOPIC_DISTURBANCE,
     TOPIC_THRUST_CMD,
     TOPIC_TRUE_SPEED,
-    BenchNode,
-    SampleGrid,
     StampedCodec,
-    accept,
-    check_finite,
-    declare,
-    declare_config,
     encode_clock,
-    refuse,
-    run_node,
 )
+from surge_sil.interface.report import PlantReport
+from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
+from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, refuse
+from surge_sil.nodes.wire import BENCH_QOS
 
 MODES = ("lockstep", "realtime")
 CONNECT_POLL_NS = 2_000_000
@@ -153,13 +147,9 @@ class PlantNode(BenchNode):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.k = -1  # last sample published; -1 while connecting
-        self.commands: dict[int, float] = {}
-        self.disturbances: dict[int, float] = {}
-        self.last_command = (-1, 0.0)  # (sample, value) of the newest command: what real time holds
-        self.last_disturbance = (-1, 0.0)
+        self.stepper: Stepper = (LockstepStepper if self.mode == "lockstep" else RealTimeStepper)(self)
         self.connect_deadline = time.monotonic_ns() + int(self.connect_timeout * NS_PER_S)
         self.next_event: int | None = time.monotonic_ns()  # connect poll, paced publish or real-time tick
-        self.k_pending = 0  # sample a paced lockstep run publishes at next_event
         self.start_ns = 0
         self.end_ns = 0
         self.waiting_since = 0
@@ -167,7 +157,6 @@ class PlantNode(BenchNode):
         # zeroed pages): 16 bytes a sample for the whole run, so resident memory stays flat while it runs.
         self.publish_ns = np.full(self.samples, 0, dtype=np.int64)  # wall time each y_k left
         self.command_latency_ns = np.full(self.samples, -1, dtype=np.int64)  # -1: no command seen yet
-        self.late_steps = 0
         self.stale_messages = 0
         self.get_logger().info(
             f"{self.mode}: scenario {scenario_name}, {self.samples} samples at "
@@ -194,7 +183,7 @@ class PlantNode(BenchNode):
     def _sample_of(self, payload: bytes, topic: str) -> tuple[int, float] | None:
         stamp, value = self.codec.decode(payload)
         k = self.grid.index(stamp)
-        if k is None or (self.mode == "lockstep" and k < max(self.k, 0)):
+        if k is None or not self.stepper.accepts(k):
             self.stale_messages += 1
             self.get_logger().warning(
                 f"ignoring {topic} stamped {stamp} ns (off the grid or already used)",
@@ -205,30 +194,17 @@ class PlantNode(BenchNode):
 
     def _on_command(self, payload: bytes) -> None:
         sample = self._sample_of(payload, TOPIC_THRUST_CMD)
-        if sample is None:
-            return
-        k, value = sample
-        if self.mode == "realtime":
-            if k > self.last_command[0]:
-                self.last_command = sample
-            if 0 <= k < self.samples and self.publish_ns[k] and self.command_latency_ns[k] < 0:
-                self.command_latency_ns[k] = time.monotonic_ns() - int(self.publish_ns[k])
-            if k >= self.samples - 1 and self.k >= self.samples - 1:
-                self._finish()
-            return
-        self.commands[k] = value
-        self._advance()
+        if sample is not None:
+            self.stepper.on_command(*sample)
 
     def _on_disturbance(self, payload: bytes) -> None:
         sample = self._sample_of(payload, TOPIC_DISTURBANCE)
-        if sample is None:
-            return
-        self.disturbances[sample[0]] = sample[1]  # by stamp: a source with lookahead publishes ahead
-        if self.mode == "lockstep":
-            self._advance()
+        if sample is not None:
+            self.stepper.on_disturbance(*sample)  # by stamp: a source with lookahead publishes ahead
 
-    # --- lockstep --------------------------------------------------------------------------------
-    def _publish(self, k: int) -> None:
+    # --- publishing ------------------------------------------------------------------------------
+    def publish_sample(self, k: int) -> None:
+        """Publish y_k, then /clock, both stamped t_k; the step timeout counts from now."""
         stamp = self.grid.stamp(k)
         self.follow_time(stamp)
         # y_k first: the sensor -> controller chain is the critical path; /clock feeds the parallel ones.
@@ -239,39 +215,10 @@ class PlantNode(BenchNode):
         self.publish_ns[k] = now
         self.waiting_since = now
 
-    def _paced_due(self, k: int) -> int:
-        """Wall time sample k is due under real_time_factor pacing (0 = now)."""
-        if self.real_time_factor <= 0:
-            return 0
-        return self.start_ns + int(self.grid.time(k) / self.real_time_factor * NS_PER_S)
-
-    def _advance(self) -> None:
-        """Step while the command and disturbance of the current sample are both in."""
-        while self.k >= 0 and not self.finished and self.next_event is None:
-            k = self.k
-            if k not in self.commands or k not in self.disturbances:
-                return
-            command = self.commands.pop(k)
-            disturbance = self.disturbances.pop(k)
-            if k == self.samples - 1:
-                self._finish()
-                return
-            self.plant.step(command, disturbance)
-            due = self._paced_due(k + 1)
-            if due and time.monotonic_ns() < due:
-                self.next_event = due  # publish k+1 from on_deadline
-                self.k_pending = k + 1
-                return
-            self._publish(k + 1)
-
     def complete_pending(self) -> None:
-        """A stop during a paced lockstep wait: the plant already stepped with u_k, so publish y_{k+1}.
-
-        The record then always ends with the speed that follows the last command applied.
-        """
-        if self.mode == "lockstep" and self.next_event is not None and self.k >= 0 and not self.finished:
-            self.next_event = None
-            self._publish(self.k_pending)
+        """On a stop: publish what the stepper already computed (see LockstepStepper.complete_pending)."""
+        if self.k >= 0 and not self.finished:
+            self.stepper.complete_pending()
 
     # --- time-driven work ------------------------------------------------------------------------
     def deadline_ns(self) -> int | None:
@@ -294,12 +241,7 @@ class PlantNode(BenchNode):
                 self._try_start(now_ns)
             return
         if self.next_event is not None and now_ns >= self.next_event:
-            if self.mode == "realtime":
-                self._tick(now_ns)
-            else:
-                self.next_event = None
-                self._publish(self.k_pending)
-                self._advance()
+            self.stepper.on_event(now_ns)
             return
         if self.next_event is None and now_ns - self.waiting_since >= int(self.step_timeout * NS_PER_S):
             self._time_out()
@@ -331,14 +273,8 @@ class PlantNode(BenchNode):
         if not gaps:
             self.start_ns = time.monotonic_ns()
             self.get_logger().info("graph connected; starting at t = 0")
-            self._write_report({"status": "running", "mode": self.mode, "samples": self.samples})
-            if self.mode == "realtime":
-                self.next_event = self.start_ns
-                self._tick(self.start_ns)
-            else:
-                self.next_event = None
-                self._publish(0)
-                self._advance()
+            self._write_report(PlantReport.running(self.mode, self.samples))
+            self.stepper.start(self.start_ns)
         elif now_ns >= self.connect_deadline:
             self.fail(f"graph not connected after {self.connect_timeout:g} s: {'; '.join(gaps)}")
         else:
@@ -346,36 +282,232 @@ class PlantNode(BenchNode):
 
     def _time_out(self) -> None:
         k = self.k
-        missing = [
-            topic
-            for topic, buffer in (
-                (self.command_subscription.topic_name, self.commands),
-                (self.disturbance_subscription.topic_name, self.disturbances),
-            )
-            if k not in buffer
-        ]
+        topics = {
+            TOPIC_THRUST_CMD: self.command_subscription.topic_name,  # as remapped
+            TOPIC_DISTURBANCE: self.disturbance_subscription.topic_name,
+        }
+        missing = [topics[name] for name in self.stepper.missing()]
         self.fail(
             f"step timeout: waited {self.step_timeout:g} s for {' and '.join(missing)} stamped "
             f"t = {self.grid.time(k):.3f} s (sample {k} of {self.samples}); is its node running?"
         )
 
-    # --- real time -------------------------------------------------------------------------------
-    def _tick(self, now_ns: int) -> None:
+    # --- end -------------------------------------------------------------------------------------
+    def finish(self) -> None:
+        """The last sample has its command: the run is complete."""
+        self.end_ns = time.monotonic_ns()
+        self.finished = True
+        self.get_logger().info(
+            f"run complete: {self.samples} samples in {(self.end_ns - self.start_ns) / 1e9:.3f} s"
+        )
+
+    def report(self) -> PlantReport:
+        """Run summary: status, samples, wall time, and in real time the jitter and latency statistics."""
+        steps_done = self.k + 1
+        wall = (self.end_ns or time.monotonic_ns()) - self.start_ns if self.start_ns else 0
+        summary = PlantReport(
+            status="ok" if self.exit_code == 0 and self.finished else "failed",
+            reason=self.failure or ("" if self.finished else "stopped before the end of the run"),
+            mode=self.mode,
+            samples=self.samples,
+            published=steps_done,
+            wall_s=wall / 1e9,
+            steps_per_s=steps_done / (wall / 1e9) if wall else 0.0,
+            stale_messages=self.stale_messages,
+            cpus=sorted(os.sched_getaffinity(0)),  # where this node's main thread may run
+        )
+        return self.stepper.add_statistics(summary, steps_done)
+
+    def end_run(self) -> None:
+        """Log the summary and write it to ``report_file``."""
+        summary = self.report()
+        if summary.jitter_us is not None and summary.latency_us is not None:
+            jitter, latency = summary.jitter_us, summary.latency_us
+            self.get_logger().info(
+                f"step-period jitter p50 {jitter['p50']:.1f} us, p99 {jitter['p99']:.1f} us; "
+                f"sensor-to-command "
+                f"latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us; "
+                f"{summary.late_steps} steps held an older command"
+            )
+        self._write_report(summary)
+
+    def _write_report(self, summary: PlantReport) -> None:
+        if self.report_file:
+            summary.write(self.report_file)
+
+
+class Stepper(Protocol):
+    """How the plant advances: lockstep (on its inputs) or real time (on the wall clock)."""
+
+    def accepts(self, k: int) -> bool:
+        """Whether an input stamped sample k is still of use."""
+        ...
+
+    def on_command(self, k: int, value: float) -> None:
+        """u_k arrived."""
+        ...
+
+    def on_disturbance(self, k: int, value: float) -> None:
+        """d_k arrived."""
+        ...
+
+    def start(self, now_ns: int) -> None:
+        """The graph is connected: publish sample 0 and go."""
+        ...
+
+    def on_event(self, now_ns: int) -> None:
+        """The plant's ``next_event`` is due."""
+        ...
+
+    def missing(self) -> list[str]:
+        """Input topics the current sample still waits for (for the step-timeout message)."""
+        ...
+
+    def complete_pending(self) -> None:
+        """On a stop: publish what is already computed."""
+        ...
+
+    def add_statistics(self, summary: PlantReport, steps_done: int) -> PlantReport:
+        """The summary with this mode's statistics added."""
+        ...
+
+
+class LockstepStepper:
+    """Steps when u_k and d_k stamped t_k are both in (StampJoin), optionally paced by real_time_factor."""
+
+    def __init__(self, node: PlantNode) -> None:
+        self.node = node
+        self.join = StampJoin([TOPIC_THRUST_CMD, TOPIC_DISTURBANCE])  # ``next``: the sample being waited for
+        self.k_pending = 0  # sample a paced run publishes at next_event
+
+    def accepts(self, k: int) -> bool:
+        """Inputs of samples already stepped are stale."""
+        return k >= self.join.next
+
+    def on_command(self, k: int, value: float) -> None:
+        """Buffer u_k by stamp and step as far as the inputs go."""
+        self.join.put(TOPIC_THRUST_CMD, k, value)
+        self._advance()
+
+    def on_disturbance(self, k: int, value: float) -> None:
+        """Buffer d_k by stamp and step as far as the inputs go."""
+        self.join.put(TOPIC_DISTURBANCE, k, value)
+        self._advance()
+
+    def start(self, now_ns: int) -> None:
+        """Publish sample 0 and step through whatever is already in."""
+        self.node.next_event = None
+        self._publish(0)
+        self._advance()
+
+    def on_event(self, now_ns: int) -> None:
+        """A paced sample is due: publish it and go on."""
+        self.node.next_event = None
+        self._publish(self.k_pending)
+        self._advance()
+
+    def missing(self) -> list[str]:
+        """Inputs without sample ``next``."""
+        return self.join.missing()
+
+    def complete_pending(self) -> None:
+        """A stop during a paced wait: the plant already stepped with u_k, so publish y_{k+1}.
+
+        The record then always ends with the speed that follows the last command applied.
+        """
+        if self.node.next_event is not None:
+            self.node.next_event = None
+            self._publish(self.k_pending)
+
+    def add_statistics(self, summary: PlantReport, steps_done: int) -> PlantReport:
+        """Lockstep adds none."""
+        return summary
+
+    def _publish(self, k: int) -> None:
+        self.node.publish_sample(k)
+        self.join.next = k
+
+    def _paced_due(self, k: int) -> int:
+        """Wall time sample k is due under real_time_factor pacing (0 = now)."""
+        node = self.node
+        if node.real_time_factor <= 0:
+            return 0
+        return node.start_ns + int(node.grid.time(k) / node.real_time_factor * NS_PER_S)
+
+    def _advance(self) -> None:
+        """Step while the command and disturbance of the current sample are both in."""
+        node = self.node
+        while node.k >= 0 and not node.finished and node.next_event is None and self.join.ready():
+            k, (command, disturbance) = self.join.take()
+            if k == node.samples - 1:
+                node.finish()
+                return
+            node.plant.step(command, disturbance)
+            due = self._paced_due(k + 1)
+            if due and time.monotonic_ns() < due:
+                node.next_event = due  # publish k+1 from on_event
+                self.k_pending = k + 1
+                return
+            self._publish(k + 1)
+
+
+class RealTimeStepper:
+    """A wall-clock schedule at rate_hz: steps with the last command and the newest due disturbance (held)."""
+
+    def __init__(self, node: PlantNode) -> None:
+        self.node = node
+        self.last_command = (-1, 0.0)  # (sample, value) of the newest command: what real time holds
+        self.last_disturbance = (-1, 0.0)
+        self.disturbances: dict[int, float] = {}
+        self.late_steps = 0
+
+    def accepts(self, k: int) -> bool:
+        """Every on-grid input counts in real time (a late one is still the newest, or ignored by age)."""
+        return True
+
+    def on_command(self, k: int, value: float) -> None:
+        """Hold the newest command; measure its latency; the final sample's command ends the run."""
+        node = self.node
+        if k > self.last_command[0]:
+            self.last_command = (k, value)
+        if 0 <= k < node.samples and node.publish_ns[k] and node.command_latency_ns[k] < 0:
+            node.command_latency_ns[k] = time.monotonic_ns() - int(node.publish_ns[k])
+        if k >= node.samples - 1 and node.k >= node.samples - 1:
+            node.finish()
+
+    def on_disturbance(self, k: int, value: float) -> None:
+        """Buffer d_k until its sample comes."""
+        self.disturbances[k] = value
+
+    def start(self, now_ns: int) -> None:
+        """Tick now, then every dt."""
+        self.node.next_event = now_ns
+        self.on_event(now_ns)
+
+    def missing(self) -> list[str]:
+        """The command, when none came for the current sample."""
+        return [TOPIC_THRUST_CMD] if self.last_command[0] < self.node.k else []
+
+    def complete_pending(self) -> None:
+        """Nothing is computed ahead in real time."""
+
+    def on_event(self, now_ns: int) -> None:
         """One wall-clock period: step with the held command and disturbance, publish the next sample."""
-        if self.k >= self.samples - 1:
-            if now_ns - int(self.publish_ns[self.k]) >= int(self.step_timeout * NS_PER_S):
-                self.get_logger().warning("no command for the final sample; ending without it")
-                self._finish()
+        node = self.node
+        if node.k >= node.samples - 1:
+            if now_ns - int(node.publish_ns[node.k]) >= int(node.step_timeout * NS_PER_S):
+                node.get_logger().warning("no command for the final sample; ending without it")
+                node.finish()
             else:
-                self.next_event = now_ns + CONNECT_POLL_NS
+                node.next_event = now_ns + CONNECT_POLL_NS
             return
-        if self.k >= 0:
-            if self.last_command[0] < self.k:
+        if node.k >= 0:
+            if self.last_command[0] < node.k:
                 self.late_steps += 1
-            self._hold_due_disturbance(self.k)
-            self.plant.step(self.last_command[1], self.last_disturbance[1])
-        self._publish(self.k + 1)
-        self.next_event = self.start_ns + (self.k + 1) * self.grid.dt_ns
+            self._hold_due_disturbance(node.k)
+            node.plant.step(self.last_command[1], self.last_disturbance[1])
+        node.publish_sample(node.k + 1)
+        node.next_event = node.start_ns + (node.k + 1) * node.grid.dt_ns
 
     def _hold_due_disturbance(self, k: int) -> None:
         """Hold the newest disturbance stamped at or before t_k (later ones wait for their own sample)."""
@@ -386,57 +518,19 @@ class PlantNode(BenchNode):
             for j in due:
                 del self.disturbances[j]
 
-    # --- end -------------------------------------------------------------------------------------
-    def _finish(self) -> None:
-        self.end_ns = time.monotonic_ns()
-        self.finished = True
-        self.get_logger().info(
-            f"run complete: {self.samples} samples in {(self.end_ns - self.start_ns) / 1e9:.3f} s"
+    def add_statistics(self, summary: PlantReport, steps_done: int) -> PlantReport:
+        """Step-period jitter, sensor-to-command latency and late steps."""
+        node = self.node
+        if steps_done <= 1:
+            return summary
+        periods = np.diff(node.publish_ns[:steps_done]).astype(float)
+        return replace(
+            summary,
+            period_us=percentiles_us(periods),
+            jitter_us=percentiles_us(np.abs(periods - node.grid.dt_ns)),
+            latency_us=percentiles_us(node.command_latency_ns[node.command_latency_ns >= 0]),
+            late_steps=self.late_steps,
         )
-
-    def report(self) -> dict[str, Any]:
-        """Run summary: status, samples, wall time, and in real time the jitter and latency statistics."""
-        steps_done = self.k + 1
-        wall = (self.end_ns or time.monotonic_ns()) - self.start_ns if self.start_ns else 0
-        summary: dict[str, Any] = {
-            "status": "ok" if self.exit_code == 0 and self.finished else "failed",
-            "reason": self.failure or ("" if self.finished else "stopped before the end of the run"),
-            "mode": self.mode,
-            "samples": self.samples,
-            "published": steps_done,
-            "wall_s": wall / 1e9,
-            "steps_per_s": steps_done / (wall / 1e9) if wall else 0.0,
-            "stale_messages": self.stale_messages,
-            "cpus": sorted(os.sched_getaffinity(0)),  # where this node's main thread may run
-        }
-        if self.mode == "realtime" and steps_done > 1:
-            periods = np.diff(self.publish_ns[:steps_done]).astype(float)
-            summary["period_us"] = percentiles_us(periods)
-            summary["jitter_us"] = percentiles_us(np.abs(periods - self.grid.dt_ns))
-            summary["latency_us"] = percentiles_us(self.command_latency_ns[self.command_latency_ns >= 0])
-            summary["late_steps"] = self.late_steps
-        return summary
-
-    def close(self) -> None:
-        """Log the summary and write it to ``report_file``."""
-        summary = self.report()
-        if self.mode == "realtime" and "jitter_us" in summary:
-            jitter, latency = summary["jitter_us"], summary["latency_us"]
-            self.get_logger().info(
-                f"step-period jitter p50 {jitter['p50']:.1f} us, p99 {jitter['p99']:.1f} us; "
-                f"sensor-to-command "
-                f"latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us; "
-                f"{summary['late_steps']} steps held an older command"
-            )
-        self._write_report(summary)
-
-    def _write_report(self, summary: dict[str, Any]) -> None:
-        """Replace ``report_file`` whole or not at all: the launcher reads it while the plant runs."""
-        if self.report_file:
-            path = Path(self.report_file)
-            partial = path.with_name(path.name + ".partial")
-            partial.write_text(json.dumps(summary, indent=2))
-            partial.replace(path)
 
 
 def main(args: list[str] | None = None) -> int:

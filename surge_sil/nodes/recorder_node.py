@@ -21,7 +21,6 @@ to its last chunk; lost are at most ``chunk_messages`` - 1 taken messages, all t
 
 from __future__ import annotations
 
-import importlib
 import json
 import sys
 import time
@@ -32,7 +31,6 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 import surge_sil
@@ -40,33 +38,12 @@ from surge_sil.bags.errors import BagError
 from surge_sil.bags.schemas import is_stamped
 from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S, BagWriter
 from surge_sil.core.errors import SurgeSilError
-from surge_sil.interface import TOPIC_TYPES, cdr_stamp_ns
-from surge_sil.nodes.common import Spinner, StopRequests, exit_process
+from surge_sil.interface import METADATA_PREFIX, TOPIC_TYPES, RunMetadata, cdr_stamp_ns
+from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process
+from surge_sil.nodes.wire import RECORDER_QOS, message_class
 
 #: Seconds the recorder lets messages accumulate between wake-ups.
 RECORD_BATCH_S = 0.02
-
-#: Run-metadata parameters, stored in metadata.yaml custom_data as ``surge_sil.<name>`` (strings).
-METADATA_PARAMETERS = (
-    "scenario",
-    "controller",
-    "controller_params",
-    "seed",
-    "dt",
-    "mode",
-    "discretization",
-    "reference",
-    "window",
-    "version",
-)
-CUSTOM_DATA_PREFIX = "surge_sil."
-
-RECORDER_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_ALL,
-    depth=10_000,  # DDS ignores depth with KEEP_ALL; rclpy requires one
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
 
 
 class RecorderParameterError(BagError):
@@ -74,23 +51,21 @@ class RecorderParameterError(BagError):
 
 
 def _message_class(msgtype: str) -> type:
-    """The rclpy message class of ``pkg/msg/Name`` (needed to create a subscription, even a raw one)."""
-    package, _, name = msgtype.partition("/msg/")
+    """The rclpy message class of ``msgtype`` (needed to create a subscription, even a raw one)."""
     try:
-        return getattr(importlib.import_module(f"{package}.msg"), name)
-    except (ImportError, AttributeError, ValueError):
-        raise RecorderParameterError(
-            f"message type '{msgtype}' is not installed (expected pkg/msg/Name)"
-        ) from None
-
-
-def _metadata_text(value: object) -> str:
-    """Parameter value as the custom_data string: numbers in shortest round-trip form."""
-    return value if isinstance(value, str) else repr(value)
+        return message_class(msgtype)
+    except LookupError as error:
+        raise RecorderParameterError(str(error)) from None
 
 
 class RecorderNode(Node):
-    """Subscribes to the bench topics and writes each message, unchanged, to a rosbag2 MCAP bag."""
+    """Subscribes to the bench topics and writes each message, unchanged, to a rosbag2 MCAP bag.
+
+    A RunNode (surge_sil.nodes.base): ``finished`` once the final sample is in on every stamped topic.
+    """
+
+    exit_code = 0
+    failure: str | None = None
 
     def __init__(self, **node_kwargs: object) -> None:
         super().__init__("recorder_node", **node_kwargs)
@@ -111,8 +86,8 @@ class RecorderNode(Node):
             "expected_samples", 0, "stop after sample N-1 on all stamped topics; 0: off"
         )
         metadata = {
-            name: declare(name, "", f"run metadata {CUSTOM_DATA_PREFIX}{name}", dynamic_typing=True)
-            for name in METADATA_PARAMETERS
+            name: declare(name, "", f"run metadata {METADATA_PREFIX}{name}", dynamic_typing=True)
+            for name in RunMetadata.names()
         }
         if not bag_path:
             raise RecorderParameterError("recorder_node needs the parameter 'bag_path' (the bag directory)")
@@ -159,14 +134,13 @@ class RecorderNode(Node):
 
     @staticmethod
     def _custom_data(metadata: dict[str, object]) -> dict[str, str]:
-        given = {name: value for name, value in metadata.items() if value != ""}
-        given.setdefault("version", surge_sil.__version__)
-        if "controller_params" in given:
+        run = RunMetadata.of(**{**metadata, "version": metadata["version"] or surge_sil.__version__})
+        if run.controller_params is not None:
             try:
-                json.loads(str(given["controller_params"]))
+                json.loads(run.controller_params)
             except json.JSONDecodeError as error:
                 raise RecorderParameterError(f"'controller_params' must be JSON text: {error}") from None
-        return {CUSTOM_DATA_PREFIX + name: _metadata_text(value) for name, value in given.items()}
+        return run.to_custom_data()
 
     @staticmethod
     def _sample_period_ns(dt: object) -> int | None:
@@ -219,6 +193,21 @@ class RecorderNode(Node):
         if len(stamps) != len(self.stamped_topics):
             return False
         return max(stamps.values(), default=0) - min(stamps.values(), default=0) <= self.level_tolerance_ns
+
+    @property
+    def finished(self) -> bool:
+        """RunNode: the recorder's part of a run is done once it is complete."""
+        return self.complete
+
+    def complete_pending(self) -> None:
+        """RunNode: the recorder publishes nothing."""
+
+    def end_run(self) -> None:
+        """RunNode: finalise the bag."""
+        self.finish()
+
+    def wait_for_acks(self, timeout_s: float = 0.0) -> None:
+        """RunNode: the recorder publishes nothing to be acknowledged."""
 
     def message_total(self) -> int:
         """Messages recorded so far, all topics."""

@@ -13,7 +13,9 @@ from typing import Any
 
 from geometry_msgs.msg import TwistStamped
 
-from surge_sil.nodes.common import TOPIC_REFERENCE, ClockDrivenSource, declare, declare_config, run_node
+from surge_sil.interface import TOPIC_REFERENCE
+from surge_sil.nodes.base import ClockDrivenSource, run_node
+from surge_sil.nodes.parameters import declare, declare_config
 
 
 class ReferenceNode(ClockDrivenSource):

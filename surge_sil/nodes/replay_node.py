@@ -9,7 +9,6 @@ Serialized CDR bytes are handed to ``Publisher.publish`` directly (rclpy publish
 
 from __future__ import annotations
 
-import importlib
 import sys
 import time
 
@@ -19,35 +18,15 @@ from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from surge_sil.bags.reader import Bag, open_bag
 from surge_sil.core.errors import SurgeSilError
-from surge_sil.replay.player import CLOCK_TOPIC, DEFAULT_DELAY_S, PlaybackOptions, playback
+from surge_sil.interface import CLOCK, TOPIC_CLOCK, encode_clock
+from surge_sil.nodes.playback import DEFAULT_DELAY_S, PlaybackOptions, playback
+from surge_sil.nodes.wire import REPLAY_QOS, message_class
 
-REPLAY_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-_CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 ACK_TIMEOUT_S = 5.0
 _POLL_S = 0.05
-
-
-def message_class(msgtype: str) -> type:
-    """The rclpy message class of ``pkg/msg/Name``."""
-    package, _, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{package}.msg"), name)
-
-
-def clock_payload(bag_time_ns: int) -> bytes:
-    """CDR bytes of a rosgraph_msgs/Clock at ``bag_time_ns`` (little-endian encapsulation, sec, nanosec)."""
-    seconds, nanoseconds = divmod(bag_time_ns, 1_000_000_000)
-    return (
-        b"\x00\x01\x00\x00" + seconds.to_bytes(4, "little", signed=True) + nanoseconds.to_bytes(4, "little")
-    )
 
 
 class ReplayNode(Node):
@@ -94,7 +73,7 @@ class ReplayNode(Node):
             for topic in topics_to_play
         }
         self.clock_publisher = (
-            self.create_publisher(message_class(_CLOCK_TYPE), CLOCK_TOPIC, REPLAY_QOS)
+            self.create_publisher(message_class(CLOCK), TOPIC_CLOCK, REPLAY_QOS)
             if options.clock
             else None
         )
@@ -110,7 +89,7 @@ class ReplayNode(Node):
             if wait > 0:
                 time.sleep(wait)
             if self.clock_publisher is not None and item.bag_time_ns != last_clock:
-                self.clock_publisher.publish(clock_payload(item.bag_time_ns))
+                self.clock_publisher.publish(encode_clock(item.bag_time_ns))
                 last_clock = item.bag_time_ns
             self.publishers_by_topic[item.topic].publish(item.payload)
             sent += 1

@@ -21,18 +21,10 @@ from geometry_msgs.msg import TwistStamped
 from surge_sil.core.disturbances import SensorNoise
 from surge_sil.core.errors import ConfigError
 from surge_sil.core.faults import FAULT_PARAMETERS, SensorFaults
-from surge_sil.nodes.common import (
-    BENCH_QOS,
-    TOPIC_MEASURED_SPEED,
-    TOPIC_TRUE_SPEED,
-    BenchNode,
-    NodeFailure,
-    SampleGrid,
-    StampedCodec,
-    declare,
-    declare_config,
-    run_node,
-)
+from surge_sil.interface import TOPIC_MEASURED_SPEED, TOPIC_TRUE_SPEED, StampedCodec
+from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
+from surge_sil.nodes.parameters import NodeFailure, declare, declare_config
+from surge_sil.nodes.wire import BENCH_QOS
 
 
 class SensorNode(BenchNode):
@@ -71,8 +63,7 @@ class SensorNode(BenchNode):
             raise NodeFailure(f"fault injection: {error}") from None
         self.grid = SampleGrid(config)
         self.codec = StampedCodec()
-        self.next_sample = 0
-        self.pending: dict[int, float] = {}
+        self.join = StampJoin([TOPIC_TRUE_SPEED])
         self.publisher = self.create_publisher(TwistStamped, TOPIC_MEASURED_SPEED, BENCH_QOS)
         self.open_when_matched([self.publisher], expected, self._listen)
         self.get_logger().info(f"noise σ = {scenario.noise_std:g} m/s, seed {seed}")
@@ -83,22 +74,20 @@ class SensorNode(BenchNode):
     def _on_speed(self, payload: bytes) -> None:
         stamp, speed = self.codec.decode(payload)
         k = self.grid.index(stamp)
-        if k is None or k < self.next_sample:
+        if k is None or not self.join.put(TOPIC_TRUE_SPEED, k, speed):
             self.get_logger().warning(
                 f"ignoring true speed stamped {stamp} ns (off the grid or repeated)",
                 throttle_duration_sec=1.0,
             )
             return
-        self.pending[k] = speed
-        while self.next_sample in self.pending:
-            k = self.next_sample
+        while self.join.ready():
+            k, (speed,) = self.join.take()
             self.follow_time(self.grid.stamp(k))
-            measured = self.pending.pop(k) + self.noise.next()
+            measured = speed + self.noise.next()
             fault = self.faults.next()
             if fault != "drop":
                 value = math.nan if fault == "nan" else measured
                 self.publisher.publish(self.codec.encode(self.grid.stamp(k), value))
-            self.next_sample = k + 1
 
 
 def main(args: list[str] | None = None) -> int:

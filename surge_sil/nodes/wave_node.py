@@ -14,7 +14,9 @@ from typing import Any
 from geometry_msgs.msg import WrenchStamped
 
 from surge_sil.core.disturbances import Wave
-from surge_sil.nodes.common import TOPIC_DISTURBANCE, ClockDrivenSource, declare, declare_config, run_node
+from surge_sil.interface import TOPIC_DISTURBANCE
+from surge_sil.nodes.base import ClockDrivenSource, run_node
+from surge_sil.nodes.parameters import declare, declare_config
 
 
 class WaveNode(ClockDrivenSource):

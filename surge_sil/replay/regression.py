@@ -11,9 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import subprocess
 import sys
-import time
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -24,13 +23,21 @@ from surge_sil.core.config import default_config_files, load_config
 from surge_sil.core.controllers import validate_designs
 from surge_sil.errors import OutputExistsError, SurgeSilError
 from surge_sil.formatting import render_results
-from surge_sil.interface import TOPIC_MEASURED_SPEED as MEASURED_SPEED_TOPIC
-from surge_sil.interface import TOPIC_REFERENCE as REFERENCE_TOPIC
-from surge_sil.interface import TOPIC_THRUST_CMD as COMMAND_TOPIC
-from surge_sil.interface import TOPIC_TYPES, cdr_stamp_ns, decode_fixed
+from surge_sil.graph.supervisor import Ending
+from surge_sil.interface import (
+    DEFAULT_FIELDS,
+    TOPIC_MEASURED_SPEED,
+    TOPIC_REFERENCE,
+    TOPIC_THRUST_CMD,
+    TOPIC_TYPES,
+    RunMetadata,
+    cdr_stamp_ns,
+    decode_fixed,
+)
 
 STARTUP_TIMEOUT_S = 30.0
-INPUT_TOPICS = (REFERENCE_TOPIC, MEASURED_SPEED_TOPIC)
+INPUT_TOPICS = (TOPIC_REFERENCE, TOPIC_MEASURED_SPEED)
+COMMAND_TOPIC = TOPIC_THRUST_CMD
 
 
 class RegressionError(SurgeSilError):
@@ -47,81 +54,48 @@ def _inputs_by_stamp(bag: Bag) -> dict[str, dict[int, bytes]]:
     return inputs
 
 
-def _start_controller(preset: str, method: str, config_files: list[Path]) -> subprocess.Popen:
-    command = [sys.executable, "-m", "surge_sil.nodes.controller_node", "--ros-args"]
-    for path in config_files:
-        command += ["--params-file", str(path)]
-    command += ["-p", f"controller:={preset}", "-p", f"discretization:={method}"]
-    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-
-
-def _stop(process: subprocess.Popen) -> str:
-    if process.poll() is None:
-        process.terminate()
-        try:
-            process.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-    return process.stderr.read() if process.stderr else ""
+def _why(ending: Ending | None) -> str:
+    """The driver's own reason (it names the controller's fault)."""
+    return ending.reason if ending is not None else "the regression driver did not end"
 
 
 def drive(
-    inputs: dict[str, dict[int, bytes]], out: BagWriter, process: subprocess.Popen, timeout_s: float
+    inputs: dict[str, dict[int, bytes]],
+    out: BagWriter,
+    controller_args: list[str],
+    timeout_s: float,
+    log_dir: Path,
 ) -> dict[int, bytes]:
-    """Publish each sample's inputs, wait for its command; return the commands by stamp."""
+    """Run controller_node as a process driven, sample by sample, by a node in this process (one supervisor).
+
+    Returns the controller's commands by stamp; RegressionError when it does not start or answer in time.
+    """
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from std_msgs.msg import Header  # noqa: F401 - makes sure the message packages are importable
 
-    from surge_sil.nodes.common import BENCH_QOS
-    from surge_sil.nodes.replay_node import message_class
+    from surge_sil.graph.processes import ProcessGroup, node_command
+    from surge_sil.graph.supervisor import Graph, LocalNodes, ProcessNodes, RunRoles, supervise
+    from surge_sil.nodes.spinning import Spinner
+    from surge_sil.replay.driver import RegressionDriver
 
-    stamps = sorted(set(inputs[REFERENCE_TOPIC]) & set(inputs[MEASURED_SPEED_TOPIC]))
+    group = ProcessGroup(log_dir)
     context = rclpy.Context()
     rclpy.init(args=[], context=context)
-    node = rclpy.create_node("surge_sil_regression", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    commands: dict[int, bytes] = {}
+    driver = None
     try:
-        publishers = {
-            topic: node.create_publisher(message_class(TOPIC_TYPES[topic]), topic, BENCH_QOS)
-            for topic in INPUT_TOPICS
-        }
-        node.create_subscription(
-            message_class(TOPIC_TYPES[COMMAND_TOPIC]),
-            COMMAND_TOPIC,
-            lambda payload: commands.__setitem__(cdr_stamp_ns(payload), payload),
-            BENCH_QOS,
-            raw=True,
-        )
-        connections = {
-            topic: out.add_topic(topic, TOPIC_TYPES[topic]) for topic in (*INPUT_TOPICS, COMMAND_TOPIC)
-        }
-        deadline = time.monotonic() + STARTUP_TIMEOUT_S
-        while any(p.get_subscription_count() == 0 for p in publishers.values()):
-            if process.poll() is not None or time.monotonic() > deadline:
-                raise RegressionError(f"controller_node did not start: {_stop(process).strip()[-500:]}")
-            executor.spin_once(timeout_sec=0.02)
-        for stamp in stamps:
-            for topic in INPUT_TOPICS:
-                payload = inputs[topic][stamp]
-                publishers[topic].publish(payload)
-                out.write(connections[topic], stamp, payload)
-            deadline = time.monotonic() + timeout_s
-            while stamp not in commands:
-                if time.monotonic() > deadline or process.poll() is not None:
-                    raise RegressionError(
-                        f"controller_node gave no command for stamp {stamp} ns within {timeout_s:g} s"
-                    )
-                executor.spin_once(timeout_sec=0.01)
-            out.write(connections[COMMAND_TOPIC], stamp, commands[stamp])
+        group.start("controller_node", [*node_command("controller_node"), "--ros-args", *controller_args])
+        driver = RegressionDriver(inputs, out, timeout_s, STARTUP_TIMEOUT_S, context=context)
+        local = LocalNodes([driver], Spinner([driver]))
+        roles = RunRoles(owner=driver.get_name(), sources=("controller_node",), lockstep=False)
+        failure = supervise(Graph(ProcessNodes(group), local), roles, owner_failure=_why)
+        local.close()
+        if failure is not None:
+            raise RegressionError(failure)
+        return driver.commands
     finally:
-        executor.shutdown()
-        node.destroy_node()
+        group.close()
+        if driver is not None:
+            driver.destroy_node()
         rclpy.try_shutdown(context=context)
-    return commands
 
 
 def run_regression(args: argparse.Namespace) -> int:
@@ -135,39 +109,38 @@ def run_regression(args: argparse.Namespace) -> int:
     bag = open_bag(args.bag)
     inputs = _inputs_by_stamp(bag)
     recorded = bag.series({"u": (COMMAND_TOPIC, None)})["u"]
-    method = args.discretization or bag.custom_data.get("surge_sil.discretization") or "tustin"
+    recorded_run = RunMetadata.from_custom_data(bag.custom_data)
+    method = args.discretization or recorded_run.discretization or "tustin"
     custom = dict(bag.custom_data)
     custom.update(
-        {
-            "surge_sil.controller": spec.name,
-            "surge_sil.controller_params": json.dumps(spec.params),
-            "surge_sil.discretization": method,
-            "surge_sil.mode": "lockstep",
-        }
+        RunMetadata.of(
+            controller=spec.name,
+            controller_params=json.dumps(spec.params),
+            discretization=method,
+            mode="lockstep",
+        ).to_custom_data()
     )
-    process = _start_controller(spec.name, method, config_files)
-    try:
+    controller_args = [arg for path in config_files for arg in ("--params-file", str(path))]
+    controller_args += ["-p", f"controller:={spec.name}", "-p", f"discretization:={method}"]
+    with tempfile.TemporaryDirectory(prefix="surge_sil_regression_") as log_dir:
         with BagWriter(args.out, custom_data=custom) as out:
-            commands = drive(inputs, out, process, args.timeout)
-    finally:
-        _stop(process)
+            commands = drive(inputs, out, controller_args, args.timeout, Path(log_dir))
     stamps = np.array(sorted(commands), dtype=np.int64)
-    _, new_u = decode_fixed(
-        TOPIC_TYPES[COMMAND_TOPIC], "wrench.force.x", [commands[s] for s in stamps], stamps
-    )
+    command_type = TOPIC_TYPES[COMMAND_TOPIC]
+    _, new_u = decode_fixed(command_type, DEFAULT_FIELDS[command_type], [commands[s] for s in stamps], stamps)
     index = np.searchsorted(recorded.stamps_ns, stamps)
     matched = (index < recorded.stamps_ns.size) & (
         recorded.stamps_ns[np.minimum(index, recorded.stamps_ns.size - 1)] == stamps
     )
     delta = new_u[matched] - recorded.values[index[matched]]
-    recorded_controller = bag.custom_data.get("surge_sil.controller", "recorded")
+    recorded_controller = recorded_run.controller or "recorded"
     max_du = float(np.max(np.abs(delta))) if delta.size else math.nan
     row = {
         "max_abs_du": max_du,
         "rms_du": float(np.sqrt(np.mean(delta**2))) if delta.size else math.nan,
         "samples": int(delta.size) if args.format == "json" else str(delta.size),  # text: no "10001.0"
     }
-    scenario = bag.custom_data.get("surge_sil.scenario", "bag")
+    scenario = recorded_run.scenario or "bag"
     print(render_results({scenario: {f"{spec.name} vs {recorded_controller}": row}}, args.format))
     print(f"commands of {spec.name} recorded to {args.out}", file=sys.stderr)
     if args.tolerance is not None and not max_du <= args.tolerance:

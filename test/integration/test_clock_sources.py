@@ -18,7 +18,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from surge_sil.core.config import default_config_files
-from surge_sil.nodes.common import BENCH_QOS, TOPIC_CLOCK, TOPIC_DISTURBANCE, StampedCodec, encode_clock
+from surge_sil.interface import TOPIC_CLOCK, TOPIC_DISTURBANCE, StampedCodec, encode_clock
+from surge_sil.nodes.wire import BENCH_QOS
 
 pytestmark = pytest.mark.integration
 

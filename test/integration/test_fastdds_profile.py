@@ -22,7 +22,8 @@ SUBSCRIBER = textwrap.dedent(
     """
     import rclpy
     from std_msgs.msg import Float64
-    from surge_sil.nodes.common import BENCH_QOS, Spinner, init_ros
+    from surge_sil.nodes.spinning import Spinner, init_ros
+    from surge_sil.nodes.wire import BENCH_QOS
     stops = init_ros([])
     node = rclpy.create_node("ack_probe_reader")
     node.create_subscription(Float64, "/ack_probe", lambda message: None, BENCH_QOS)
@@ -39,7 +40,8 @@ PUBLISHER = textwrap.dedent(
     import rclpy
     from rclpy.duration import Duration
     from std_msgs.msg import Float64
-    from surge_sil.nodes.common import BENCH_QOS, Spinner, init_ros
+    from surge_sil.nodes.spinning import Spinner, init_ros
+    from surge_sil.nodes.wire import BENCH_QOS
     stops = init_ros([])
     node = rclpy.create_node("ack_probe_writer")
     publisher = node.create_publisher(Float64, "/ack_probe", BENCH_QOS)

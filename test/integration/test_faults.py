@@ -27,7 +27,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rosbags.highlevel import AnyReader
 
 from surge_sil.core.safety import SafetySettings
-from surge_sil.nodes.common import BENCH_QOS, StampedCodec
+from surge_sil.interface import StampedCodec
+from surge_sil.nodes.wire import BENCH_QOS
 
 pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[2]

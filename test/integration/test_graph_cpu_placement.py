@@ -47,12 +47,12 @@ def _short_run(tmp_path: Path, cpu_affinity: str, mode: str = "lockstep") -> Run
 def test_auto_puts_the_plant_alone_on_its_loop_cpu_once_the_run_starts(tmp_path: Path) -> None:
     allowed = os.sched_getaffinity(0)
     outcome = _short_run(tmp_path, "auto")
-    assert outcome.plant_report["status"] == "ok" and outcome.plant_report["published"] == 201
+    assert outcome.plant_report.status == "ok" and outcome.plant_report.published == 201
     placed = re.fullmatch(r"loop on CPU (\d+), other nodes on CPU ([\d,]+)", outcome.placement)
     assert placed, outcome.placement
     loop, others = int(placed.group(1)), {int(cpu) for cpu in placed.group(2).split(",")}
     assert loop in allowed and others <= allowed - {loop}  # the highest free CPU: see test_graph_placement
-    assert outcome.plant_report["cpus"] == [loop]
+    assert outcome.plant_report.cpus == [loop]
 
 
 @pytest.mark.timeout(90)
@@ -64,8 +64,8 @@ def test_off_and_real_time_leave_every_cpu_to_the_nodes(
     tmp_path: Path, cpu_affinity: str, mode: str, placement: str
 ) -> None:
     outcome = _short_run(tmp_path, cpu_affinity, mode)
-    assert outcome.plant_report["status"] == "ok"
-    assert outcome.plant_report["cpus"] == sorted(os.sched_getaffinity(0))
+    assert outcome.plant_report.status == "ok"
+    assert outcome.plant_report.cpus == sorted(os.sched_getaffinity(0))
     assert outcome.placement == placement
 
 

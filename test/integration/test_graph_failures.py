@@ -29,7 +29,7 @@ from surge_sil.core.config import default_config_files, load_config
 from surge_sil.core.simulate import simulate
 from surge_sil.graph.launcher import RunSpec, write_run_parameters
 from surge_sil.graph.processes import node_command
-from surge_sil.nodes.common import BENCH_QOS
+from surge_sil.nodes.wire import BENCH_QOS
 
 pytestmark = pytest.mark.integration
 

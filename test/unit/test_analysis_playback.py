@@ -9,8 +9,8 @@ import pytest
 
 from surge_sil.analysis.synthetic import write_signal_bag
 from surge_sil.bags.reader import open_bag
-from surge_sil.nodes.replay_node import clock_payload
-from surge_sil.replay.player import PlaybackOptions, ReplayError, playback
+from surge_sil.interface import encode_clock
+from surge_sil.nodes.playback import PlaybackOptions, ReplayError, playback
 
 
 @pytest.fixture(scope="module")
@@ -64,6 +64,6 @@ def test_clock_payload_is_a_valid_clock_message() -> None:
     from rosbags.typesys import Stores, get_typestore
 
     clock = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(
-        clock_payload(3_000_000_123), "rosgraph_msgs/msg/Clock"
+        encode_clock(3_000_000_123), "rosgraph_msgs/msg/Clock"
     )
     assert (clock.clock.sec, clock.clock.nanosec) == (3, 123)

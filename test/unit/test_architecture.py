@@ -234,10 +234,19 @@ def launch_assignments(tree: ast.Module) -> dict[str, ast.expr]:
 
 
 def test_launch_file_starts_installed_executables(setup_distribution: Distribution) -> None:
-    constants = launch_assignments(launch_file_tree())
+    from surge_sil.core.config import CONFIG_FILES
+    from surge_sil.graph.launcher import NODES
+
+    tree = launch_file_tree()
+    constants = launch_assignments(tree)
     console_scripts = entry_point_specs(setup_distribution, "console_scripts")
-    assert set(ast.literal_eval(constants["GRAPH_NODES"])) <= set(console_scripts)
-    assert all((REPO / "config" / name).is_file() for name in ast.literal_eval(constants["CONFIG_FILES"]))
+    # The launch file takes the graph's nodes and wiring from the package's one table, computing none itself.
+    imports = (node for node in ast.walk(tree) if isinstance(node, ast.ImportFrom))
+    imported = {alias.name for node in imports for alias in node.names}
+    assert {"node_parameters", "CONFIG_FILES"} <= imported
+    assert "GRAPH_NODES" not in constants and "READERS_PER_OUTPUT" not in constants
+    assert set(NODES) <= set(console_scripts)
+    assert all((REPO / "config" / name).is_file() for name in CONFIG_FILES)
     arguments = {
         argument.elts[0].value: argument.elts[1]
         for argument in constants["LAUNCH_ARGUMENTS"].elts
@@ -254,30 +263,34 @@ def string_constants(tree: ast.AST) -> set[str]:
 
 
 def test_launch_file_parameters_are_ones_the_nodes_declare() -> None:
-    """Each parameter the launch file gives a node is named in that node's module (rclpy has use_sim_time)."""
-    function = next(
-        node
-        for node in launch_file_tree().body
-        if isinstance(node, ast.FunctionDef) and node.name == "generate_launch_description"
-    )
-    dicts = {
-        node.targets[0].id: node.value
-        for node in ast.walk(function)
-        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Dict)
-    }
-    common = {key.value for key in dicts["common"].keys} - {"use_sim_time"}
-    table = dicts["node_parameters"]
-    per_node = {
-        executable.value: {key.value for key in parameters.keys}
-        for executable, parameters in zip(table.keys, table.values, strict=True)
-    }
+    """Each parameter the graph's table (launch file and ``surge-sil run``) gives a node is one it declares.
+
+    Declared means named in the node's module or in the shared node modules (base, parameters, the
+    controller's I/O), or a run-metadata field (the recorder declares those from RunMetadata).
+    """
+    from surge_sil.core.config import default_config_files, load_config
+    from surge_sil.graph.launcher import RunSpec, node_parameters
+    from surge_sil.interface import RunMetadata
+
+    files = default_config_files()
+    config = load_config(files)
+    spec = RunSpec(config, tuple(files), "noise_wave", "mrc", REPO / "x")
+    sections = node_parameters(spec, REPO / "report.json")
+    shared_modules = ("base", "parameters", "controller_io")
+    sources = ((PACKAGE_DIR / "nodes" / f"{name}.py").read_text() for name in shared_modules)
+    shared = set().union(*(string_constants(ast.parse(source)) for source in sources))
+    common = set(sections.pop("**")) - {"use_sim_time"}  # for every node; each must be declared by some node
     undeclared = {}
-    for executable, names in per_node.items():
+    for executable, parameters in sections.items():
         module = PACKAGE_DIR / "nodes" / f"{executable}.py"
-        missing = (names | common) - string_constants(ast.parse(module.read_text(encoding="utf-8")))
+        declared = string_constants(ast.parse(module.read_text(encoding="utf-8"))) | shared
+        if executable == "recorder_node":
+            declared |= set(RunMetadata.names())
+        common -= declared
+        missing = set(parameters) - declared
         if missing:
             undeclared[executable] = sorted(missing)
-    assert per_node and undeclared == {}
+    assert len(sections) == 6 and undeclared == {} and common == set()
 
 
 IMPORT_ERRORS = {"ImportError", "ModuleNotFoundError"}

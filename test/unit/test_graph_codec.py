@@ -9,7 +9,7 @@ from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 
-from surge_sil.nodes.common import StampedCodec, decode_clock, encode_clock
+from surge_sil.interface import StampedCodec, decode_clock, encode_clock
 
 
 @pytest.mark.parametrize("frame_id", ["", "a", "base_link", "abcdefg", "abcdefgh"])

@@ -408,7 +408,7 @@ def test_frame_id_is_read_from_serialized_stamped_messages(frame: str) -> None:
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
 
-    from surge_sil.nodes.controller_safety import cdr_frame_id
+    from surge_sil.interface import cdr_frame_id
 
     twist = TwistStamped()
     twist.header.frame_id = frame

@@ -1,6 +1,6 @@
 """Playback plan of a bag: which records to publish, on which topic, at what wall-clock offset.
 
-Pure logic (no rclpy), shared by ``replay_node`` and ``surge-sil replay``: messages keep their
+Pure logic (no rclpy), used by ``replay_node`` (and so by ``surge-sil replay``): messages keep their
 serialized payloads, are paced by their recorded log time divided by ``rate``, start at
 ``start_offset`` seconds into the bag, and optionally loop.
 """
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 from surge_sil.bags.reader import Bag
 from surge_sil.core.errors import SurgeSilError
+from surge_sil.interface import TOPIC_CLOCK
 
-CLOCK_TOPIC = "/clock"
 DEFAULT_DELAY_S = 2.0  # longest wait for subscribers to match before playing
 
 
@@ -44,7 +44,7 @@ class PlaybackOptions:
             )
         chosen = [t for t in bag.topics if not self.topics or t in self.topics]
         if self.clock:  # /clock is generated from bag time; the recorded one would duplicate it
-            chosen = [t for t in chosen if t != CLOCK_TOPIC]
+            chosen = [t for t in chosen if t != TOPIC_CLOCK]
         return chosen
 
 

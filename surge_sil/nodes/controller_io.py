@@ -1,9 +1,10 @@
-"""The controller node's safety shell: typed I/O, limits, watchdog, arming, live limits and ~/status.
+"""The controller node's I/O: typed inputs and command, the safety supervisor's parameters, arming, status.
 
 The pure logic (limits, anti-windup, validation, watchdog, arming) is surge_sil.core.safety; this module
-adapts it to ROS: parameters with descriptors, the ``~/enable`` service (std_srvs/SetBool), the
+connects it to ROS: its parameters with descriptors, the ``~/enable`` service (std_srvs/SetBool), the
 ``~/status`` diagnostic (diagnostic_msgs/DiagnosticStatus), measurement/reference/command message types,
-frame_id checks and the publish-point guard (a non-finite command is never published).
+frame_id checks and the publish-point guard (a non-finite command is never published). The node owns
+the parameter callbacks and calls ``check`` and ``apply`` from them.
 
 Time base of the watchdog: with ``sync: stamp`` (the SIL protocol) it is the header stamp t_k, so it is
 deterministic in lockstep and trips in real time when references keep arriving but measurements do
@@ -13,7 +14,6 @@ not; with ``sync: latest`` (a real stack) it is the monotonic wall clock, checke
 from __future__ import annotations
 
 import math
-import struct
 import time
 from collections.abc import Callable
 from typing import Any
@@ -21,7 +21,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -40,7 +40,9 @@ from surge_sil.core.safety import (
     SafetySupervisor,
     finite_command,
 )
-from surge_sil.nodes.common import BENCH_QOS, FRAME_ID, NS_PER_S, NodeFailure, StampedCodec, float_range
+from surge_sil.interface import FRAME_ID, NS_PER_S, StampedCodec, cdr_frame_id
+from surge_sil.nodes.parameters import NodeFailure, float_range
+from surge_sil.nodes.wire import BENCH_QOS
 
 MEASUREMENT_TYPES = ("twist", "odometry", "float64")
 REFERENCE_TYPES = ("twist", "float64")
@@ -49,18 +51,10 @@ SYNC_MODES = ("stamp", "latest")
 RELIABILITIES = ("reliable", "best_effort")
 _LEVELS = {LEVEL_OK: DiagnosticStatus.OK, LEVEL_WARN: DiagnosticStatus.WARN,
            LEVEL_ERROR: DiagnosticStatus.ERROR}
-_UINT_LE, _UINT_BE = struct.Struct("<I"), struct.Struct(">I")
-_FRAME_OFFSET = 12  # CDR encapsulation (4) + stamp (8): the frame_id string length
 
 
-def cdr_frame_id(payload: bytes) -> str:
-    """header.frame_id of a serialized stamped message (TwistStamped, WrenchStamped, Odometry)."""
-    length = (_UINT_LE if payload[1] & 1 else _UINT_BE).unpack_from(payload, _FRAME_OFFSET)[0]
-    return payload[_FRAME_OFFSET + 4:_FRAME_OFFSET + 3 + length].decode(errors="replace")
-
-
-class ControllerSafety:
-    """Everything safety-related of controller_node, attached to the node by composition."""
+class ControllerIO:
+    """controller_node's inputs, command output, safety supervisor, arming and status (by composition)."""
 
     OPTIONS = ("measurement_type", "reference_type", "command_type", "sync", "input_reliability", "frame_id",
                "start_armed", "status_rate", "command_sign", "command_scale")
@@ -108,10 +102,6 @@ class ControllerSafety:
         self.next_step_ns: int | None = time.monotonic_ns() if self.sync == "latest" else None
         self.status_publisher = node.create_publisher(DiagnosticStatus, "~/status", 10)
         self.enable_service = node.create_service(SetBool, "~/enable", self._on_enable)
-        # rclpy runs the callbacks added last first: added before the node's own, these run after them and
-        # see the law the node's check has designed (``node.pending_law``)
-        node.add_on_set_parameters_callback(self._on_set_parameters)
-        node.add_post_set_parameters_callback(self._after_set_parameters)
 
     # --- parameters ------------------------------------------------------------------------------
     def _declare_safety(self, name: str, default: float | str, text: str) -> Any:
@@ -137,7 +127,16 @@ class ControllerSafety:
         return int(NS_PER_S / rate)
 
     def check(self, parameters: list[Parameter], law: DiscreteController | None) -> str | None:
-        """Why this parameter change cannot be applied (None when it can); nothing is changed here."""
+        """Why this change cannot be applied with ``law`` (the new one, or None): None when it can.
+
+        Nothing changes here; a refusal is kept as the status's last error.
+        """
+        reason = self._reason(parameters, law)
+        if reason is not None:
+            self.supervisor.last_error = reason
+        return reason
+
+    def _reason(self, parameters: list[Parameter], law: DiscreteController | None) -> str | None:
         try:
             self.supervisor.controller.check_limits(self._settings(parameters).limits, law)
         except ConfigError as error:
@@ -150,17 +149,6 @@ class ControllerSafety:
                     isinstance(value, float) and math.isfinite(value) and value > 0):
                 return f"{parameter.name}: must be a finite number > 0, got {parameter.value!r}"
         return None
-
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        reason = self.check(parameters, getattr(self.node, "pending_law", None))
-        if reason is None:
-            return SetParametersResult(successful=True)
-        self.node.pending_law = None  # the node's designed law must not be swapped in by a later change
-        self.supervisor.last_error = reason
-        return SetParametersResult(successful=False, reason=reason)
-
-    def _after_set_parameters(self, parameters: list[Parameter]) -> None:
-        self.apply(parameters, None)  # a new law was already handed over by the node (replace_law)
 
     def replace_law(self, law: DiscreteController) -> None:
         """Hand a new law to the supervisor; it takes over at the next step, bumplessly."""

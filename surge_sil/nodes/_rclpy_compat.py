@@ -1,0 +1,44 @@
+"""Every use of rclpy internals in one place, each pinned by test/unit/test_rclpy_compat.py.
+
+The bench's spin loop takes raw messages straight from an rcl wait set (no executor per message), and a
+sim-time node drops the /clock reader of its TimeSource. rclpy offers no public API for either; these
+helpers are the only code that reaches past it, so an rclpy upgrade breaks here and in that test first.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+from typing import Any
+
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.subscription import Subscription
+
+__all__ = ["RawTake", "new_wait_set", "raw_take", "remove_time_source_clock_reader"]
+
+#: What ``raw_take`` returns: (message or serialized bytes, message info dict), None when nothing is waiting.
+RawTake = tuple[Any, dict[str, Any]] | None
+
+
+def new_wait_set(subscriptions: int, context: Context) -> Any:
+    """A wait set for n subscriptions: ``clear_entities``, ``add_subscription``, ``wait``."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    return rclpy_implementation.WaitSet(subscriptions, 0, 0, 0, 0, 0, context.handle)
+
+
+def raw_take(subscription: Subscription) -> Callable[[], RawTake]:
+    """``take()`` of ``subscription``: (payload, info) or None; bytes when raw (a C partial: no overhead)."""
+    return partial(subscription.handle.take_message, subscription.msg_type, subscription.raw)
+
+
+def remove_time_source_clock_reader(node: Node) -> bool:
+    """Destroy the /clock reader of the node's TimeSource (its clock stays ROS time); True if it had one."""
+    time_source = node._time_source
+    subscription = time_source._clock_sub
+    if subscription is None:
+        return False
+    node.destroy_subscription(subscription)
+    time_source._clock_sub = None
+    return True

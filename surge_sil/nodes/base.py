@@ -1,0 +1,313 @@
+"""The bench node: config parameters, output gating, sim time from stamps, a run result, and its joins.
+
+``BenchNode`` is what every node of the loop derives from and what a supervisor relies on (``RunNode``);
+``SampleGrid`` maps stamps to sample indices exactly as the offline core does; ``StampJoin`` is the one
+"buffer by stamp, step while the next sample is in" join of the sensor, controller and plant;
+``ClockDrivenSource`` answers /clock ticks (wave, reference); ``run_node`` is an executable's body.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import rclpy
+from rclpy.clock_type import ClockType
+from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+
+from surge_sil.core.config import SilConfig
+from surge_sil.core.errors import SurgeSilError
+from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, StampedCodec, decode_clock
+from surge_sil.nodes._rclpy_compat import remove_time_source_clock_reader
+from surge_sil.nodes.parameters import NodeFailure, declare
+from surge_sil.nodes.spinning import Spinner, exit_process, init_ros
+from surge_sil.nodes.wire import BENCH_QOS
+
+__all__ = [
+    "ACK_TIMEOUT_S",
+    "BenchNode",
+    "ClockDrivenSource",
+    "RunNode",
+    "SampleGrid",
+    "StampJoin",
+    "run_node",
+]
+
+#: How often a node re-checks whether its outputs have matched their readers [ns].
+MATCH_POLL_NS = 2_000_000
+#: On shutdown, how long each publisher may wait for its readers to acknowledge everything [s].
+ACK_TIMEOUT_S = 2.0
+#: A source with lookahead sleeps this long after each drain so /clock ticks arrive in batches [s].
+SOURCE_BATCH_S = 0.010
+
+
+@runtime_checkable
+class RunNode(Protocol):
+    """What a supervisor needs of a node in a run (BenchNode and the recorder implement it)."""
+
+    finished: bool  # the node is done: its part of the run is complete, or it failed
+    exit_code: int  # 0, or the process exit code of its failure
+    failure: str | None  # why it failed (None while it has not)
+
+    def get_name(self) -> str:
+        """The node's name."""
+        ...
+
+    def complete_pending(self) -> None:
+        """On a stop: publish what is already computed but not yet sent."""
+        ...
+
+    def end_run(self) -> None:
+        """The run is over: write what the node leaves behind (report, bag)."""
+        ...
+
+    def wait_for_acks(self, timeout_s: float = ACK_TIMEOUT_S) -> None:
+        """Let readers acknowledge what the node published."""
+        ...
+
+
+class StampJoin:
+    """Inputs buffered by sample index (never by arrival order); sample ``next`` is ready once all hold it.
+
+    The one join of the loop: the sensor joins y_k, the controller r_k and y_m,k, the lockstep plant u_k
+    and d_k. ``put`` refuses a sample older than ``next`` (already used); ``take`` pops the ready sample.
+    """
+
+    def __init__(self, inputs: Sequence[str]) -> None:
+        self.buffers: dict[str, dict[int, float]] = {name: {} for name in inputs}
+        self.next = 0
+
+    def put(self, name: str, k: int, value: float) -> bool:
+        """Buffer sample k of input ``name``; False (nothing kept) when k is before ``next``."""
+        if k < self.next:
+            return False
+        self.buffers[name][k] = value
+        return True
+
+    def ready(self) -> bool:
+        """Whether every input holds sample ``next``."""
+        k = self.next
+        return all(k in buffer for buffer in self.buffers.values())
+
+    def take(self) -> tuple[int, tuple[float, ...]]:
+        """(k, the inputs' values) of the ready sample ``next``, removed; ``next`` moves on."""
+        k = self.next
+        self.next = k + 1
+        return k, tuple(buffer.pop(k) for buffer in self.buffers.values())
+
+    def missing(self) -> list[str]:
+        """Inputs that do not hold sample ``next`` yet."""
+        return [name for name, buffer in self.buffers.items() if self.next not in buffer]
+
+    def has(self, name: str, k: int) -> bool:
+        """Whether input ``name`` holds sample k."""
+        return k in self.buffers[name]
+
+    def skip_to(self, k: int) -> None:
+        """Give up the samples before k (dropping what is buffered of them); ``next`` becomes k."""
+        for buffer in self.buffers.values():
+            for j in [j for j in buffer if j < k]:
+                del buffer[j]
+        self.next = k
+
+
+class SampleGrid:
+    """The stamp grid t_k = k·dt_ns [ns]; maps stamps to sample indices and times like the offline core."""
+
+    def __init__(self, config: SilConfig) -> None:
+        self.dt = config.plant.dt
+        self.dt_ns = config.plant.dt_ns
+
+    def index(self, stamp_ns: int) -> int | None:
+        """Sample index of a stamp on the grid, None for an off-grid stamp."""
+        k, rest = divmod(stamp_ns, self.dt_ns)
+        return k if rest == 0 and k >= 0 else None
+
+    def stamp(self, k: int) -> int:
+        """Stamp [ns] of sample k."""
+        return k * self.dt_ns
+
+    def time(self, k: int) -> float:
+        """t_k [s] computed as the core's time grid does (k · dt)."""
+        return k * self.dt
+
+
+class BenchNode(Node):
+    """Base of the bench nodes: config parameters, output gating, acknowledged shutdown, a result.
+
+    Simulated time: with ``use_sim_time`` the node clock is ROS time, set by ``follow_time`` from the
+    stamp of each sample the node handles (every stamp is a /clock tick t_k). rclpy's TimeSource would
+    add a second /clock reader per node, i.e. one more DDS delivery and process wake-up per sample and
+    node for a value the node already has; its reader is removed, the rest of the TimeSource stays.
+    """
+
+    def __init__(self, name: str, **node_kwargs: Any) -> None:
+        super().__init__(name, **node_kwargs)
+        self.finished = False
+        self.exit_code = 0
+        self.failure: str | None = None
+        self._gates: list[tuple[list[Any], int, Callable[[], None]]] = []
+        self._next_match_poll: int | None = None
+        #: > 0: run_node spins this node in batches (Spinner batch_s); only for nodes off the critical path.
+        self.spin_batch_s = 0.0
+        self._sim_clock = self.get_clock() if self.get_parameter("use_sim_time").value else None
+        if self._sim_clock is not None:
+            remove_time_source_clock_reader(self)
+
+    def follow_time(self, stamp_ns: int) -> None:
+        """Advance this node's sim-time clock to the stamp of the sample being handled."""
+        if self._sim_clock is not None:
+            self._sim_clock.set_ros_time_override(Time(nanoseconds=stamp_ns, clock_type=ClockType.ROS_TIME))
+
+    def open_when_matched(self, publishers: list[Any], expected: int, start: Callable[[], None]) -> None:
+        """Call ``start`` (it creates the input subscriptions) once each publisher has ``expected`` readers.
+
+        Creating inputs only after the outputs are matched makes readiness transitive: when the plant
+        sees its readers, every node downstream of it can already deliver what it will publish.
+        """
+        self._gates.append((publishers, expected, start))
+        self._next_match_poll = time.monotonic_ns()
+
+    def _poll_gates(self) -> None:
+        pending = []
+        for publishers, expected, start in self._gates:
+            if all(p.get_subscription_count() >= expected for p in publishers):
+                start()
+            else:
+                pending.append((publishers, expected, start))
+        self._gates = pending
+        self._next_match_poll = time.monotonic_ns() + MATCH_POLL_NS if pending else None
+
+    def deadline_ns(self) -> int | None:
+        """Next time this node needs ``on_deadline`` (monotonic ns), None when only messages matter."""
+        return self._next_match_poll
+
+    def on_deadline(self, now_ns: int) -> None:
+        """Time-driven work; the base class polls the output gates."""
+        if self._next_match_poll is not None and now_ns >= self._next_match_poll:
+            self._poll_gates()
+
+    def fail(self, reason: str, exit_code: int = NodeFailure.exit_code) -> None:
+        """End the node with an error that names what went wrong."""
+        self.get_logger().error(reason)
+        self.failure = reason
+        self.exit_code = exit_code
+        self.finished = True
+
+    def complete_pending(self) -> None:
+        """On a stop request: publish what is already computed but not yet sent (no-op by default)."""
+
+    def end_run(self) -> None:
+        """The run is over: write what the node leaves behind (the plant's report); no-op by default."""
+
+    def wait_for_acks(self, timeout_s: float = ACK_TIMEOUT_S) -> None:
+        """Before exiting: let every reader acknowledge what this node published (nothing is lost)."""
+        for publisher in self.publishers:
+            publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * NS_PER_S)))
+
+
+class ClockDrivenSource(BenchNode):
+    """A node that answers /clock ticks on the sample grid with stamped values (wave, reference).
+
+    With ``lookahead`` = 0 it publishes sample k when tick t_k arrives. With ``lookahead`` = L > 0 (a
+    lockstep run; ``surge-sil run`` sets it) it keeps L samples ahead of the latest tick, up to the run's
+    last sample, and handles ticks in batches of SOURCE_BATCH_S: its consumer finds d_k or r_k already
+    buffered by stamp, so the source is off the loop's critical path and wakes once a batch instead of
+    once a tick (the graph runs ~20 % faster). The values and stamps are the same either way.
+    Subclasses call ``start_source`` at the end of ``__init__`` and implement ``value_at(k)``; ticks off
+    the grid or already answered (e.g. from a bag player) are ignored.
+    """
+
+    def start_source(
+        self, config: SilConfig, duration: float, message_type: type, topic: str, expected_readers: int
+    ) -> None:
+        """Declare ``lookahead`` and ``duration``; create the output and, once matched, listen to /clock."""
+        self.lookahead = declare(
+            self,
+            "lookahead",
+            0,
+            "samples published ahead of /clock (lockstep only; 0 = answer each tick)",
+            read_only=True,
+            integer=(0, 100_000),
+        )
+        run_s = declare(
+            self,
+            "duration",
+            0.0,
+            "simulated time [s] of the run, where lookahead stops; 0 = the scenario's",
+            read_only=True,
+            floating=(0.0, 1e7),
+        )
+        self.grid = SampleGrid(config)
+        self.last_of_run = round((run_s or duration) / self.grid.dt)
+        self.codec = StampedCodec()
+        self.last_sample = -1  # newest sample published
+        self.last_tick = -1  # newest /clock tick seen
+        if self.lookahead:
+            self.spin_batch_s = SOURCE_BATCH_S
+        self.publisher = self.create_publisher(message_type, topic, BENCH_QOS)
+        self.open_when_matched([self.publisher], expected_readers, self._listen)
+
+    def value_at(self, k: int) -> float:
+        """The value published for sample k."""
+        raise NotImplementedError
+
+    def _listen(self) -> None:
+        self.create_subscription(Clock, TOPIC_CLOCK, self._on_clock, BENCH_QOS, raw=True)
+        if self.lookahead:
+            self._publish_through(min(self.lookahead, self.last_of_run))
+
+    def _publish(self, k: int) -> None:
+        self.publisher.publish(self.codec.encode(self.grid.stamp(k), self.value_at(k)))
+        self.last_sample = k
+
+    def _publish_through(self, k: int) -> None:
+        for j in range(self.last_sample + 1, k + 1):
+            self._publish(j)
+
+    def _on_clock(self, payload: bytes) -> None:
+        stamp = decode_clock(payload)
+        k = self.grid.index(stamp)
+        if k is None or k <= self.last_tick:
+            return
+        self.last_tick = k
+        self.follow_time(stamp)
+        if self.lookahead:
+            self._publish_through(min(k + self.lookahead, self.last_of_run))
+        else:
+            self._publish(k)  # the tick's own sample only, as a bag player's sparse /clock expects
+
+
+
+def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None) -> int:
+    """Entry point body of a bench node: build it, spin until finished or signalled, shut down cleanly.
+
+    Returns the exit code when the node cannot start; after a run the process ends in ``exit_process``.
+    """
+    stops = init_ros(args)
+    try:
+        node = factory()
+    except (SurgeSilError, ParameterException) as error:  # rclpy's: a start-up value outside its descriptor
+        program = sys.argv[0].rsplit("/", 1)[-1] if sys.argv else "node"
+        print(f"{program}: error: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return error.exit_code if isinstance(error, SurgeSilError) else NodeFailure.exit_code
+    spinner = Spinner([node], stops, batch_s=node.spin_batch_s)
+    try:
+        spinner.spin_until(lambda: node.finished)
+        if not node.finished:  # stopped by a signal: handle what already arrived, then send what is computed
+            spinner.drain()
+        node.complete_pending()
+        node.end_run()  # e.g. the plant's report: the run is over, whatever the readers still acknowledge
+        node.wait_for_acks()
+    finally:
+        spinner.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    exit_process(node.exit_code)

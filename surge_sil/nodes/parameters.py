@@ -1,0 +1,213 @@
+"""Node parameters: the config files as read-only parameters, descriptors with ranges, change checks.
+
+``declare_config`` declares exactly the config keys a node was given (the same parameter files the offline
+tools read) and builds the core config from them, so the core validates every value and names the key.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from surge_sil.core.config import SilConfig, config_from_mapping
+from surge_sil.core.errors import SurgeSilError
+from surge_sil.core.laws import law_parameters
+from surge_sil.errors import ExitCode
+
+__all__ = [
+    "NodeFailure",
+    "accept",
+    "check_choice",
+    "check_finite",
+    "declare",
+    "declare_config",
+    "float_range",
+    "int_range",
+    "refuse",
+]
+
+
+class NodeFailure(SurgeSilError):  # noqa: N818 - name used by the nodes and controller_io
+    """A node cannot go on (a participant is missing, a parameter is invalid): a graph failure."""
+
+    exit_code = ExitCode.GRAPH_FAILED
+
+
+
+
+_CONFIG_DESCRIPTIONS: dict[str, str] = {
+    "plant.mass": "vehicle mass m [kg]",
+    "plant.thruster_num": "thruster T(s) numerator, highest power first",
+    "plant.thruster_den": "thruster T(s) denominator, highest power first",
+    "plant.rate_hz": "plant/loop rate [Hz]; dt = 1/rate_hz",
+    "plant.nonlinear.enabled": "nonlinear surge balance behind T(s)",
+    "plant.nonlinear.added_mass": "added mass X_udot [kg]",
+    "plant.nonlinear.linear_drag": "linear drag D1 [N s/m]",
+    "plant.nonlinear.quadratic_drag": "quadratic drag D2 [N s^2/m^2]",
+    "plant.actuator.saturation_enabled": "thrust saturation on",
+    "plant.actuator.max_force": "forward thrust limit [N]",
+    "plant.actuator.min_force": "reverse thrust limit [N]",
+    "plant.actuator.deadband": "command deadband [N]; 0 = off",
+    "plant.actuator.rate_limit": "command rate limit [N/s]; 0 = off",
+    "scenario_names": "scenarios defined under scenarios.*",
+    "reference.step": "reference step [m/s] at t = 0",
+    "noise.std": "speed-sensor noise sigma [m/s]",
+    "wave.model": "regular | jonswap",
+    "wave.amplitude": "regular wave force amplitude A [N]",
+    "wave.frequency": "regular wave frequency f [Hz]",
+    "wave.phase": "regular wave phase phi [rad]",
+    "wave.jonswap_hs_force": "JONSWAP significant force amplitude [N]",
+    "wave.jonswap_peak_frequency": "JONSWAP spectral peak [Hz]",
+    "wave.jonswap_gamma": "JONSWAP peak enhancement factor",
+    "wave.jonswap_components": "JONSWAP number of harmonic components",
+    "controller_names": "controller presets defined under controllers.*",
+}
+_WAVE_KEYS = tuple(k.removeprefix("wave.") for k in _CONFIG_DESCRIPTIONS if k.startswith("wave."))
+_SCENARIO_KEYS = {
+    "wave_enabled": "wave force on",
+    "noise_enabled": "sensor noise on",
+    "duration": "simulated time [s]",
+    "window": "evaluation window Tw [s]",
+    "reference": "reference step [m/s] (overrides reference.step)",
+    "noise_std": "noise sigma [m/s] (overrides noise.std)",
+    **{f"wave.{key}": f"{_CONFIG_DESCRIPTIONS['wave.' + key]} (overrides wave.{key})" for key in _WAVE_KEYS},
+}
+_POSITIVE = {"plant.mass", "plant.rate_hz"}
+
+
+def float_range(low: float, high: float) -> FloatingPointRange:
+    """A closed floating-point range for a parameter descriptor."""
+    return FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
+
+
+def int_range(low: int, high: int) -> IntegerRange:
+    """A closed integer range for a parameter descriptor."""
+    return IntegerRange(from_value=int(low), to_value=int(high), step=0)
+
+
+def _config_keys(node: Node, with_presets: bool) -> list[tuple[str, str]]:
+    """Every config parameter name (and description) the node may have been given, lists first."""
+    keys = [(k, v) for k, v in _CONFIG_DESCRIPTIONS.items() if with_presets or k != "controller_names"]
+    for scenario in _probe_list(node, "scenario_names"):
+        keys += [
+            (f"scenarios.{scenario}.{key}", f"scenario {scenario}: {text}")
+            for key, text in _SCENARIO_KEYS.items()
+        ]
+    presets = _probe_list(node, "controller_names") if with_presets else []
+    if presets:
+        for preset in presets:
+            law = _probe(node, f"controllers.{preset}.law", f"preset {preset}: control law name")
+            keys.append((f"controllers.{preset}.law", f"preset {preset}: control law name"))
+            try:
+                names = law_parameters(law) if isinstance(law, str) else {}
+            except SurgeSilError:
+                names = {}  # unknown law: the config check below names it
+            keys += [
+                (f"controllers.{preset}.{name}", f"preset {preset}: {text}") for name, text in names.items()
+            ]
+    return keys
+
+
+def _descriptor(name: str, description: str, *, read_only: bool = False) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(
+        name=name, description=description, read_only=read_only, dynamic_typing=True
+    )
+    if name in _POSITIVE:
+        descriptor.floating_point_range = [float_range(1e-9, 1e9)]
+    return descriptor
+
+
+def _probe(node: Node, name: str, description: str) -> Any:
+    """Declare ``name`` if it was given (parameter file or -p); None and left undeclared otherwise."""
+    if node.has_parameter(name):
+        return node.get_parameter(name).value
+    value = node.declare_parameter(name, None, _descriptor(name, description)).value
+    if value is None:
+        node.undeclare_parameter(name)
+        return None
+    node.set_descriptor(name, _descriptor(name, description, read_only=True))
+    return value
+
+
+def _probe_list(node: Node, name: str) -> list[str]:
+    value = _probe(node, name, _CONFIG_DESCRIPTIONS[name])
+    return [v for v in value if isinstance(v, str)] if isinstance(value, (list, tuple)) else []
+
+
+def declare_config(node: Node, *, presets: bool = False) -> SilConfig:
+    """Declare the config parameters the node was given (read-only) and build the core config from them.
+
+    The values come from the same parameter files the offline tools read (``--params-file``); the core
+    validates them, so a bad value stops the node with the core's message naming the key. Only a node
+    that runs controllers declares (and validates) the presets; the others get none.
+    """
+    values: dict[str, Any] = {} if presets else {"controller_names": []}
+    for name, description in _config_keys(node, presets):
+        value = _probe(node, name, description)
+        if value is not None:
+            values[name] = list(value) if isinstance(value, (list, tuple)) else value
+    config = config_from_mapping(values, f"{node.get_name()} parameters")
+    if presets:
+        from surge_sil.core.controllers import validate_designs
+
+        validate_designs(config)
+    return config
+
+
+def declare(
+    node: Node,
+    name: str,
+    default: Any,
+    description: str,
+    *,
+    read_only: bool = False,
+    choices: Sequence[str] = (),
+    floating: tuple[float, float] | None = None,
+    integer: tuple[int, int] | None = None,
+) -> Any:
+    """Declare one node parameter with a descriptor (description, range, valid names) and return its value."""
+    text = f"{description} (one of: {', '.join(choices)})" if choices else description
+    descriptor = ParameterDescriptor(name=name, description=text, read_only=read_only)
+    if floating is not None:
+        descriptor.floating_point_range = [float_range(*floating)]
+    if integer is not None:
+        descriptor.integer_range = [int_range(*integer)]
+    value = node.declare_parameter(name, default, descriptor).value
+    if choices and value not in choices:
+        raise NodeFailure(f"parameter '{name}': unknown value '{value}'; valid: {', '.join(choices)}")
+    return value
+
+
+def refuse(reason: str) -> SetParametersResult:
+    """A refused parameter change, with the reason ``ros2 param set`` prints."""
+    return SetParametersResult(successful=False, reason=reason)
+
+
+def accept() -> SetParametersResult:
+    """An accepted parameter change."""
+    return SetParametersResult(successful=True)
+
+
+def check_choice(parameter: Parameter, choices: Iterable[str]) -> str | None:
+    """Why ``parameter`` is not one of ``choices`` (None when it is)."""
+    valid = list(choices)
+    if parameter.value not in valid:
+        return f"{parameter.name}: unknown value '{parameter.value}'; valid: {', '.join(valid)}"
+    return None
+
+
+def check_finite(parameter: Parameter, *, minimum: float | None = None) -> str | None:
+    """Why ``parameter`` is not a finite number >= ``minimum`` (None when it is)."""
+    value = parameter.value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return f"{parameter.name}: expected a finite number, got {value!r}"
+    if minimum is not None and value < minimum:
+        return f"{parameter.name}: must be >= {minimum:g}, got {value:g}"
+    return None
+
+

@@ -1,0 +1,209 @@
+"""Spinning and stopping: a raw-message spin loop over one rcl wait set, and SIGINT/SIGTERM as requests.
+
+The loop takes serialized messages straight from the wait set (surge_sil.nodes._rclpy_compat) instead of
+going through an executor per message; services and parameter events still go through an rclpy executor
+on a slow path. ``init_ros`` turns rclpy's own signal handling off so a signal ends the loop, not a DDS call.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from types import FrameType
+from typing import Any, NoReturn
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor, TimeoutException
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from surge_sil.interface import NS_PER_S
+from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take
+
+__all__ = ["SLOW_POLL_NS", "Spinner", "StopRequests", "exit_process", "init_ros"]
+
+#: Period of the slow path (parameter services, QoS events) and the longest single wait [ns].
+SLOW_POLL_NS = 50_000_000
+
+
+class StopRequests:
+    """Counts SIGINT/SIGTERM so spin loops end cleanly instead of dying inside DDS calls."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        """Signal handler: count the request; the spin loop acts on it within SLOW_POLL_NS."""
+        self.count += 1
+
+    def install(self) -> StopRequests:
+        """Handle SIGINT and SIGTERM in Python (rclpy's own handlers are disabled by ``init_ros``)."""
+        signal.signal(signal.SIGINT, self)
+        signal.signal(signal.SIGTERM, self)
+        return self
+
+
+class Spinner:
+    """Runs the nodes' subscription callbacks straight from one rcl wait set (no executor per message).
+
+    Subscriptions are drained in a loop (take until nothing is left, on every node) before each wait, so
+    a message published by one callback is handled in the same pass in a composed process. Services and
+    waitables (parameter services, QoS events) go through a SingleThreadedExecutor on the same nodes
+    every SLOW_POLL_NS (a parameter request is answered within 50 ms); keeping them out of the wait set
+    makes each wake-up cheaper. Nodes that define ``deadline_ns() -> int | None`` (monotonic) get
+    ``on_deadline(now_ns)`` when it is due; that is how timeouts, pacing and the real-time plant clock
+    work without rclpy timers. The list of subscriptions is re-read after deadlines and slow polls (where
+    nodes create them), not on every message.
+    """
+
+    def __init__(
+        self, nodes: Sequence[Node], stops: StopRequests | None = None, *, batch_s: float = 0.0
+    ) -> None:
+        self.nodes = list(nodes)
+        self.stops = stops
+        # > 0: sleep this long after each drain so messages arrive in batches (one wake-up per batch, not per
+        # message); for a consumer off the critical path such as the recorder, never for the loop's nodes.
+        self.batch_ns = int(batch_s * NS_PER_S)
+        self.context = self.nodes[0].context
+        self.executor = SingleThreadedExecutor(context=self.context)
+        for node in self.nodes:
+            self.executor.add_node(node)
+        self._subscriptions: list[tuple[Any, Callable[[], Any], Callable[[Any], None]]] = []
+        self._signature: tuple[int, ...] | None = None
+        self._wait_set: Any = None
+        self._stale = True
+        self._next_slow = 0
+
+    def _refresh(self) -> None:
+        self._stale = False
+        subscriptions = [s for node in self.nodes for s in node.subscriptions]
+        signature = tuple(id(s) for s in subscriptions)
+        if signature == self._signature:
+            return
+        self._signature = signature
+        self._subscriptions = [(s.handle, raw_take(s), s.callback) for s in subscriptions]
+        self._wait_set = new_wait_set(len(self._subscriptions), self.context)
+
+    def drain(self) -> int:
+        """Take and handle every message waiting on any subscription until none is left; returns the count."""
+        taken = 0
+        progress = True
+        while progress:
+            progress = False
+            for _, take, callback in self._subscriptions:
+                info = take()
+                while info is not None:
+                    callback(info[0])
+                    taken += 1
+                    progress = True
+                    info = take()
+        return taken
+
+    def _slow_path(self, rounds: int) -> None:
+        for _ in range(rounds):
+            try:
+                handler, _, _ = self.executor.wait_for_ready_callbacks(timeout_sec=0.0)
+            except TimeoutException:
+                return
+            handler()
+            if handler.exception() is not None:
+                raise handler.exception()
+
+    def _deadlines(self, now: int) -> int:
+        """Fire due node deadlines; return the earliest pending one."""
+        earliest = now + SLOW_POLL_NS
+        for node in self.nodes:
+            deadline_of = getattr(node, "deadline_ns", None)
+            if deadline_of is None:
+                continue
+            deadline = deadline_of()
+            if deadline is not None and deadline <= now:
+                node.on_deadline(now)
+                self._stale = True
+                deadline = deadline_of()
+            if deadline is not None:
+                earliest = min(earliest, deadline)
+        return earliest
+
+    def spin_once(self) -> None:
+        """One pass: drain messages, fire deadlines, poll services, then wait for the next message."""
+        if self._stale:
+            self._refresh()
+        self.drain()
+        now = time.monotonic_ns()
+        earliest = self._deadlines(now)
+        if now >= self._next_slow:
+            self._slow_path(rounds=8)
+            self._next_slow = now + SLOW_POLL_NS
+            self._stale = True
+        if self._stale:
+            self._refresh()
+            self.drain()
+        if self.batch_ns:
+            time.sleep(self.batch_ns / NS_PER_S)
+            self.drain()
+        timeout = min(earliest, self._next_slow) - time.monotonic_ns()
+        if timeout <= 0:
+            return
+        if not self._subscriptions:  # rcl refuses to wait on an empty wait set
+            time.sleep(timeout / NS_PER_S)
+            return
+        wait_set = self._wait_set
+        wait_set.clear_entities()
+        for handle, _, _ in self._subscriptions:
+            wait_set.add_subscription(handle)
+        wait_set.wait(timeout)
+
+    def spin_until(self, done: Callable[[], bool]) -> bool:
+        """Spin until ``done()`` or a stop request; True when ``done()`` ended it."""
+        while not done():
+            if self.stops is not None and self.stops.count:
+                return False
+            self.spin_once()
+        return True
+
+    def drain_idle(self, quiet_s: float = 0.05, limit_s: float = 2.0) -> None:
+        """Keep handling messages until none has arrived for ``quiet_s`` (at most ``limit_s``)."""
+        end = time.monotonic() + limit_s
+        last = time.monotonic()
+        while time.monotonic() < end and time.monotonic() - last < quiet_s:
+            if self._stale:
+                self._refresh()
+            if self.drain():
+                last = time.monotonic()
+                continue
+            if not self._subscriptions:
+                return
+            wait_set = self._wait_set
+            wait_set.clear_entities()
+            for handle, _, _ in self._subscriptions:
+                wait_set.add_subscription(handle)
+            wait_set.wait(int(quiet_s * NS_PER_S / 4))
+
+    def shutdown(self) -> None:
+        """Release the executor (the nodes stay alive for their owner to destroy)."""
+        self.executor.shutdown(timeout_sec=0.0)
+
+
+def init_ros(args: Sequence[str] | None = None) -> StopRequests:
+    """rclpy.init with our own SIGINT/SIGTERM handling (the spin loop stops; the node shuts down cleanly)."""
+    stops = StopRequests().install()
+    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+    return stops
+
+
+def exit_process(code: int) -> NoReturn:
+    """End a node's process after its clean shutdown: atexit handlers, a flush, no interpreter teardown.
+
+    By then the node and its DDS participant are destroyed (its /dev/shm segments are gone) and ROS
+    logging is finalised, so nothing is left to release; Python's teardown of numpy, scipy and rclpy would
+    still cost ~0.15 s of CPU per node, and a run's nodes all exit at its end on a 2-core machine.
+    """
+    atexit._run_exitfuncs()  # what a normal exit runs first (e.g. coverage's data file, logging.shutdown)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

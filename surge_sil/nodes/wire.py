@@ -1,0 +1,45 @@
+"""The ROS side of the wire contract: QoS profiles and the message class of a ``pkg/msg/Name`` type.
+
+Names, types and codecs are surge_sil.interface's (no rclpy); this module turns them into what rclpy needs.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ["BENCH_QOS", "RECORDER_QOS", "REPLAY_QOS", "message_class"]
+
+#: Lockstep needs every message: reliable, keep-all, volatile (nodes wait for matching instead of latching).
+BENCH_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=1,  # ignored with KEEP_ALL; QoSProfile requires it
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: The recorder's subscriptions: like BENCH_QOS (reliable, keep-all), with a depth for rclpy's sake.
+RECORDER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=10_000,  # DDS ignores depth with KEEP_ALL; rclpy requires one
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: The replay node's publishers: reliable, the last 1000 messages kept for late readers' repairs.
+REPLAY_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+def message_class(msgtype: str) -> type:
+    """The rclpy message class of ``pkg/msg/Name``; LookupError naming the type when it is not installed."""
+    package, _, name = msgtype.partition("/msg/")
+    try:
+        return getattr(importlib.import_module(f"{package}.msg"), name)
+    except (ImportError, AttributeError, ValueError):
+        raise LookupError(f"message type '{msgtype}' is not installed (expected pkg/msg/Name)") from None

@@ -1,0 +1,88 @@
+"""Pins every rclpy behaviour surge_sil.nodes._rclpy_compat relies on (the only reach past rclpy's API)."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from geometry_msgs.msg import TwistStamped  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from surge_sil.interface import StampedCodec  # noqa: E402
+from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take, remove_time_source_clock_reader  # noqa: E402
+from surge_sil.nodes.wire import BENCH_QOS  # noqa: E402
+
+
+@pytest.fixture()
+def context():
+    """An rclpy context of its own (intra-process: no other participant needed)."""
+    context = Context()
+    rclpy.init(args=[], context=context, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    yield context
+    context.try_shutdown()
+
+
+def test_raw_take_returns_payload_and_info_then_none(context) -> None:
+    node = rclpy.create_node("compat_take", context=context)
+    try:
+        topic = "/surge_sil_compat_take"
+        publisher = node.create_publisher(TwistStamped, topic, BENCH_QOS)
+        subscription = node.create_subscription(TwistStamped, topic, lambda _: None, BENCH_QOS, raw=True)
+        take = raw_take(subscription)
+        assert take() is None  # nothing published yet: None, not an exception
+        payload = StampedCodec().encode(5_000_000, 1.25)
+        deadline = time.monotonic() + 10
+        while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        publisher.publish(payload)
+        wait_set = new_wait_set(1, context)
+        taken = None
+        while taken is None and time.monotonic() < deadline:
+            wait_set.clear_entities()
+            wait_set.add_subscription(subscription.handle)
+            wait_set.wait(100_000_000)  # ns
+            taken = take()
+        assert taken is not None
+        message, info = taken
+        assert isinstance(message, bytes) and message == payload  # raw: the serialized bytes unchanged
+        assert isinstance(info, dict) and "source_timestamp" in info
+        assert take() is None
+    finally:
+        node.destroy_node()
+
+
+def test_wait_set_returns_on_timeout_without_messages(context) -> None:
+    node = rclpy.create_node("compat_wait", context=context)
+    try:
+        subscription = node.create_subscription(
+            TwistStamped, "/surge_sil_compat_wait", lambda _: None, BENCH_QOS, raw=True
+        )
+        wait_set = new_wait_set(1, context)
+        wait_set.clear_entities()
+        wait_set.add_subscription(subscription.handle)
+        started = time.monotonic()
+        wait_set.wait(20_000_000)
+        assert 0.01 <= time.monotonic() - started < 5.0
+    finally:
+        node.destroy_node()
+
+
+def test_time_source_clock_reader_is_removed_and_the_clock_stays_ros_time(context) -> None:
+    node = rclpy.create_node(
+        "compat_clock", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)]
+    )
+    try:
+        clock_readers = [s for s in node.subscriptions if s.topic_name == "/clock"]
+        assert len(clock_readers) == 1 and node._time_source._clock_sub is clock_readers[0]
+        assert remove_time_source_clock_reader(node) is True
+        assert not [s for s in node.subscriptions if s.topic_name == "/clock"]
+        assert node._time_source._clock_sub is None
+        assert node.get_clock().ros_time_is_active
+        assert remove_time_source_clock_reader(node) is False
+    finally:
+        node.destroy_node()
