@@ -14,6 +14,8 @@ Prints the ratios against the targets: graph per-step time <= 1.5x the chain's (
 whole run >= 5x real time; and the multi-process run once more with --cpu-affinity off.
 
 Usage: python bench/bench_graph.py [--steps N] [--runs R] [--domain D] [--skip-realtime]
+       python bench/bench_graph.py --compare-executors N [--steps N] [--domain D]
+(the second: only N interleaved A/B pairs of the 3-hop ring, the nodes' Spinner against EventsExecutor)
 (sets ROS_DOMAIN_ID=D, default 39, and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST for everything it starts)
 """
 
@@ -37,7 +39,29 @@ GRAPH_DELIVERIES = 13
 SIMULATED_S = 50.0
 
 
-def relay(index: int, hops: int, steps: int) -> None:
+EXECUTORS = ("spinner", "events")
+
+
+class EventsSpinner:
+    """rclpy.experimental.EventsExecutor behind the Spinner's spin_until, for the A/B ring comparison."""
+
+    def __init__(self, node: object, stops: object) -> None:
+        from rclpy.experimental import EventsExecutor
+
+        self.stops = stops
+        self.executor = EventsExecutor(context=node.context)
+        self.executor.add_node(node)
+
+    def spin_until(self, done: object) -> bool:
+        """Spin (one event or 50 ms at a time) until ``done()`` or a stop request."""
+        while not done():
+            if self.stops.count:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+
+def relay(index: int, hops: int, steps: int, executor: str = "spinner") -> None:
     """One process of a ring of ``hops``: forward every message on /bench_chain<i-1> to /bench_chain<i>."""
     import rclpy
     from geometry_msgs.msg import TwistStamped
@@ -63,7 +87,7 @@ def relay(index: int, hops: int, steps: int) -> None:
         publisher.publish(codec.encode(stamp, value))
 
     node.create_subscription(TwistStamped, f"/bench_chain{(index - 1) % hops}", forward, BENCH_QOS, raw=True)
-    spinner = Spinner([node], stops)
+    spinner = Spinner([node], stops) if executor == "spinner" else EventsSpinner(node, stops)
     spinner.spin_until(
         lambda: (
             publisher.get_subscription_count() >= 1
@@ -91,10 +115,12 @@ def relay(index: int, hops: int, steps: int) -> None:
     rclpy.try_shutdown()
 
 
-def chain_step_us(hops: int, steps: int, env: dict[str, str], cpus: set[int] | None = None) -> float:
+def chain_step_us(
+    hops: int, steps: int, env: dict[str, str], cpus: set[int] | None = None, executor: str = "spinner"
+) -> float:
     """Per-step (one trip round the ring) time of a ``hops``-process relay ring [us], on ``cpus`` if given."""
     script = str(Path(__file__).resolve())
-    ring = ["--hops", str(hops), "--steps", str(steps)]
+    ring = ["--hops", str(hops), "--steps", str(steps), "--executor", executor]
     place = None if cpus is None else lambda: os.sched_setaffinity(0, cpus)
     relays = [
         subprocess.Popen([sys.executable, script, "--relay", str(i), *ring], env=env, preexec_fn=place)
@@ -135,6 +161,19 @@ def surge_sil_run(args: list[str], env: dict[str, str]) -> tuple[float, str]:
     return wall, result.stderr
 
 
+def compare_executors(pairs: int, steps: int, env: dict[str, str]) -> None:
+    """Interleaved A/B of the 3-hop ring: Spinner (raw takes from one wait set) vs EventsExecutor."""
+    times: dict[str, list[float]] = {name: [] for name in EXECUTORS}
+    for pair in range(pairs):
+        for name in EXECUTORS if pair % 2 == 0 else EXECUTORS[::-1]:
+            times[name].append(chain_step_us(CRITICAL_PATH_HOPS, steps, env, executor=name))
+    for name, values in times.items():
+        print(f"3-hop ring, {name}: median {statistics.median(values):.0f} us/step "
+              f"({', '.join(f'{v:.0f}' for v in values)})")
+    ratio = statistics.median(times["events"]) / statistics.median(times["spinner"])
+    print(f"EventsExecutor / Spinner per-step time: {ratio:.2f}x")
+
+
 def main() -> None:
     """Run the three measurements and print the figures and ratios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -142,13 +181,24 @@ def main() -> None:
     parser.add_argument("--domain", type=int, default=39, help="ROS_DOMAIN_ID to use (default 39)")
     parser.add_argument("--runs", type=int, default=3, help="surge-sil runs per mode; medians (default 3)")
     parser.add_argument("--skip-realtime", action="store_true", help="skip the 200 Hz real-time measurement")
+    parser.add_argument(
+        "--compare-executors",
+        type=int,
+        default=0,
+        metavar="N",
+        help="only compare the nodes' Spinner with rclpy's EventsExecutor on the 3-hop ring, N A/B pairs",
+    )
     parser.add_argument("--relay", type=int, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--executor", choices=EXECUTORS, default="spinner", help=argparse.SUPPRESS)
     parser.add_argument("--hops", type=int, default=CRITICAL_PATH_HOPS, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.relay is not None:
-        relay(args.relay, args.hops, args.steps)
+        relay(args.relay, args.hops, args.steps, args.executor)
         return
     env = {**os.environ, "ROS_DOMAIN_ID": str(args.domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    if args.compare_executors:
+        compare_executors(args.compare_executors, args.steps, env)
+        return
     chains = {f"{CRITICAL_PATH_HOPS}-hop ring": chain_step_us(CRITICAL_PATH_HOPS, args.steps, env)}
     placement = plan_placement(os.sched_getaffinity(0), taken=set())
     if placement is not None:

@@ -221,7 +221,9 @@ def bag_metrics(spec: RunSpec) -> dict[str, float]:
         if any(count != spec.samples for count in counts.values()):
             found = " and ".join(f"{count} on {topic}" for topic, count in counts.items())
             raise GraphError(f"{spec.bag}: expected {spec.samples} samples, the bag has {found}")
-    return analyze_bag(spec.bag, AnalysisOptions()).metrics
+    # Real time: a sample the controller skipped is held by the plant, so its command is held here too.
+    options = AnalysisOptions() if spec.mode == "lockstep" else AnalysisOptions(gaps="hold")
+    return analyze_bag(spec.bag, options).metrics
 
 
 def _read_report(path: Path) -> PlantReport:
