@@ -19,6 +19,7 @@ from launch_ros.substitutions import FindPackageShare
 
 from surge_sil.core.config import CONFIG_FILES, PACKAGE_NAME, load_config
 from surge_sil.graph.launcher import RunSpec, check_new_bag, node_parameters
+from surge_sil.interface import TOPIC_CLOCK
 
 PACKAGE = PACKAGE_NAME
 # (name, default, description, extra DeclareLaunchArgument options)
@@ -29,7 +30,8 @@ LAUNCH_ARGUMENTS = (
     (
         "mode",
         "lockstep",
-        "lockstep: simulated time on /clock, deterministic; realtime: the plant steps on the wall clock",
+        f"lockstep: simulated time on {TOPIC_CLOCK}, deterministic; "
+        "realtime: the plant steps on the wall clock",
         {"choices": ["lockstep", "realtime"]},
     ),
     ("bag", time.strftime("surge_sil_%Y%m%d_%H%M%S"), "bag directory to create (must not exist yet)", {}),

@@ -232,7 +232,7 @@ class ClockDrivenSource(BenchNode):
             self,
             "lookahead",
             0,
-            "samples published ahead of /clock (lockstep only; 0 = answer each tick)",
+            f"samples published ahead of {TOPIC_CLOCK} (lockstep only; 0 = answer each tick)",
             read_only=True,
             integer=(0, 100_000),
         )

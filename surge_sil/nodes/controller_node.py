@@ -35,7 +35,7 @@ from surge_sil.core.controllers import (
     law_parameters,
 )
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
-from surge_sil.interface import TOPIC_MEASURED_SPEED, TOPIC_REFERENCE, TOPIC_THRUST_CMD
+from surge_sil.interface import TOPIC_CLOCK, TOPIC_MEASURED_SPEED, TOPIC_REFERENCE, TOPIC_THRUST_CMD
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.controller_io import ControllerIO
 from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, refuse
@@ -62,11 +62,11 @@ class ControllerNode(BenchNode):
         self._declare_gains(start)
         method = declare(self, "discretization", "tustin", "continuous -> discrete mapping", choices=METHODS)
         expected = declare(self, "expected_subscribers", 1,
-                           "matched readers /surge/thrust_cmd needs before the controller listens",
+                           f"matched readers {TOPIC_THRUST_CMD} needs before the controller listens",
                            read_only=True, integer=(0, 1000))
         self.reference_lookahead = declare(self, "reference_lookahead", 0,
-                                           "samples the reference source publishes ahead of /clock (its "
-                                           "lookahead); r_k then proves only that t_(k - this) has come",
+                                           f"samples the reference source publishes ahead of {TOPIC_CLOCK} "
+                                           "(its lookahead); r_k then proves only that t_(k - this) has come",
                                            read_only=True, integer=(0, 100_000))
         self.law = self.build_law(name, law, self._gains(), method)
         self.io = ControllerIO(self, self.law, self.grid.dt, self.grid.dt_ns)

@@ -113,7 +113,7 @@ class PlantNode(BenchNode):
             self,
             "expected_subscribers",
             1,
-            "matched readers /surge/true_speed needs before k = 0 (sensor, recorder)",
+            f"matched readers {TOPIC_TRUE_SPEED} needs before k = 0 (sensor, recorder)",
             read_only=True,
             integer=(0, 1000),
         )
@@ -121,7 +121,8 @@ class PlantNode(BenchNode):
             self,
             "expected_clock_subscribers",
             2,
-            "reliable /clock readers needed before k = 0 (wave, reference, recorder; sim-time clocks aside)",
+            f"reliable {TOPIC_CLOCK} readers needed before k = 0 "
+            "(wave, reference, recorder; sim-time clocks aside)",
             read_only=True,
             integer=(0, 1000),
         )

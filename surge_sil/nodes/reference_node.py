@@ -13,7 +13,7 @@ from typing import Any
 
 from geometry_msgs.msg import TwistStamped
 
-from surge_sil.interface import TOPIC_REFERENCE
+from surge_sil.interface import TOPIC_CLOCK, TOPIC_REFERENCE
 from surge_sil.nodes.base import ClockDrivenSource, run_node
 from surge_sil.nodes.parameters import declare, declare_config
 
@@ -31,7 +31,7 @@ class ReferenceNode(ClockDrivenSource):
             self,
             "expected_subscribers",
             1,
-            "matched readers /surge/reference needs before the reference listens to /clock",
+            f"matched readers {TOPIC_REFERENCE} needs before the reference listens to {TOPIC_CLOCK}",
             read_only=True,
             integer=(0, 1000),
         )

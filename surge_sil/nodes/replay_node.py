@@ -51,7 +51,7 @@ class ReplayNode(Node):
             "topics", Parameter.Type.STRING_ARRAY, describe(description="topics to play; unset: all")
         ).value
         clock = self.declare_parameter(
-            "clock", False, describe(description="publish /clock from bag time")
+            "clock", False, describe(description=f"publish {TOPIC_CLOCK} from bag time")
         ).value
         wait = self.declare_parameter(
             "delay", DEFAULT_DELAY_S, describe(description="wait up to this long for subscribers [s]")

@@ -48,7 +48,7 @@ class SensorNode(BenchNode):
             self,
             "expected_subscribers",
             1,
-            "matched readers /surge/measured_speed needs before the sensor listens",
+            f"matched readers {TOPIC_MEASURED_SPEED} needs before the sensor listens",
             read_only=True,
             integer=(0, 1000),
         )

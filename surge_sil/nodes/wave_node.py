@@ -14,7 +14,7 @@ from typing import Any
 from geometry_msgs.msg import WrenchStamped
 
 from surge_sil.core.disturbances import Wave
-from surge_sil.interface import TOPIC_DISTURBANCE
+from surge_sil.interface import TOPIC_CLOCK, TOPIC_DISTURBANCE
 from surge_sil.nodes.base import ClockDrivenSource, run_node
 from surge_sil.nodes.parameters import declare, declare_config
 
@@ -40,7 +40,7 @@ class WaveNode(ClockDrivenSource):
             self,
             "expected_subscribers",
             1,
-            "matched readers /surge/disturbance needs before the wave listens to /clock",
+            f"matched readers {TOPIC_DISTURBANCE} needs before the wave listens to {TOPIC_CLOCK}",
             read_only=True,
             integer=(0, 1000),
         )
