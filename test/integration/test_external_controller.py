@@ -1,0 +1,157 @@
+"""A controller this package did not write: examples/external_pi_controller.py drives the bench.
+
+The file is run exactly as README shows it, as its own process (plain rclpy, no surge_sil import), next
+to `surge-sil run --no-node controller_node`, in lockstep and in real time; each bag is then scored.
+The contract it follows: subscribe /surge/measured_speed and /surge/reference (TwistStamped), publish
+/surge/thrust_cmd (WrenchStamped, reliable) stamped with the stamp of the measurement it answers.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+pytestmark = pytest.mark.integration
+
+REPO = Path(__file__).resolve().parents[2]
+EXAMPLE = REPO / "examples" / "external_pi_controller.py"
+SCENARIO = "nominal"
+DURATION_S = 10.0  # 2,001 samples at 200 Hz: covers the scenario's 8 s window, short enough for CI
+SAMPLES = 2_001
+DT_NS = 5_000_000
+MEASURED, REFERENCE, COMMAND = "/surge/measured_speed", "/surge/reference", "/surge/thrust_cmd"
+SIGINT_EXIT_S = 2.0
+
+
+def load_example() -> ModuleType:
+    """The example as a module (its gains and limits), imported from the file the test runs."""
+    spec = importlib.util.spec_from_file_location("external_pi_controller", EXAMPLE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def stamped_values(bag: Path) -> dict[str, list[tuple[int, float]]]:
+    """(header stamp [ns], value) of every reference, measurement and command in the bag, in log order."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, list[tuple[int, float]]] = {MEASURED: [], REFERENCE: [], COMMAND: []}
+    with Reader(bag) as reader:
+        wanted = [c for c in reader.connections if c.topic in out]
+        for connection, _, payload in reader.messages(connections=wanted):
+            message = store.deserialize_cdr(payload, connection.msgtype)
+            stamp = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+            value = message.wrench.force.x if connection.topic == COMMAND else message.twist.linear.x
+            out[connection.topic].append((stamp, value))
+    return out
+
+
+@pytest.fixture(scope="module", params=["lockstep", "realtime"])
+def external_run(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory, module_ros_env, surge_sil
+) -> dict:
+    """One short nominal run per mode with the example in place of controller_node, then Ctrl-C of it."""
+    mode = request.param
+    bag = tmp_path_factory.mktemp(f"external_{mode}") / "bag"
+    controller = subprocess.Popen(
+        [sys.executable, str(EXAMPLE)],
+        env=module_ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        result = surge_sil(
+            "run", "--no-node", "controller_node", "--scenario", SCENARIO, "--mode", mode,
+            "--duration", str(DURATION_S), "--bag", str(bag), "--format", "json",
+            env=module_ros_env, timeout=240,
+        )  # fmt: skip
+        alive_after_run = controller.poll() is None
+        sent = time.monotonic()
+        controller.send_signal(signal.SIGINT)
+        try:
+            output = controller.communicate(timeout=30)[0]
+        except subprocess.TimeoutExpired:
+            controller.kill()
+            output = controller.communicate()[0] + "\n[killed: no exit 30 s after SIGINT]"
+        exit_s = time.monotonic() - sent
+    finally:
+        if controller.poll() is None:
+            controller.kill()
+            controller.wait()
+    return {
+        "mode": mode,
+        "bag": bag,
+        "result": result,
+        "alive_after_run": alive_after_run,
+        "controller_rc": controller.returncode,
+        "controller_output": output,
+        "controller_exit_s": exit_s,
+    }
+
+
+@pytest.mark.timeout(300)
+def test_run_completes_and_the_controller_ends_on_sigint(external_run: dict) -> None:
+    assert external_run["result"].returncode == 0, external_run["result"].stderr
+    assert external_run["alive_after_run"], external_run["controller_output"]
+    assert external_run["controller_rc"] == 0, external_run["controller_output"]
+    assert external_run["controller_exit_s"] < SIGINT_EXIT_S
+    assert "Traceback" not in external_run["controller_output"]
+
+
+@pytest.mark.timeout(300)
+def test_every_command_carries_the_stamp_of_a_measurement(external_run: dict) -> None:
+    recorded = stamped_values(external_run["bag"])
+    measured = [stamp for stamp, _ in recorded[MEASURED]]
+    commands = recorded[COMMAND]
+    assert all(math.isfinite(u) for _, u in commands)
+    if external_run["mode"] == "lockstep":  # one command per sample, stamped t_k = k dt, in order
+        assert [stamp for stamp, _ in commands] == [k * DT_NS for k in range(SAMPLES)]
+        assert measured == [k * DT_NS for k in range(SAMPLES)]
+    else:  # the plant holds the latest command; each one still answers a measurement the bag holds
+        assert len(commands) >= 0.9 * SAMPLES
+        assert {stamp for stamp, _ in commands} <= set(measured)
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("external_run", ["lockstep"], indirect=True)  # real time: the plant holds commands
+def test_lockstep_commands_are_the_pi_law_of_the_recorded_measurements(external_run: dict) -> None:
+    """Replaying the example's own law on the bag's r and y_m gives its recorded u (k >= 1).
+
+    u_0 may have been computed before the first reference arrived (the example holds the latest one);
+    at t = 0 the step saturates the PI either way, so the integrator state after k = 0 is the same.
+    """
+    pi = load_example()
+    recorded = stamped_values(external_run["bag"])
+    reference = dict(recorded[REFERENCE])
+    integral, replayed = 0.0, []
+    for stamp, y in recorded[MEASURED]:
+        error = reference[stamp] - y
+        u = min(max(pi.KP * error + pi.KI * integral, pi.U_MIN), pi.U_MAX)
+        integral += error * pi.DT if pi.U_MIN < u < pi.U_MAX else 0.0
+        replayed.append(u)
+    recorded_u = np.array([u for _, u in recorded[COMMAND]])
+    np.testing.assert_allclose(recorded_u[1:], np.array(replayed)[1:], rtol=0, atol=1e-9)
+
+
+@pytest.mark.timeout(300)
+def test_the_bag_scores_like_a_tuned_pi(external_run: dict) -> None:
+    """The metrics `surge-sil run` printed for the bag: it tracks the 2 m/s step, no windup, no NaN."""
+    printed = json.loads(external_run["result"].stdout)[SCENARIO]
+    (metrics,) = printed.values()  # one run; its label is the preset's name until the run records its own
+    assert all(math.isfinite(value) for value in metrics.values()), metrics
+    assert metrics["rise_s"] < 2.5
+    assert metrics["overshoot_pct"] < 10.0
+    assert metrics["rms"] < 0.7  # a step from rest to 2 m/s: the nominal run measured 0.645 in both modes
