@@ -1,7 +1,7 @@
 """A controller this package did not write: examples/external_pi_controller.py drives the bench.
 
-The file is run exactly as README shows it, as its own process (plain rclpy, no surge_sil import), next
-to `surge-sil run --no-node controller_node`, in lockstep and in real time; each bag is then scored.
+The file is run as a user runs it (README is to show it verbatim): its own process, plain rclpy, next to
+`surge-sil run --no-node controller_node`, in lockstep and in real time; each bag is then scored.
 The contract it follows: subscribe /surge/measured_speed and /surge/reference (TwistStamped), publish
 /surge/thrust_cmd (WrenchStamped, reliable) stamped with the stamp of the measurement it answers.
 """
