@@ -528,8 +528,12 @@ def test_surge_sil_run_fails_in_one_line_when_the_controller_dies_and_keeps_the_
     try:
         assert wait_until(lambda: any("controller_node" in c for c in _children(run.pid).values()), 30)
         controller = next(p for p, c in _children(run.pid).items() if "controller_node" in c)
-        assert wait_until(lambda: (bag / "metadata.yaml").exists() or bag.exists(), 30)
-        time.sleep(3.0)  # mid-run: 50 s at 2x real time
+        assert wait_until(lambda: any(bag.glob("*.mcap")), 30)
+        (mcap,) = bag.glob("*.mcap")
+        # The recorder's file stays empty until it flushes its first chunk (0.5 s after samples start to
+        # flow): then the run is past t = 0, however long the start-up took on a loaded machine.
+        assert wait_until(lambda: mcap.stat().st_size > 0, 30)
+        time.sleep(1.0)  # mid-run: 50 s at 2x real time
         os.kill(controller, signal.SIGKILL)
         out, err = run.communicate(timeout=40)
     finally:
