@@ -1,6 +1,7 @@
 # Plant: identified T200 thruster T(s) in series with the vehicle's surge integrator 1/(m s).
-# ROS 2 parameter-file format: read by plant_node (and every other node that needs the plant)
-# and by the offline tools (surge-sil simulate/reproduce/tune) alike.
+# ROS 2 parameter-file format, /** sections only (as in every file here): the installed copy is the nodes'
+# default configuration; --params-file FILE and -p then override it in command-line order. The offline
+# tools (surge-sil simulate/reproduce/tune) read the same files.
 /**:
   ros__parameters:
     plant:

@@ -1,15 +1,18 @@
 # controller_node on a real vehicle (e.g. a BlueROV2 surge axis with T200 thrusters) instead of the SIL.
-# Load it AFTER the study's files, so it overrides the SIL defaults of the controller node only:
+# Give it to controller_node only (its section is /**, so a later -p overrides it like any file value),
+# AFTER the study's files; from the repository root (config/ = $(ros2 pkg prefix --share surge_sil)/config):
 #   ros2 run surge_sil controller_node --ros-args \
 #     --params-file config/plant.yaml --params-file config/controllers.yaml --params-file config/rov_dropin.yaml \
 #     -r /surge/measured_speed:=/dvl/odom -r /surge/reference:=/surge/speed_setpoint \
 #     -r /surge/thrust_cmd:=/thrusters/surge_force
+# No scenario file is needed. Parameters and files apply in command-line order: append e.g.
+# `-p controller:=mrc` to that line to start another preset.
 # It starts DISARMED (0 N is published until armed):
 #   ros2 service call /controller_node/enable std_srvs/srv/SetBool "{data: true}"
 # and watch it with: ros2 topic echo /controller_node/status
 # plant.rate_hz (plant.yaml) is the controller's loop rate here: the law is discretised and stepped at it,
 # holding the latest valid measurement between sensor samples.
-controller_node:
+/**:
   ros__parameters:
     controller: imc
     start_armed: false              # SIL default true (so `surge-sil run` works); a robot arms explicitly

@@ -1,11 +1,14 @@
 """Node parameters: the config files as read-only parameters, descriptors with ranges, change checks.
 
-``declare_config`` declares exactly the config keys a node was given (the same parameter files the offline
-tools read) and builds the core config from them, so the core validates every value and names the key.
+``declare_config`` declares the config keys with the package's own config files (``share/surge_sil/config``)
+as their defaults, so a node runs with no arguments; parameter files and ``-p`` on the command line override
+them in command-line order. The core config is built from the result, so the core validates every value
+and names the key.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -14,8 +17,8 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from surge_sil.core.config import SilConfig, config_from_mapping
-from surge_sil.core.errors import SurgeSilError
+from surge_sil.core.config import SilConfig, config_from_mapping, default_config_files, read_parameter_files
+from surge_sil.core.errors import ConfigError, SurgeSilError
 from surge_sil.core.laws import law_parameters
 from surge_sil.errors import ExitCode
 
@@ -28,6 +31,7 @@ __all__ = [
     "declare_config",
     "float_range",
     "int_range",
+    "package_defaults",
     "refuse",
 ]
 
@@ -38,6 +42,23 @@ class NodeFailure(SurgeSilError):  # noqa: N818 - name used by the nodes and con
     exit_code = ExitCode.GRAPH_FAILED
 
 
+#: The name lists that say which ``scenarios.*`` / ``controllers.*`` sections exist.
+_NAME_LISTS = ("scenario_names", "controller_names")
+
+
+@functools.cache
+def package_defaults(node_name: str) -> tuple[dict[str, Any], str | None]:
+    """The package's own config values for ``node_name`` (dotted names), or ({}, why they are missing).
+
+    Read in-process from ``default_config_dir()`` (the ament share directory when sourced, the installed
+    copy otherwise) and used as ``declare_parameter`` defaults, never as overrides: anything given on the
+    command line wins over them.
+    """
+    try:
+        table = read_parameter_files(default_config_files(), node_name)
+    except ConfigError as error:
+        return {}, str(error)
+    return {name: entry.value for name, entry in table.items()}, None
 
 
 _CONFIG_DESCRIPTIONS: dict[str, str] = {
@@ -123,13 +144,23 @@ def _descriptor(name: str, description: str, *, read_only: bool = False) -> Para
 
 
 def _probe(node: Node, name: str, description: str) -> Any:
-    """Declare ``name`` if it was given (parameter file or -p); None and left undeclared otherwise."""
+    """Declare ``name`` (read-only), the package's value as default; None and undeclared if neither has it.
+
+    A name list (``scenario_names``, ``controller_names``) given on the command line adds names to the
+    package's, as ``load_config`` merges extra files: a user's preset file need not repeat the built-in ones.
+    """
     if node.has_parameter(name):
         return node.get_parameter(name).value
-    value = node.declare_parameter(name, None, _descriptor(name, description)).value
+    default = package_defaults(node.get_name())[0].get(name)
+    value = node.declare_parameter(name, default, _descriptor(name, description)).value
     if value is None:
         node.undeclare_parameter(name)
         return None
+    if name in _NAME_LISTS and isinstance(default, list) and isinstance(value, (list, tuple)):
+        merged = [*default, *(v for v in value if v not in default)]
+        if merged != list(value):
+            node.set_parameters([Parameter(name, value=merged)])
+            value = merged
     node.set_descriptor(name, _descriptor(name, description, read_only=True))
     return value
 
@@ -139,19 +170,37 @@ def _probe_list(node: Node, name: str) -> list[str]:
     return [v for v in value if isinstance(v, str)] if isinstance(value, (list, tuple)) else []
 
 
-def declare_config(node: Node, *, presets: bool = False) -> SilConfig:
-    """Declare the config parameters the node was given (read-only) and build the core config from them.
+def _missing_hint(node: Node, error: ConfigError) -> ConfigError:
+    """``error`` with what to pass when a required value is missing (and why the package's is not there)."""
+    if error.key is None or "missing" not in str(error):
+        return error
+    why = package_defaults(node.get_name())[1]
+    found = f"the package config was not found ({why})" if why else "the package config does not set it"
+    return ConfigError(
+        "missing required parameter: pass --params-file FILE (a file that sets it) or "
+        f"-p {error.key}:=VALUE; {found}",
+        source=f"{node.get_name()} parameters",
+        key=error.key,
+    )
 
-    The values come from the same parameter files the offline tools read (``--params-file``); the core
-    validates them, so a bad value stops the node with the core's message naming the key. Only a node
-    that runs controllers declares (and validates) the presets; the others get none.
+
+def declare_config(node: Node, *, presets: bool = False) -> SilConfig:
+    """Declare the config parameters (read-only) and build the core config from them.
+
+    Defaults are the package's config files; parameter files (``--params-file``, the same the offline
+    tools read) and ``-p`` override them. The core validates the values, so a bad one stops the node with
+    the core's message naming the key. Only a node that runs controllers declares (and validates) the
+    presets; the others get none.
     """
     values: dict[str, Any] = {} if presets else {"controller_names": []}
     for name, description in _config_keys(node, presets):
         value = _probe(node, name, description)
         if value is not None:
             values[name] = list(value) if isinstance(value, (list, tuple)) else value
-    config = config_from_mapping(values, f"{node.get_name()} parameters")
+    try:
+        config = config_from_mapping(values, f"{node.get_name()} parameters")
+    except ConfigError as error:
+        raise _missing_hint(node, error) from None
     if presets:
         from surge_sil.core.controllers import validate_designs
 

@@ -44,6 +44,8 @@ from surge_sil.nodes.wire import RECORDER_QOS, message_class
 
 #: Seconds the recorder lets messages accumulate between wake-ups.
 RECORD_BATCH_S = 0.02
+#: The bag directory (in the working directory) when no bag_path is given, as `ros2 bag record` names it.
+DEFAULT_BAG_NAME = "rosbag2_%Y_%m_%d-%H_%M_%S"
 
 
 class RecorderParameterError(BagError):
@@ -76,7 +78,9 @@ class RecorderNode(Node):
             Parameter.Type.STRING_ARRAY,
             "type per topic, parallel to `topics`; unset: bench types",
         )
-        bag_path = declare("bag_path", "", "bag directory to create (must not exist)")
+        bag_path = declare(
+            "bag_path", "", "bag directory to create (must not exist); empty: rosbag2_<date-time> here"
+        )
         compression = declare("compression", "zstd", "MCAP chunk compression: zstd | none")
         chunk_messages = declare("chunk_messages", DEFAULT_CHUNK_MESSAGES, "messages per MCAP chunk, at most")
         chunk_period = declare("chunk_period", DEFAULT_CHUNK_PERIOD_S, "seconds before a chunk is flushed")
@@ -89,8 +93,8 @@ class RecorderNode(Node):
             name: declare(name, "", f"run metadata {METADATA_PREFIX}{name}", dynamic_typing=True)
             for name in RunMetadata.names()
         }
-        if not bag_path:
-            raise RecorderParameterError("recorder_node needs the parameter 'bag_path' (the bag directory)")
+        if not bag_path:  # what `ros2 bag record` does without -o
+            bag_path = time.strftime(DEFAULT_BAG_NAME)
         types = self._topic_types(list(topics), list(topic_types or []))
         custom_data = self._custom_data(metadata)
         self.final_stamp_ns = self._final_stamp_ns(int(expected_samples), metadata["dt"])

@@ -1,0 +1,146 @@
+"""Package defaults of the nodes' config parameters, and the command-line order that overrides them.
+
+Real rclpy nodes parse real ``--ros-args`` (rcl's parser and rclpy's override table): no arguments give the
+package's config, a parameter file overrides it, and a later ``-p`` overrides the file.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.context import Context  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+
+from surge_sil.core.config import default_config_dir, load_config  # noqa: E402
+from surge_sil.core.errors import ConfigError  # noqa: E402
+from surge_sil.nodes import parameters  # noqa: E402
+from surge_sil.nodes.parameters import declare, declare_config  # noqa: E402
+
+CONFIG = default_config_dir()
+
+
+@pytest.fixture()
+def context() -> Iterator[Context]:
+    """An rclpy context of its own (no other participant is needed)."""
+    context = Context()
+    rclpy.init(args=[], context=context, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    yield context
+    context.try_shutdown()
+
+
+@pytest.fixture()
+def make_node(context: Context) -> Iterator:
+    """Build a node named like a bench node with the given --ros-args; destroyed after the test."""
+    nodes: list[Node] = []
+
+    def make(name: str, *arguments: str) -> Node:
+        node = Node(name, context=context, cli_args=["--ros-args", *arguments] if arguments else None)
+        nodes.append(node)
+        return node
+
+    yield make
+    for node in nodes:
+        node.destroy_node()
+
+
+def parameter_file(path: Path, body: str) -> str:
+    """Write a one-section (``/**``) ROS 2 parameter file and return its path."""
+    path.write_text("/**:\n  ros__parameters:\n" + "".join(f"    {line}\n" for line in body.splitlines()))
+    return str(path)
+
+
+def test_no_arguments_give_the_package_configuration(make_node) -> None:
+    package = load_config()
+    node = make_node("controller_node")
+    config = declare_config(node, presets=True)
+    assert config.plant == package.plant
+    assert config.scenarios == package.scenarios
+    designs = {name: (preset.law, preset.params) for name, preset in config.controllers.items()}
+    assert designs == {name: (preset.law, preset.params) for name, preset in package.controllers.items()}
+    assert node.get_parameter("plant.mass").value == package.plant.mass
+    assert node.get_parameter("controller_names").value == list(package.controllers)
+    assert node.describe_parameter("plant.mass").read_only
+
+
+def test_a_node_without_presets_declares_none(make_node) -> None:
+    node = make_node("sensor_node")
+    config = declare_config(node)
+    assert config.controllers == {}
+    assert not node.has_parameter("controller_names")
+    assert config.scenario("noise").noise_std == load_config().scenario("noise").noise_std
+
+
+def test_a_parameter_file_overrides_the_package_value(make_node, tmp_path: Path) -> None:
+    heavy = parameter_file(tmp_path / "heavy.yaml", "plant:\n  mass: 3.5")
+    config = declare_config(make_node("plant_node", "--params-file", heavy))
+    assert config.plant.mass == 3.5
+    assert config.plant.rate_hz == load_config().plant.rate_hz  # the rest stays the package's
+
+
+def test_parameters_apply_in_command_line_order(make_node, tmp_path: Path) -> None:
+    heavy = parameter_file(tmp_path / "heavy.yaml", "plant:\n  mass: 3.5")
+    later = declare_config(make_node("plant_node", "--params-file", heavy, "-p", "plant.mass:=4.5"))
+    assert later.plant.mass == 4.5  # -p after the file wins
+    earlier = declare_config(make_node("wave_node", "-p", "plant.mass:=4.5", "--params-file", heavy))
+    assert earlier.plant.mass == 3.5  # a file after the -p wins
+
+
+def test_rov_dropin_file_then_p_controller_takes_effect(make_node) -> None:
+    files = [item for name in ("plant", "controllers", "rov_dropin") for item in
+             ("--params-file", str(CONFIG / f"{name}.yaml"))]
+    dropin = make_node("controller_node", *files)
+    declare_config(dropin, presets=True)  # no scenario file: the package's scenarios are the defaults
+    assert declare(dropin, "controller", "mrc", "preset") == "imc"
+    chosen = make_node("controller_node", *files, "-p", "controller:=mrc")
+    declare_config(chosen, presets=True)
+    assert declare(chosen, "controller", "imc", "preset") == "mrc"
+
+
+def test_a_user_preset_file_adds_to_the_package_presets(make_node, tmp_path: Path) -> None:
+    mine = parameter_file(
+        tmp_path / "mine.yaml",
+        "controller_names: [mine]\ncontrollers:\n  mine: {law: pid, kp: 100.0, ki: 50.0, kd: 0.0, tf: 100.0}",
+    )
+    node = make_node("controller_node", "--params-file", mine)
+    config = declare_config(node, presets=True)
+    assert list(config.controllers) == [*load_config().controllers, "mine"]
+    assert config.controller("mine").params["kp"] == 100.0
+    assert node.get_parameter("controller_names").value == list(config.controllers)
+
+
+def test_a_missing_value_says_what_to_pass(make_node, tmp_path: Path) -> None:
+    incomplete = parameter_file(
+        tmp_path / "mine.yaml", "scenario_names: [mine]\nscenarios:\n  mine: {wave_enabled: true}"
+    )
+    with pytest.raises(ConfigError) as raised:
+        declare_config(make_node("plant_node", "--params-file", incomplete))
+    message = str(raised.value)
+    assert "\n" not in message
+    assert "key 'scenarios.mine.duration'" in message
+    assert "pass --params-file FILE (a file that sets it) or -p scenarios.mine.duration:=VALUE" in message
+    assert message.endswith("the package config does not set it")
+
+
+def test_without_the_package_config_the_error_says_where_it_looked(
+    make_node, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def not_installed() -> list[Path]:
+        raise ConfigError("cannot find the configuration directory", source="/nowhere")
+
+    monkeypatch.setattr(parameters, "default_config_files", not_installed)
+    parameters.package_defaults.cache_clear()
+    try:
+        with pytest.raises(ConfigError) as raised:
+            declare_config(make_node("wave_node"))
+    finally:
+        parameters.package_defaults.cache_clear()
+    message = str(raised.value)
+    assert message.startswith("wave_node parameters, key 'plant.")
+    assert "pass --params-file FILE" in message
+    assert "the package config was not found (/nowhere: cannot find the configuration directory" in message
