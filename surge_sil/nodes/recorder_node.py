@@ -32,6 +32,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 
 import surge_sil
 from surge_sil.bags.errors import BagError
@@ -111,6 +112,7 @@ class RecorderNode(Node):
         ).open()
         self.latest_stamp_ns: dict[str, int] = {}  # per stamped topic, once it has a message
         self.stamped_topics: set[str] = set()
+        self.subscriptions_by_topic: dict[str, Subscription] = {}
         for topic, msgtype in types.items():
             self._subscribe(topic, msgtype, classes[topic], stamped[topic])
         self.get_logger().info(f"recording {len(types)} topics to {bag_path}")
@@ -180,7 +182,9 @@ class RecorderNode(Node):
             def callback(payload: bytes) -> None:
                 write(connection, clock.now().nanoseconds, payload)
 
-        self.create_subscription(message_class, topic, callback, RECORDER_QOS, raw=True)
+        self.subscriptions_by_topic[resolved] = self.create_subscription(
+            message_class, topic, callback, RECORDER_QOS, raw=True
+        )
 
     def _topics_at(self, stamp_ns: int) -> set[str]:
         return {topic for topic, latest in self.latest_stamp_ns.items() if latest >= stamp_ns}
@@ -192,9 +196,15 @@ class RecorderNode(Node):
 
     @property
     def level(self) -> bool:
-        """Whether every stamped topic has a message and their latest stamps are within one sample ``dt``."""
+        """Whether the stamped topics' latest stamps are within one sample ``dt`` of each other.
+
+        A stamped topic that has a publisher must have delivered a message; one with neither has nothing
+        in flight (a recorder started on its own stops at once).
+        """
         stamps = self.latest_stamp_ns
-        if len(stamps) != len(self.stamped_topics):
+        subscriptions = self.subscriptions_by_topic
+        publishing = {topic for topic in self.stamped_topics if subscriptions[topic].get_publisher_count()}
+        if not publishing <= stamps.keys():
             return False
         return max(stamps.values(), default=0) - min(stamps.values(), default=0) <= self.level_tolerance_ns
 

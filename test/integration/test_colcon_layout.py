@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -233,3 +235,154 @@ def test_installed_nodes_run_a_lockstep_graph(
     assert summary["published"] == summary["samples"] == round(SHORT_RUN_S * rate_hz) + 1
     exit_codes = {name: process.returncode for name, process in processes.items()}
     assert exit_codes == dict.fromkeys(processes, 0), log
+
+
+GRAPH_TIMEOUT_S = 5.0  # a node started with no arguments is in the ROS graph within this
+STAY_UP_S = 1.0
+#: `ros2 run PACKAGE EXECUTABLE ARGS...` for a shell without the ros2 CLI (CI): exec the installed executable,
+#: which is what `ros2 run` starts. Command lines documented for `ros2 run` then run verbatim.
+ROS2_RUN_STAND_IN = (
+    'ros2() {{ [ "$1" = run ] || return 127; p=$2 e=$3; shift 3; exec "{prefix}/lib/$p/$e" "$@"; }}'
+)
+
+
+def start_sourced(install: Path, command: str, cwd: Path, env: dict[str, str]) -> subprocess.Popen[str]:
+    """``bash -c 'source install/setup.bash && <command>'`` in a session of its own (a terminal's Ctrl-C)."""
+    stand_in = ROS2_RUN_STAND_IN.format(prefix=install / PACKAGE)
+    return subprocess.Popen(
+        ["bash", "-c", f'source "{install / "setup.bash"}" && {stand_in} && {command}'],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+
+
+@pytest.fixture()
+def graph_probe(ros_env: dict[str, str]):
+    """An rclpy node in the test's domain that sees the ROS graph (node names, parameter services)."""
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(args=[], context=context, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
+    node = rclpy.create_node("colcon_layout_probe", context=context)
+    yield node
+    node.destroy_node()
+    context.try_shutdown()
+
+
+def wait_in_graph(probe, names: dict[str, float], timeout_s: float) -> dict[str, float]:
+    """Seconds from each name's start (monotonic) to its node being in the graph; absent ones left out."""
+    seen: dict[str, float] = {}
+    deadline = max(names.values()) + timeout_s
+    while len(seen) < len(names) and time.monotonic() < deadline:
+        present = {name for name, namespace in probe.get_node_names_and_namespaces() if namespace == "/"}
+        now = time.monotonic()
+        seen.update({name: now - names[name] for name in names if name in present and name not in seen})
+        time.sleep(0.05)
+    return seen
+
+
+def interrupt(processes: dict[str, subprocess.Popen[str]], timeout_s: float = 15.0) -> dict[str, str]:
+    """SIGINT each process's group as a terminal's Ctrl-C does; wait for it (SIGKILL after timeout_s)."""
+    for process in processes.values():
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGINT)
+    outputs = {}
+    for name, process in processes.items():
+        try:
+            outputs[name] = process.communicate(timeout=timeout_s)[0]
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            outputs[name] = process.communicate()[0] + f"\n[killed: no exit {timeout_s:g} s after SIGINT]"
+    return outputs
+
+
+@pytest.mark.timeout(240)
+def test_every_installed_node_runs_with_no_arguments(
+    colcon_install: Path, tmp_path: Path, ros_env: dict[str, str], graph_probe
+) -> None:
+    """`ros2 run surge_sil <node>` with no arguments: in the graph within 5 s, up, and a clean Ctrl-C.
+
+    Side by side in one domain, on the package's own configuration (share/surge_sil/config). The
+    recorder writes rosbag2_<date-time> into its working directory; replay_node has nothing to play.
+    """
+    lib = colcon_install / PACKAGE / "lib" / PACKAGE
+    nodes = [name for name in NODE_EXECUTABLES if name != "replay_node"]
+    processes: dict[str, subprocess.Popen[str]] = {}
+    started: dict[str, float] = {}
+    try:
+        replay = start_sourced(colcon_install, f'exec "{lib / "replay_node"}"', tmp_path, ros_env)
+        for name in nodes:
+            started[name] = time.monotonic()
+            processes[name] = start_sourced(colcon_install, f'exec "{lib / name}"', tmp_path, ros_env)
+        seen = wait_in_graph(graph_probe, started, GRAPH_TIMEOUT_S)
+        time.sleep(STAY_UP_S)
+        running = {name: process.poll() is None for name, process in processes.items()}
+    finally:
+        outputs = interrupt(processes)
+        replay_output = interrupt({"replay_node": replay})["replay_node"]
+    log = "\n".join(f"--- {name}\n{text}" for name, text in outputs.items())
+    late = {name: seen.get(name) for name in nodes if seen.get(name, GRAPH_TIMEOUT_S + 1) > GRAPH_TIMEOUT_S}
+    assert not late, f"not in the graph within {GRAPH_TIMEOUT_S:g} s: {late} (seen after: {seen})\n{log}"
+    assert all(running.values()), f"ended before SIGINT: {running}\n{log}"
+    assert {name: process.returncode for name, process in processes.items()} == dict.fromkeys(nodes, 0), log
+    assert "Traceback" not in log, log
+    bags = [path for path in tmp_path.iterdir() if path.name.startswith("rosbag2_")]
+    assert len(bags) == 1 and re.fullmatch(r"rosbag2_\d{4}_\d{2}_\d{2}-\d{2}_\d{2}_\d{2}", bags[0].name), bags
+    assert (bags[0] / "metadata.yaml").is_file()
+    assert replay.returncode != 0
+    lines = replay_output.strip().splitlines()
+    assert len(lines) == 1 and "replay_node" in lines[0] and "'bag'" in lines[0], replay_output
+
+
+def documented_command(path: Path) -> str:
+    """The `ros2 run ...` command line in a config file's comment, with its continuation lines."""
+    lines = [line.removeprefix("#").strip() for line in path.read_text().splitlines() if line.startswith("#")]
+    first = next(index for index, line in enumerate(lines) if line.startswith("ros2 run "))
+    command = [lines[first]]
+    while command[-1].endswith("\\"):
+        command.append(lines[first + len(command)])
+    return "\n".join(command)
+
+
+def controller_parameter(probe, timeout_s: float = 10.0) -> str:
+    """/controller_node's `controller` parameter, through its get_parameters service."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(probe, "controller_node")
+    assert client.wait_for_services(timeout_sec=timeout_s), "no parameter services of /controller_node"
+    executor = SingleThreadedExecutor(context=probe.context)
+    executor.add_node(probe)
+    try:
+        future = client.get_parameters(["controller"])
+        executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+    finally:
+        executor.remove_node(probe)
+    assert future.done(), "get_parameters did not answer"
+    return future.result().values[0].string_value
+
+
+@pytest.mark.timeout(240)
+def test_rov_dropin_command_line_runs_verbatim(
+    colcon_install: Path, ros_env: dict[str, str], graph_probe
+) -> None:
+    """config/rov_dropin.yaml's command line, run from the repository root; then + `-p controller:=mrc`."""
+    command = documented_command(REPO / "config" / "rov_dropin.yaml")
+    assert "scenarios.yaml" not in command  # a robot preset needs no scenario file
+    chosen = {}
+    for variant, extra in (("documented", ""), ("mrc", " -p controller:=mrc")):
+        started = time.monotonic()
+        process = start_sourced(colcon_install, command + extra, REPO, ros_env)
+        try:
+            seen = wait_in_graph(graph_probe, {"controller_node": started}, GRAPH_TIMEOUT_S)
+            chosen[variant] = controller_parameter(graph_probe) if seen else None
+        finally:
+            output = interrupt({variant: process})[variant]
+        assert seen, f"{variant}: not in the graph within {GRAPH_TIMEOUT_S:g} s\n{output}"
+        assert process.returncode == 0 and "Traceback" not in output, output
+    assert chosen == {"documented": "imc", "mrc": "mrc"}
