@@ -67,7 +67,7 @@ class ParallelMap:
 
     def __enter__(self) -> ParallelMap:
         if self.scheduler:
-            self._client = _connect(self.scheduler, self.timeout)
+            self._client = connect_scheduler(self.scheduler, self.timeout)
         elif self.workers > 1:
             self._pool = ProcessPoolExecutor(
                 max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
@@ -97,7 +97,8 @@ class ParallelMap:
         return [fn(item) for item in items]
 
 
-def _connect(address: str, timeout: float) -> Any:
+def connect_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
+    """A dask.distributed Client of ``address``; ParallelError if Dask or the scheduler is missing."""
     try:
         from distributed import Client
     except ImportError:

@@ -16,6 +16,7 @@ SUBCOMMANDS = {
     "simulate": "surge_sil.cli.simulate",
     "reproduce": "surge_sil.cli.reproduce",
     "run": "surge_sil.cli.run",
+    "campaign": "surge_sil.cli.campaign",
     "analyze": "surge_sil.cli.analyze",
     "replay": "surge_sil.cli.replay",
     "tune": "surge_sil.cli.tune",

@@ -83,6 +83,9 @@ class RunSpec:
     nodes: tuple[str, ...] = NODES
     log_dir: Path | None = None
     cpu_affinity: str = "auto"
+    #: Node name -> command started in its place, with the same ``--ros-args`` (e.g. a user's own
+    #: controller as ``controller_node``); multi-process runs only.
+    executables: Mapping[str, Sequence[str]] = field(default_factory=dict)
 
     @property
     def samples(self) -> int:
@@ -302,7 +305,8 @@ def run_processes(spec: RunSpec) -> RunOutcome:
 
     try:
         for name in spec.nodes:
-            group.start(name, [*node_command(name), *ros_args], env=env)
+            command = spec.executables.get(name) or node_command(name)
+            group.start(name, [*command, *ros_args], env=env)
         failure = supervise(
             ProcessNodes(group, report_file), _roles(spec), on_start, lambda e: _plant_failure(e, report_file)
         )
@@ -373,6 +377,8 @@ def run_composed(spec: RunSpec) -> RunOutcome:
     from surge_sil.nodes.registry import node_entry
     from surge_sil.nodes.spinning import Spinner
 
+    if spec.executables:
+        raise GraphError("a composed run cannot start external executables; run it multi-process")
     check_new_bag(spec.bag)
     validate_designs(spec.config)
     started = time.monotonic()

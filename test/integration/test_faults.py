@@ -40,8 +40,13 @@ NODES = ("plant_node", "wave_node", "reference_node", "sensor_node", "controller
 def environment(domain_id: int) -> dict[str, str]:
     """Loopback-only DDS in the test's own domain; the nodes themselves never set these."""
     path = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    return {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(domain_id),
-            "PYTHONPATH": path, "PYTHONUNBUFFERED": "1"}
+    return {
+        **os.environ,
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "ROS_DOMAIN_ID": str(domain_id),
+        "PYTHONPATH": path,
+        "PYTHONUNBUFFERED": "1",
+    }
 
 
 class Graph:
@@ -52,8 +57,14 @@ class Graph:
         self.env = environment(domain_id)
         self.processes: dict[str, subprocess.Popen] = {}
 
-    def start(self, name: str, *, files: tuple[str, ...] = (), remap: dict[str, str] | None = None,
-              **parameters: object) -> subprocess.Popen:
+    def start(
+        self,
+        name: str,
+        *,
+        files: tuple[str, ...] = (),
+        remap: dict[str, str] | None = None,
+        **parameters: object,
+    ) -> subprocess.Popen:
         """Start ``surge_sil.nodes.<name>`` with the config files (+ ``files``), remaps and parameters."""
         args = [sys.executable, "-m", f"surge_sil.nodes.{name}", "--ros-args"]
         for path in (*CONFIG, *files):
@@ -63,8 +74,9 @@ class Graph:
         for key, value in parameters.items():
             args += ["-p", f"{key}:={_ros_value(value)}"]
         log = open(self.workdir / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
-        process = subprocess.Popen(args, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                   start_new_session=True)
+        process = subprocess.Popen(
+            args, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+        )
         log.close()
         self.processes[name] = process
         return process
@@ -145,6 +157,7 @@ class Listener:
             stamp, value = StampedCodec.decode(payload)
             with self._lock:
                 self.received[topic].append((time.monotonic(), stamp, value))
+
         self.node.create_subscription(msg_type, topic, callback, BENCH_QOS, raw=True)
 
     def messages(self, topic: str) -> list[tuple[float, int, float]]:
@@ -207,9 +220,11 @@ def bag_series(path: Path) -> dict[str, list[tuple[int, float]]]:
 
 # --- real time: the sensor dies ----------------------------------------------------------------------
 
+
 @pytest.mark.timeout(60)
 def test_sensor_sigkill_in_real_time_zeroes_the_command_and_the_plant_keeps_running(
-        graph: Graph, listener: Listener) -> None:
+    graph: Graph, listener: Listener
+) -> None:
     from geometry_msgs.msg import TwistStamped, WrenchStamped
 
     timeout = 0.25  # long enough that a busy 2-core machine does not trip it before the kill
@@ -218,22 +233,32 @@ def test_sensor_sigkill_in_real_time_zeroes_the_command_and_the_plant_keeps_runn
     for name in ("wave_node", "reference_node", "sensor_node"):
         graph.start(name, scenario="nominal")
     graph.start("controller_node", controller="mrc", measurement_timeout=timeout)
-    plant = graph.start("plant_node", scenario="nominal", mode="realtime", duration=8.0,
-                        expected_subscribers=2, report_file=str(graph.workdir / "plant.json"))
+    plant = graph.start(
+        "plant_node",
+        scenario="nominal",
+        mode="realtime",
+        duration=8.0,
+        expected_subscribers=2,
+        report_file=str(graph.workdir / "plant.json"),
+    )
     assert wait_until(lambda: len(listener.messages("/surge/thrust_cmd")) > 400, 40), graph.log("plant_node")
     sensor = graph.processes["sensor_node"]
     os.killpg(sensor.pid, signal.SIGKILL)
     killed = time.monotonic()
     sensor.wait()
+
     def zeroed() -> bool:
         return any(t > killed and u == 0.0 for t, _, u in listener.messages("/surge/thrust_cmd"))
+
     assert wait_until(zeroed, 5.0), "no zero command after the sensor died"
     commands = listener.messages("/surge/thrust_cmd")
     before = [u for t, _, u in commands if t <= killed]
     first_zero = next(t for t, _, u in commands if t > killed and u == 0.0)
     reaction = first_zero - killed
-    print(f"sensor SIGKILL -> first 0 N command after {reaction * 1e3:.1f} ms "
-          f"(measurement_timeout {timeout * 1e3:.0f} ms + one period {DT * 1e3:.0f} ms)")
+    print(
+        f"sensor SIGKILL -> first 0 N command after {reaction * 1e3:.1f} ms "
+        f"(measurement_timeout {timeout * 1e3:.0f} ms + one period {DT * 1e3:.0f} ms)"
+    )
     assert before[-1] != 0.0
     # trip = last valid stamp + timeout, seen at the next reference (one period); 20 ms of delivery jitter
     assert reaction <= timeout + DT + 0.02
@@ -247,9 +272,11 @@ def test_sensor_sigkill_in_real_time_zeroes_the_command_and_the_plant_keeps_runn
 
 # --- lockstep: the controller dies -------------------------------------------------------------------
 
+
 @pytest.mark.timeout(90)
 def test_controller_sigkill_in_lockstep_names_the_topic_and_the_bag_is_finalised(
-        graph: Graph, listener: Listener, tmp_path: Path) -> None:
+    graph: Graph, listener: Listener, tmp_path: Path
+) -> None:
     from geometry_msgs.msg import WrenchStamped
 
     listener.record("/surge/thrust_cmd", WrenchStamped)
@@ -260,8 +287,14 @@ def test_controller_sigkill_in_lockstep_names_the_topic_and_the_bag_is_finalised
     # thrust_cmd has three readers: plant, recorder and this test's listener. Counting only two let the
     # controller start before the recorder had matched it (once: a bag with no command at all).
     graph.start("controller_node", scenario="nominal", expected_subscribers=3)
-    plant = graph.start("plant_node", scenario="nominal", step_timeout=1.0, real_time_factor=5.0,
-                        expected_subscribers=2, expected_clock_subscribers=3)
+    plant = graph.start(
+        "plant_node",
+        scenario="nominal",
+        step_timeout=1.0,
+        real_time_factor=5.0,
+        expected_subscribers=2,
+        expected_clock_subscribers=3,
+    )
     assert wait_until(lambda: len(listener.messages("/surge/thrust_cmd")) > 500, 40), graph.log("plant_node")
     controller = graph.processes["controller_node"]
     os.killpg(controller.pid, signal.SIGKILL)
@@ -282,9 +315,11 @@ def test_controller_sigkill_in_lockstep_names_the_topic_and_the_bag_is_finalised
 
 # --- sensor faults: NaN bursts and dropouts ----------------------------------------------------------
 
+
 @pytest.mark.timeout(60)
-def test_nan_bursts_in_lockstep_never_reach_the_thrust_command(graph: Graph, listener: Listener,
-                                                                tmp_path: Path) -> None:
+def test_nan_bursts_in_lockstep_never_reach_the_thrust_command(
+    graph: Graph, listener: Listener, tmp_path: Path
+) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
 
     statuses: list[DiagnosticStatus] = []
@@ -294,11 +329,22 @@ def test_nan_bursts_in_lockstep_never_reach_the_thrust_command(graph: Graph, lis
     graph.start("recorder_node", bag_path=str(bag), expected_samples=samples, dt=DT)
     graph.start("wave_node", scenario="noise_wave", expected_subscribers=2)
     graph.start("reference_node", scenario="noise_wave", expected_subscribers=2)
-    graph.start("sensor_node", scenario="noise_wave", fault_nan_rate=3.0, fault_nan_length=8, fault_seed=1,
-                expected_subscribers=2)
+    graph.start(
+        "sensor_node",
+        scenario="noise_wave",
+        fault_nan_rate=3.0,
+        fault_nan_length=8,
+        fault_seed=1,
+        expected_subscribers=2,
+    )
     graph.start("controller_node", controller="pid_de", status_rate=20.0, expected_subscribers=2)
-    plant = graph.start("plant_node", scenario="noise_wave", duration=5.0, expected_subscribers=2,
-                        expected_clock_subscribers=3)
+    plant = graph.start(
+        "plant_node",
+        scenario="noise_wave",
+        duration=5.0,
+        expected_subscribers=2,
+        expected_clock_subscribers=3,
+    )
     assert plant.wait(40) == 0, graph.log("plant_node")
     assert graph.processes["recorder_node"].wait(15) == 0
     series = bag_series(bag)
@@ -307,8 +353,12 @@ def test_nan_bursts_in_lockstep_never_reach_the_thrust_command(graph: Graph, lis
     assert len(commands) == samples and all(math.isfinite(u) for u in commands)
     nan_samples = sum(1 for y in measured if math.isnan(y))
     assert nan_samples >= 8  # the faults really were injected
-    assert wait_until(lambda: statuses and int(_status_value(statuses[-1], "dropped_measurement_non_finite"))
-                      == nan_samples, 5.0)
+    assert wait_until(
+        lambda: (
+            statuses and int(_status_value(statuses[-1], "dropped_measurement_non_finite")) == nan_samples
+        ),
+        5.0,
+    )
 
 
 def _status_value(status: object, key: str) -> str:
@@ -316,17 +366,32 @@ def _status_value(status: object, key: str) -> str:
 
 
 @pytest.mark.timeout(60)
-def test_dropouts_and_nan_bursts_in_real_time_leave_only_finite_commands(graph: Graph,
-                                                                          tmp_path: Path) -> None:
+def test_dropouts_and_nan_bursts_in_real_time_leave_only_finite_commands(
+    graph: Graph, tmp_path: Path
+) -> None:
     bag = tmp_path / "bag"
     graph.start("recorder_node", bag_path=str(bag))
     graph.start("wave_node", scenario="noise_wave", expected_subscribers=2)
     graph.start("reference_node", scenario="noise_wave", expected_subscribers=2)
-    graph.start("sensor_node", scenario="noise_wave", fault_nan_rate=4.0, fault_nan_length=6,
-                fault_dropout_rate=4.0, fault_dropout_length=6, fault_seed=2, expected_subscribers=2)
+    graph.start(
+        "sensor_node",
+        scenario="noise_wave",
+        fault_nan_rate=4.0,
+        fault_nan_length=6,
+        fault_dropout_rate=4.0,
+        fault_dropout_length=6,
+        fault_seed=2,
+        expected_subscribers=2,
+    )
     graph.start("controller_node", controller="mrc", expected_subscribers=2, measurement_timeout=0.25)
-    plant = graph.start("plant_node", scenario="noise_wave", mode="realtime", duration=4.0,
-                        expected_subscribers=2, expected_clock_subscribers=3)
+    plant = graph.start(
+        "plant_node",
+        scenario="noise_wave",
+        mode="realtime",
+        duration=4.0,
+        expected_subscribers=2,
+        expected_clock_subscribers=3,
+    )
     assert plant.wait(40) == 0, graph.log("plant_node")
     assert graph.stop("recorder_node") == 0
     series = bag_series(bag)
@@ -342,14 +407,40 @@ def test_dropouts_and_nan_bursts_in_real_time_leave_only_finite_commands(graph: 
 
 # --- parameter fuzz ----------------------------------------------------------------------------------
 
+
 def _random_value(rng: np.random.Generator, kind: int | None = None) -> ParameterValue:
     """A parameter value of type ``kind`` (random if None): plausible, extreme and nonsense values alike."""
     kind = int(rng.integers(1, 10)) if not kind else kind
     value = ParameterValue(type=kind)
-    floats = [math.nan, math.inf, -math.inf, 0.0, -0.0, 1e308, -1e308, 5e-324, float(rng.normal(0, 100)),
-              float(rng.uniform(-2, 2))]
-    words = ["", "imc", "mrc", "pid_de", "custom", "tustin", "zoh", "realtime", "none", "back_calculation",
-             "conditional_integration", "odometry", "\x00", "ü" * 300, "../../etc"]
+    floats = [
+        math.nan,
+        math.inf,
+        -math.inf,
+        0.0,
+        -0.0,
+        1e308,
+        -1e308,
+        5e-324,
+        float(rng.normal(0, 100)),
+        float(rng.uniform(-2, 2)),
+    ]
+    words = [
+        "",
+        "imc",
+        "mrc",
+        "pid_de",
+        "custom",
+        "tustin",
+        "zoh",
+        "realtime",
+        "none",
+        "back_calculation",
+        "conditional_integration",
+        "odometry",
+        "\x00",
+        "ü" * 300,
+        "../../etc",
+    ]
     if kind == ParameterType.PARAMETER_BOOL:
         value.bool_value = bool(rng.integers(2))
     elif kind == ParameterType.PARAMETER_INTEGER:
@@ -377,20 +468,24 @@ def _in_descriptor(value: ParameterValue, descriptor: object) -> bool:
         return False
     for bounds in descriptor.floating_point_range:
         if value.type == ParameterType.PARAMETER_DOUBLE and not (
-                bounds.from_value <= value.double_value <= bounds.to_value):
+            bounds.from_value <= value.double_value <= bounds.to_value
+        ):
             return False
     for bounds in descriptor.integer_range:
         if value.type == ParameterType.PARAMETER_INTEGER and not (
-                bounds.from_value <= value.integer_value <= bounds.to_value):
+            bounds.from_value <= value.integer_value <= bounds.to_value
+        ):
             return False
     return True
 
 
 def _python_value(value: ParameterValue) -> object:
-    return {ParameterType.PARAMETER_BOOL: value.bool_value,
-            ParameterType.PARAMETER_INTEGER: value.integer_value,
-            ParameterType.PARAMETER_DOUBLE: value.double_value,
-            ParameterType.PARAMETER_STRING: value.string_value}.get(value.type)
+    return {
+        ParameterType.PARAMETER_BOOL: value.bool_value,
+        ParameterType.PARAMETER_INTEGER: value.integer_value,
+        ParameterType.PARAMETER_DOUBLE: value.double_value,
+        ParameterType.PARAMETER_STRING: value.string_value,
+    }.get(value.type)
 
 
 @pytest.mark.timeout(90)
@@ -400,24 +495,46 @@ def test_parameter_fuzz_leaves_every_node_up_with_valid_parameters(graph: Graph,
     listener.record("/surge/thrust_cmd", WrenchStamped)
     for name in ("wave_node", "reference_node", "sensor_node", "controller_node"):
         graph.start(name, scenario="noise_wave")
-    plant = graph.start("plant_node", scenario="noise_wave", mode="realtime", duration=14.0,
-                        expected_subscribers=1)
+    plant = graph.start(
+        "plant_node", scenario="noise_wave", mode="realtime", duration=14.0, expected_subscribers=1
+    )
     assert wait_until(lambda: len(listener.messages("/surge/thrust_cmd")) > 100, 40), graph.log("plant_node")
     rng = np.random.default_rng(2026)
-    names = {node: listener.call(ListParameters, f"/{node}/list_parameters",
-                                 ListParameters.Request()).result.names for node in NODES}
-    types = {node: dict(zip(names[node], (d.type for d in listener.call(
-        DescribeParameters, f"/{node}/describe_parameters",
-        DescribeParameters.Request(names=names[node])).descriptors), strict=True)) for node in NODES}
+    names = {
+        node: listener.call(ListParameters, f"/{node}/list_parameters", ListParameters.Request()).result.names
+        for node in NODES
+    }
+    types = {
+        node: dict(
+            zip(
+                names[node],
+                (
+                    d.type
+                    for d in listener.call(
+                        DescribeParameters,
+                        f"/{node}/describe_parameters",
+                        DescribeParameters.Request(names=names[node]),
+                    ).descriptors
+                ),
+                strict=True,
+            )
+        )
+        for node in NODES
+    }
     tried = refused = 0
     end = time.monotonic() + 6.0
     while time.monotonic() < end:
         node = str(rng.choice(NODES))
         chosen = rng.choice(names[node], size=int(rng.integers(1, 4)), replace=False)
         # mostly values of the declared type (the nodes' own checks must refuse the bad ones), else any type
-        request = SetParameters.Request(parameters=[
-            ParameterMsg(name=str(n), value=_random_value(rng, types[node][n] if rng.random() < 0.7 else 0))
-            for n in chosen])
+        request = SetParameters.Request(
+            parameters=[
+                ParameterMsg(
+                    name=str(n), value=_random_value(rng, types[node][n] if rng.random() < 0.7 else 0)
+                )
+                for n in chosen
+            ]
+        )
         results = listener.call(SetParameters, f"/{node}/set_parameters", request).results
         tried += len(results)
         refused += sum(not r.successful for r in results)
@@ -425,10 +542,12 @@ def test_parameter_fuzz_leaves_every_node_up_with_valid_parameters(graph: Graph,
     assert refused > 0 and refused < tried
     for node in NODES:
         assert graph.processes[node].poll() is None, f"{node} died:\n{graph.log(node)}"
-        described = listener.call(DescribeParameters, f"/{node}/describe_parameters",
-                                  DescribeParameters.Request(names=names[node])).descriptors
-        values = listener.call(GetParameters, f"/{node}/get_parameters",
-                               GetParameters.Request(names=names[node])).values
+        described = listener.call(
+            DescribeParameters, f"/{node}/describe_parameters", DescribeParameters.Request(names=names[node])
+        ).descriptors
+        values = listener.call(
+            GetParameters, f"/{node}/get_parameters", GetParameters.Request(names=names[node])
+        ).values
         for name, descriptor, value in zip(names[node], described, values, strict=True):
             assert _in_descriptor(value, descriptor), f"{node}: {name} = {value} violates its descriptor"
         if node == "controller_node":
@@ -441,6 +560,7 @@ def test_parameter_fuzz_leaves_every_node_up_with_valid_parameters(graph: Graph,
 
 # --- live reconfiguration and arming -----------------------------------------------------------------
 
+
 def _set(listener: Listener, **values: object) -> list[object]:
     """Set controller_node parameters in one request; the per-parameter results."""
     parameters = []
@@ -451,8 +571,9 @@ def _set(listener: Listener, **values: object) -> list[object]:
         else:
             message.type, message.double_value = ParameterType.PARAMETER_DOUBLE, float(value)
         parameters.append(ParameterMsg(name=name, value=message))
-    return listener.call(SetParameters, "/controller_node/set_parameters",
-                         SetParameters.Request(parameters=parameters)).results
+    return listener.call(
+        SetParameters, "/controller_node/set_parameters", SetParameters.Request(parameters=parameters)
+    ).results
 
 
 @pytest.mark.timeout(60)
@@ -519,12 +640,32 @@ def _children(pid: int) -> dict[int, str]:
 
 @pytest.mark.timeout(60)
 def test_surge_sil_run_fails_in_one_line_when_the_controller_dies_and_keeps_the_bag(
-        tmp_path: Path, domain_id: int) -> None:
+    tmp_path: Path, domain_id: int
+) -> None:
     bag = tmp_path / "bag"
-    run = subprocess.Popen([sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "nominal",
-                            "--controller", "mrc", "--real-time-factor", "2", "--step-timeout", "1",
-                            "--bag", str(bag)], env=environment(domain_id), stdout=subprocess.PIPE,
-                           stderr=subprocess.PIPE, text=True, start_new_session=True)
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "surge_sil.cli",
+            "run",
+            "--scenario",
+            "nominal",
+            "--controller",
+            "mrc",
+            "--real-time-factor",
+            "2",
+            "--step-timeout",
+            "1",
+            "--bag",
+            str(bag),
+        ],
+        env=environment(domain_id),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         assert wait_until(lambda: any("controller_node" in c for c in _children(run.pid).values()), 30)
         controller = next(p for p, c in _children(run.pid).items() if "controller_node" in c)
@@ -549,12 +690,13 @@ def test_surge_sil_run_fails_in_one_line_when_the_controller_dies_and_keeps_the_
     assert 0 < len(commands) < 10_001 and len(speeds) == len(commands) + 1
 
 
-
 # --- the real-robot preset ---------------------------------------------------------------------------
 
+
 @pytest.mark.timeout(60)
-def test_rov_dropin_preset_starts_disarmed_checks_frames_and_times_out(graph: Graph,
-                                                                       listener: Listener) -> None:
+def test_rov_dropin_preset_starts_disarmed_checks_frames_and_times_out(
+    graph: Graph, listener: Listener
+) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
     from geometry_msgs.msg import TwistStamped, WrenchStamped
     from nav_msgs.msg import Odometry
@@ -565,9 +707,11 @@ def test_rov_dropin_preset_starts_disarmed_checks_frames_and_times_out(graph: Gr
     listener.record("/thrusters/surge", WrenchStamped)
     dvl = listener.node.create_publisher(Odometry, "/dvl/odom", 10)
     setpoint = listener.node.create_publisher(TwistStamped, "/surge/reference", 10)
-    controller = graph.start("controller_node", files=(f"{ROOT}/config/rov_dropin.yaml",),
-                             remap={"/surge/measured_speed": "/dvl/odom",
-                                    "/surge/thrust_cmd": "/thrusters/surge"})
+    controller = graph.start(
+        "controller_node",
+        files=(f"{ROOT}/config/rov_dropin.yaml",),
+        remap={"/surge/measured_speed": "/dvl/odom", "/surge/thrust_cmd": "/thrusters/surge"},
+    )
 
     def send(speed: float, frame: str = "base_link", pings: int = 10) -> None:
         for _ in range(pings):  # a 20 Hz DVL

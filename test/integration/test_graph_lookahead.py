@@ -33,10 +33,12 @@ def test_lookahead_keeps_the_run_equal_to_the_simulation_under_a_tight_watchdog(
     assert LOCKSTEP_LOOKAHEAD / rate_hz > 2 * TIGHT_TIMEOUT_S  # early references would trip it
     tight = tmp_path / "tight_watchdog.yaml"
     tight.write_text(
-        yaml.safe_dump({
-            "/**": {"ros__parameters": {}},  # what the offline config reads (nothing here)
-            "/controller_node": {"ros__parameters": {"measurement_timeout": TIGHT_TIMEOUT_S}},
-        })
+        yaml.safe_dump(
+            {
+                "/**": {"ros__parameters": {}},  # what the offline config reads (nothing here)
+                "/controller_node": {"ros__parameters": {"measurement_timeout": TIGHT_TIMEOUT_S}},
+            }
+        )
     )
     bag = tmp_path / "bag"
     result = surge_sil(

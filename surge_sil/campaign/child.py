@@ -1,0 +1,150 @@
+"""One attempt of one run, in its own process: run the graph, score the bag, check it against ``sampled``.
+
+``python -m surge_sil.campaign.child JOB.json RESULT.json BAG LOGDIR`` (started by runner.py with the
+run's ROS_DOMAIN_ID). ``_run_graph`` is the campaign's one use of the graph API; the bag is scored with
+the analyzer (surge_sil.analysis.analyzer) and compared with ``simulate --mode sampled`` for the seed.
+Exit 0 ok, 2 bad input (no retry), 7 the run failed, 130 interrupted; the result JSON says the same.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from surge_sil.campaign.model import RunJob
+from surge_sil.errors import ExitCode
+
+__all__ = ["DETERMINISM_RTOL", "determinism_check", "main", "run_attempt"]
+
+#: The determinism gate: bag vs ``simulate --mode sampled``, relative to each signal's range (metrics:
+#: relative to max(|value|, 1 unit): a metric near 0, e.g. a 1e-5 % overshoot, is not held to 1e-9 of itself).
+DETERMINISM_RTOL = 1e-9
+
+
+def _run_graph(job: RunJob, config: Any, config_files: Sequence[Path], bag: Path, logs: Path) -> str:
+    """Run the job's graph once (the campaign's only use of the graph API); its CPU placement line.
+
+    Raises the graph's GraphError when a node dies, times out or cannot start.
+    """
+    from surge_sil.graph.launcher import NODES, RunSpec, run
+
+    spec = RunSpec(
+        config=config,
+        config_files=tuple(config_files),
+        scenario=job.key.scenario,
+        controller=job.preset,
+        bag=bag,
+        seed=job.key.seed,
+        mode=job.mode,
+        duration=job.duration,
+        discretization=job.discretization,
+        real_time_factor=job.real_time_factor,
+        step_timeout=job.step_timeout,
+        connect_timeout=job.connect_timeout,
+        nodes=NODES,
+        log_dir=logs / "nodes",
+        cpu_affinity=job.cpu_affinity,
+        executables={"controller_node": job.command} if job.command else {},
+    )
+    return run(spec, compose=job.compose).placement
+
+
+def determinism_check(job: RunJob, config: Any, run: Any) -> dict[str, Any]:
+    """Compare the analysed bag with ``simulate --mode sampled`` for the same seed (signals and metrics)."""
+    from surge_sil.core.simulate import simulate
+
+    if not job.determinism:
+        return {"checked": False}
+    sim = simulate(
+        config,
+        job.key.scenario,
+        job.preset,
+        mode="sampled",
+        seed=job.key.seed,
+        method=job.discretization,
+        duration=job.duration,
+    )
+    signals = {}
+    for name, bag_values, sim_values in (("y", run.y, sim.y[0]), ("u", run.u, sim.u[0])):
+        if bag_values.shape != sim_values.shape:
+            signals[name] = float("inf")
+            continue
+        span = float(np.ptp(sim_values)) or 1.0
+        signals[name] = float(np.max(np.abs(bag_values - sim_values)) / span)
+    sampled = {k: float(v[0]) for k, v in sim.metrics(run.window).items()}
+    metric_rel = {
+        key: abs(run.metrics[key] - sampled[key]) / max(abs(run.metrics[key]), abs(sampled[key]), 1.0)
+        for key in sampled
+        if np.isfinite(run.metrics[key]) or np.isfinite(sampled[key])
+    }
+    worst_signal = max(signals.values())
+    worst_metric = max(metric_rel.values(), default=0.0)
+    return {
+        "checked": True,
+        "ok": bool(worst_signal <= DETERMINISM_RTOL and worst_metric <= DETERMINISM_RTOL),
+        "signal_rel": signals,
+        "max_signal_rel": worst_signal,
+        "max_metric_rel": worst_metric,
+        "sampled_metrics": sampled,
+    }
+
+
+def run_attempt(job: RunJob, bag: Path, logs: Path) -> dict[str, Any]:
+    """The child's work: write the parameter files, run the graph, score the bag, check determinism."""
+    from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
+    from surge_sil.core.config import load_config
+
+    params = logs / "params"
+    params.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, text in job.files:
+        (params / name).write_text(text)
+        paths.append((params / name).resolve())
+    config = load_config(paths[: job.base_files], extra=paths[job.base_files :])
+    placement = _run_graph(job, config, paths, bag, logs)
+    run = analyze_bag(bag, AnalysisOptions())
+    if job.mode == "lockstep" and run.y.size != job.samples:
+        return {
+            "status": "failed",
+            "reason": f"{bag}: {run.y.size} samples in the bag, {job.samples} expected",
+        }
+    return {
+        "status": "ok",
+        "metrics": run.metrics,
+        "determinism": determinism_check(job, config, run),
+        "placement": placement,
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry of one attempt: ``JOB.json RESULT.json BAG LOGDIR``; exit 0 ok, 2 bad input, 7 failed, 130."""
+    from surge_sil.core.errors import ConfigError, SurgeSilError, UnknownNameError
+
+    job_file, result_file, bag, logs = (Path(a) for a in (argv if argv is not None else sys.argv[1:]))
+    job = RunJob.from_json(json.loads(job_file.read_text()))
+    code: int = ExitCode.OK
+    try:
+        data = run_attempt(job, bag, logs)
+        code = 0 if data["status"] == "ok" else ExitCode.GRAPH_FAILED
+    except KeyboardInterrupt:
+        data, code = {"status": "interrupted"}, ExitCode.INTERRUPTED
+    except (ConfigError, UnknownNameError) as error:  # bad input: another attempt would fail the same way
+        data, code = {"status": "failed", "reason": str(error)}, ExitCode.USAGE
+    except SurgeSilError as error:  # the graph failed (GraphError) or left a bag the analyzer refuses
+        data, code = {"status": "failed", "reason": str(error)}, ExitCode.GRAPH_FAILED
+    except Exception as error:  # noqa: BLE001 - a bug: say what it was in the run's failure line
+        data = {"status": "failed", "reason": f"internal error: {type(error).__name__}: {error}"}
+        code = ExitCode.GRAPH_FAILED
+    result_file.write_text(json.dumps(data, default=float))
+    if data.get("reason"):
+        print(data["reason"], file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

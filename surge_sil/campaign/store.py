@@ -1,0 +1,121 @@
+"""The --out directory: where each run's bag, record and logs go, and which runs are already complete.
+
+Layout: ``<out>/<scenario>/<controller>/seed<k>/`` is the run's bag (a rosbag2 directory);
+``<out>/_runs/<scenario>/<controller>/seed<k>/`` holds its record (``record.json``, written once the run
+has succeeded) and each attempt's job, result and node logs; ``<out>/campaign.json``, ``junit.xml`` and
+``report.html`` describe the whole campaign. A run is complete, and skipped when the same command is run
+again, when its record says ok for the same job and its bag is finalised (metadata.yaml written) with the
+declared number of messages on every /surge topic (lockstep).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from surge_sil.campaign.model import CampaignError, RunJob, RunKey, RunResult
+
+__all__ = [
+    "CAMPAIGN_FILE",
+    "RUNS_DIR",
+    "completed_run",
+    "read_campaign",
+    "record_path",
+    "run_dir",
+    "save_record",
+]
+
+RUNS_DIR = "_runs"
+CAMPAIGN_FILE = "campaign.json"
+#: Topics a lockstep bag holds exactly one message per sample of.
+SAMPLE_TOPICS = (
+    "/surge/true_speed",
+    "/surge/measured_speed",
+    "/surge/thrust_cmd",
+    "/surge/reference",
+    "/surge/disturbance",
+)
+
+
+def run_dir(out: Path, key: RunKey) -> Path:
+    """The run's record and logs directory."""
+    return out / RUNS_DIR / key.scenario / key.label / f"seed{key.seed}"
+
+
+def record_path(out: Path, key: RunKey) -> Path:
+    """The run's record: its RunResult as JSON, written once it has succeeded."""
+    return run_dir(out, key) / "record.json"
+
+
+def save_record(out: Path, result: RunResult) -> None:
+    """Write a finished run's record (atomically: a half-written record never looks complete)."""
+    path = record_path(out, result.key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scratch = path.with_suffix(".tmp")
+    scratch.write_text(json.dumps(result.to_json(), indent=1, default=float))
+    scratch.replace(path)
+
+
+def message_counts(bag: Path) -> dict[str, int] | None:
+    """Message count per topic from a finalised bag's metadata.yaml; None if it was never finalised."""
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        return {
+            entry["topic_metadata"]["name"]: int(entry["message_count"])
+            for entry in info["topics_with_message_count"]
+        }
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
+        return None
+
+
+def bag_complete(bag: Path, job: RunJob) -> bool:
+    """Finalised, and (lockstep) one message per sample on every /surge topic."""
+    counts = message_counts(bag)
+    if counts is None or not any((bag / name).suffix == ".mcap" for name in (p.name for p in bag.iterdir())):
+        return False
+    return job.mode != "lockstep" or all(counts.get(topic) == job.samples for topic in SAMPLE_TOPICS)
+
+
+def completed_run(out: Path, job: RunJob) -> RunResult | None:
+    """The run's result if it is complete in ``out``; otherwise its leftovers are removed and None returned.
+
+    Raises CampaignError when ``out`` holds this cell from a different job (other parameters): resuming
+    would mix two campaigns.
+    """
+    bag, record = job.key.bag(out), record_path(out, job.key)
+    try:
+        result = RunResult.from_json(json.loads(record.read_text()))
+    except (OSError, ValueError, TypeError, KeyError):
+        result = None
+    if result is not None and result.status == "ok":
+        if result.fingerprint != job.fingerprint:
+            raise CampaignError(
+                f"{out}: run {job.key.name} there was made with other parameters; "
+                "use a new --out (or delete that directory)"
+            )
+        if bag.is_dir() and bag_complete(bag, job):
+            result.resumed = True
+            return result
+    shutil.rmtree(bag, ignore_errors=True)
+    shutil.rmtree(run_dir(out, job.key), ignore_errors=True)
+    return None
+
+
+def read_campaign(directory: Path) -> dict[str, Any]:
+    """An earlier campaign's ``campaign.json`` (for --baseline)."""
+    path = directory / CAMPAIGN_FILE if directory.is_dir() else directory
+    try:
+        data = json.loads(path.read_text())
+    except OSError as error:
+        raise CampaignError(
+            f"{path}: cannot read the baseline ({error.strerror}); give an earlier --out"
+        ) from None
+    except ValueError:
+        raise CampaignError(f"{path}: not a campaign.json") from None
+    if not isinstance(data, dict) or "runs" not in data or "summary" not in data:
+        raise CampaignError(f"{path}: not a campaign.json (no runs/summary)")
+    return data

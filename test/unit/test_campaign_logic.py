@@ -1,0 +1,173 @@
+"""The campaign's logic without a graph: the matrix, domain claims, gates, junit, resume bookkeeping."""
+
+from __future__ import annotations
+
+import threading
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from surge_sil.campaign import CampaignError, Plan, RunKey, RunResult, parse_entries, parse_seeds
+from surge_sil.campaign.domains import DomainRange, claim_domain, parse_domains, try_claim
+from surge_sil.campaign.gates import baseline_failures, parse_threshold, run_failures, threshold_failures
+from surge_sil.campaign.matrix import build_jobs, load_campaign_file
+from surge_sil.campaign.reports import summarize_runs, write_junit
+from surge_sil.campaign.store import completed_run, save_record
+from surge_sil.core.metrics import METRIC_KEYS
+
+
+def metrics(**values: float) -> dict[str, float]:
+    return {key: values.get(key, 1.0) for key in METRIC_KEYS}
+
+
+def test_seeds_ranges_lists_and_refusals() -> None:
+    assert parse_seeds("0:3") == (0, 1, 2)
+    assert parse_seeds("0,3,7") == (0, 3, 7)
+    assert parse_seeds("5") == (5,) and parse_seeds([1, 2]) == (1, 2)
+    for bad in ("3:1", "a:b", "1,1", "-1", True):
+        with pytest.raises(CampaignError):
+            parse_seeds(bad)
+
+
+def test_domain_claims_exclude_each_other_across_threads_and_are_released(tmp_path: Path) -> None:
+    domains = DomainRange(5, 6)
+    first = try_claim(domains, tmp_path)
+    taken: list = []
+    thread = threading.Thread(target=lambda: taken.append(try_claim(domains, tmp_path)))
+    thread.start()
+    thread.join()
+    assert first is not None and first.domain == 5 and [claim.domain for claim in taken] == [6]
+    assert try_claim(domains, tmp_path) is None  # both held
+    first.release()
+    with claim_domain(domains, directory=tmp_path, timeout_s=1.0) as again:
+        assert again.domain == 5
+    assert parse_domains("42") == DomainRange(42, 42) and str(parse_domains("40-99")) == "40-99"
+    for bad in ("9-3", "x", "0-300"):
+        with pytest.raises(CampaignError.__mro__[1]):
+            parse_domains(bad)
+
+
+def test_thresholds_on_runs_and_means() -> None:
+    assert parse_threshold("mean: rise_s < 1").on_mean
+    for bad in ("rise_s=1", "speed<1", "rise_s<x"):
+        with pytest.raises(CampaignError):
+            parse_threshold(bad)
+    plan = Plan(entries=parse_entries(["a", "b"]), scenarios=("s",), seeds=(0, 1), out=Path("out"))
+    results = [
+        RunResult(RunKey("s", label, seed), "ok", metrics(rise_s=rise))
+        for label, seed, rise in (("a", 0, 0.5), ("a", 1, 0.7), ("b", 0, 1.2), ("b", 1, 0.9))
+    ]
+    summary = summarize_runs(plan, results)
+    assert summary["s"]["a"]["rise_s"]["mean"] == pytest.approx(0.6)
+    per_run = threshold_failures([parse_threshold("rise_s<1")], results, summary)
+    assert [f.case for f in per_run] == ["s/b/seed0"]
+    assert "rise_s = 1.200 fails < 1" in per_run[0].line()
+    on_mean = threshold_failures([parse_threshold("mean:rise_s<=0.6")], results, summary)
+    assert [f.case for f in on_mean] == ["s/b/mean"]
+
+
+def test_baseline_fails_only_beyond_tolerance_and_notes_what_it_lacks() -> None:
+    plan = Plan(entries=parse_entries(["a"]), scenarios=("s",), seeds=(0, 1), out=Path("out"))
+    base = [RunResult(RunKey("s", "a", 0), "ok", metrics(rms=1.0))]
+    new = [
+        RunResult(RunKey("s", "a", 0), "ok", metrics(rms=1.04)),
+        RunResult(RunKey("s", "a", 1), "ok", metrics()),
+    ]
+    baseline = {
+        "runs": [{"scenario": "s", "controller": "a", "seed": 0, "metrics": base[0].metrics}],
+        "summary": summarize_runs(plan, base),
+    }
+    failures, notes = baseline_failures(baseline, new, summarize_runs(plan, new), {}, 0.05, "B")
+    assert failures == [] and notes == ["s/a/seed1: not in the baseline B"]
+    failures, _ = baseline_failures(baseline, new, summarize_runs(plan, new), {"rms": 0.01}, 0.05, "B")
+    assert [f.case for f in failures] == ["s/a/seed0", "s/a/mean"]
+    assert "rms = 1.040 is worse than the baseline 1.000 (+4.00 %, tolerance 1 %" in failures[0].message
+
+
+def test_failed_runs_and_nondeterministic_bags_are_failures_and_junit_names_them(tmp_path: Path) -> None:
+    plan = Plan(entries=parse_entries(["a"]), scenarios=("s",), seeds=(0, 1, 2), out=tmp_path)
+    results = [
+        RunResult(
+            RunKey("s", "a", 0), "failed", attempts=["attempt 1: plant_node failed", "attempt 2: same"]
+        ),
+        RunResult(
+            RunKey("s", "a", 1),
+            "ok",
+            metrics(),
+            determinism={"checked": True, "ok": False, "max_signal_rel": 1e-6, "max_metric_rel": 1e-7},
+        ),
+        RunResult(RunKey("s", "a", 2), "interrupted"),
+    ]
+    failures = run_failures(results)
+    assert [f.case for f in failures] == ["s/a/seed0", "s/a/seed1"]
+    assert "after 2 attempt(s); attempt 2: same" in failures[0].message
+    assert "graph not deterministic" in failures[1].message
+    write_junit(tmp_path / "junit.xml", plan, results, failures, mean_cases=False)
+    suite = ET.parse(tmp_path / "junit.xml").getroot().find("testsuite")
+    cases = {case.get("name"): case for case in suite}
+    assert list(cases) == ["s/a/seed0", "s/a/seed1", "s/a/seed2"]
+    assert cases["s/a/seed0"].find("error") is not None and cases["s/a/seed1"].find("failure") is not None
+    assert cases["s/a/seed2"].find("skipped") is not None
+    assert (suite.get("tests"), suite.get("errors"), suite.get("failures"), suite.get("skipped")) == (
+        "3",
+        "1",
+        "1",
+        "1",
+    )
+
+
+def test_campaign_file_entries_and_jobs(tmp_path: Path) -> None:
+    tuned = tmp_path / "tuned.yaml"
+    tuned.write_text("/**:\n  ros__parameters:\n    controllers:\n      pid_woa: {kp: 130.0}\n")
+    campaign = tmp_path / "c.yaml"
+    campaign.write_text(
+        "scenarios: [nominal]\nseeds: '0:2'\nduration: 2.0\n"
+        "controllers: [mrc, {name: woa_tuned, preset: pid_woa, params_file: tuned.yaml},"
+        " {name: woa_kp140, preset: pid_woa, params: {kp: 140.0}}]\n"
+        "require: ['rise_s<2']\ntolerance: {default: 0.1, rms: 0.2}\n"
+    )
+    fields = load_campaign_file(campaign)
+    assert [e.label for e in fields["entries"]] == ["mrc", "woa_tuned", "woa_kp140"]
+    assert fields["entries"][1].params_files == (tuned.resolve(),)
+    assert fields["default_tolerance"] == 0.1 and fields["tolerances"] == (("rms", 0.2),)
+    jobs = build_jobs(Plan(out=tmp_path / "out", **fields))
+    assert [j.key.name for j in jobs][:2] == ["nominal/mrc/seed0", "nominal/mrc/seed1"] and len(jobs) == 6
+    assert jobs[0].samples == 401 and jobs[0].determinism
+    assert len({j.fingerprint for j in jobs}) == 6  # a seed or a gain changes the run
+    assert "kp: 140.0" in jobs[-1].files[-1][1]
+    campaign.write_text("scenarios: [nominal]\ncontroler: [mrc]\n")
+    with pytest.raises(CampaignError, match="unknown key.*controler"):
+        load_campaign_file(campaign)
+    with pytest.raises(CampaignError, match="unknown controller preset 'nope'"):
+        build_jobs(Plan(entries=parse_entries(["nope"]), scenarios=("nominal",), seeds=(0,), out=tmp_path))
+
+
+def test_resume_keeps_complete_runs_only_and_refuses_another_campaigns_out(tmp_path: Path) -> None:
+    plan = Plan(
+        entries=parse_entries(["mrc"]), scenarios=("nominal",), seeds=(0,), out=tmp_path, duration=1.0
+    )
+    (job,) = build_jobs(plan)
+    bag = job.key.bag(tmp_path)
+    bag.mkdir(parents=True)
+    (bag / "seed0.mcap").write_bytes(b"")
+    counts = "".join(
+        f"    - topic_metadata: {{name: {t}}}\n      message_count: {job.samples}\n"
+        for t in ("/surge/true_speed", "/surge/measured_speed", "/surge/thrust_cmd", "/surge/reference")
+    )
+    (bag / "metadata.yaml").write_text(
+        f"rosbag2_bagfile_information:\n  topics_with_message_count:\n{counts}"
+    )
+    save_record(tmp_path, RunResult(job.key, "ok", metrics(), fingerprint=job.fingerprint))
+    assert completed_run(tmp_path, job) is None and not bag.exists()  # /surge/disturbance missing: rerun
+    bag.mkdir(parents=True)
+    (bag / "seed0.mcap").write_bytes(b"")
+    counts += f"    - topic_metadata: {{name: /surge/disturbance}}\n      message_count: {job.samples}\n"
+    (bag / "metadata.yaml").write_text(
+        f"rosbag2_bagfile_information:\n  topics_with_message_count:\n{counts}"
+    )
+    save_record(tmp_path, RunResult(job.key, "ok", metrics(), fingerprint=job.fingerprint))
+    assert completed_run(tmp_path, job).resumed
+    save_record(tmp_path, RunResult(job.key, "ok", metrics(), fingerprint="another"))
+    with pytest.raises(CampaignError, match="made with other parameters"):
+        completed_run(tmp_path, job)
