@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from surge_sil.core.errors import SurgeSilError
+from surge_sil.errors import ExitCode
 
 __all__ = ["CampaignError", "Entry", "Plan", "RunJob", "RunKey", "RunResult"]
 
@@ -29,7 +30,7 @@ _NOT_DECISIVE = (
 class CampaignError(SurgeSilError):
     """Bad campaign input: an unknown name, a malformed gate or file, an --out of another campaign."""
 
-    exit_code = 2
+    exit_code = ExitCode.USAGE
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from typing import Any
 import yaml
 
 from surge_sil.campaign.model import CampaignError, RunJob, RunKey, RunResult
+from surge_sil.interface import TOPIC_CLOCK, TOPICS
 
 __all__ = [
     "CAMPAIGN_FILE",
@@ -32,13 +33,7 @@ __all__ = [
 RUNS_DIR = "_runs"
 CAMPAIGN_FILE = "campaign.json"
 #: Topics a lockstep bag holds exactly one message per sample of.
-SAMPLE_TOPICS = (
-    "/surge/true_speed",
-    "/surge/measured_speed",
-    "/surge/thrust_cmd",
-    "/surge/reference",
-    "/surge/disturbance",
-)
+SAMPLE_TOPICS = tuple(topic.name for topic in TOPICS if topic.name != TOPIC_CLOCK)
 
 
 def run_dir(out: Path, key: RunKey) -> Path:
