@@ -9,10 +9,11 @@ from typing import Any
 
 from surge_sil.cli.arguments import add_config_arguments, add_format_argument, load_from_args
 from surge_sil.core.config import CONFIG_FILES, default_config_files
-from surge_sil.errors import ExitCode, exit_code_epilog
+from surge_sil.errors import ExitCode, SurgeSilError, exit_code_epilog
 from surge_sil.formatting import render_results
 from surge_sil.graph.launcher import (
     CPU_AFFINITIES,
+    EXTERNAL_CONTROLLER,
     MODES,
     NODES,
     RunOutcome,
@@ -91,7 +92,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=[],
         choices=NODES,
         metavar="NODE",
-        help="do not start NODE (e.g. run your own controller_node in its place); repeatable",
+        help="do not start NODE (e.g. run your own controller in controller_node's place); repeatable",
+    )
+    parser.add_argument(
+        "--controller-label",
+        default=EXTERNAL_CONTROLLER,
+        metavar="LABEL",
+        help="with --no-node controller_node: the name the bag's metadata and the table give the controller "
+        f"you run (default: {EXTERNAL_CONTROLLER}); --controller is then not used",
     )
     parser.add_argument(
         "--cpu-affinity",
@@ -144,7 +152,10 @@ def handle(args: argparse.Namespace) -> int:
     # (launcher._raise_design_error), not before every run.
     config = load_from_args(args, validate_controllers=False)
     config.scenario(args.scenario)
-    presets = list(presets_to_run(config, args.controller))
+    external = "controller_node" in args.no_node
+    if external and not args.controller_label.strip():
+        raise SurgeSilError("--controller-label: must not be empty")
+    presets = [args.controller_label] if external else list(presets_to_run(config, args.controller))
     bags, run_dir = _bags(args, presets)
     for bag in bags.values():
         check_new_bag(bag)

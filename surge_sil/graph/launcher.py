@@ -62,11 +62,17 @@ LOCKSTEP_LOOKAHEAD = 40
 FASTDDS_PROFILE = "fastdds_sil.xml"
 #: Environment variables through which Fast DDS 2.x (Jazzy) and 3.x read a profile file.
 FASTDDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+#: Default label of a controller this package did not start (a graph without controller_node), and the
+#: ``law`` its bag records in place of a preset's parameters.
+EXTERNAL_CONTROLLER = "external"
 
 
 @dataclass(frozen=True)
 class RunSpec:
-    """What to run: one scenario with one preset, and how."""
+    """What to run: one scenario with one preset, and how.
+
+    Without controller_node in ``nodes`` the controller is external and ``controller`` is its label.
+    """
 
     config: SilConfig
     config_files: tuple[Path, ...]
@@ -86,6 +92,11 @@ class RunSpec:
     #: Node name -> command started in its place, with the same ``--ros-args`` (e.g. a user's own
     #: controller as ``controller_node``); multi-process runs only.
     executables: Mapping[str, Sequence[str]] = field(default_factory=dict)
+
+    @property
+    def external_controller(self) -> bool:
+        """Whether a controller this package did not start drives the plant (no controller_node)."""
+        return "controller_node" not in self.nodes
 
     @property
     def samples(self) -> int:
@@ -127,7 +138,11 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
     """
     readers = expected_readers(spec)
     scenario = spec.config.scenario(spec.scenario)
-    preset = spec.config.controller(spec.controller)
+    if spec.external_controller:  # no preset: the bag records the user's label and no parameters
+        controller_params = {"law": EXTERNAL_CONTROLLER}
+    else:
+        preset = spec.config.controller(spec.controller)
+        controller_params = {"law": preset.law, **preset.params}
     shared = {
         "use_sim_time": True,
         "scenario": spec.scenario,
@@ -154,7 +169,7 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
         "expected_samples": spec.samples if spec.mode == "lockstep" else 0,
         "scenario": spec.scenario,
         "controller": spec.controller,
-        "controller_params": json.dumps({"law": preset.law, **preset.params}),
+        "controller_params": json.dumps(controller_params),
         "seed": str(spec.seed),
         "dt": spec.config.plant.dt,
         "mode": spec.mode,

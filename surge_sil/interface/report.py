@@ -34,6 +34,7 @@ class PlantReport:
     jitter_us: dict[str, float] | None = None
     latency_us: dict[str, float] | None = None
     late_steps: int | None = None
+    off_grid_commands: int | None = None  # real time: commands whose stamp is no sample of the run
 
     @classmethod
     def running(cls, mode: str, samples: int) -> PlantReport:

@@ -3,13 +3,17 @@
 Lockstep (default): publishes /clock and y_k on /surge/true_speed stamped t_k = k·dt, then waits for the
 command u_k and the disturbance d_k stamped t_k (buffered by stamp, never by arrival order) before it
 steps to t_{k+1}; after ``step_timeout`` s of waiting it names the missing topic(s) and exits non-zero.
-The last sample N-1 still gets its command; the plant does not step after it. Before k = 0 it waits
-until its readers and writers are matched (``expected_subscribers``, ``expected_clock_subscribers``).
+A command stamped anything but the t_k it waits for ends the run at once with a line naming the
+contract (LOCKSTEP_COMMAND_RULE). The last sample N-1 still gets its command; the plant does not step
+after it. Before k = 0 it waits until its readers and writers are matched (``expected_subscribers``,
+``expected_clock_subscribers``).
 
-Real time: a wall-clock schedule at rate_hz steps the plant with the last command received and the
-newest disturbance stamped at or before the current sample (held, as on hardware), and measures the
-step-period jitter and the sensor-to-command latency (time from publishing y_k to receiving u_k),
-logged and written to ``report_file`` at shutdown.
+Real time: a wall-clock schedule at rate_hz steps the plant with the latest command received, whatever
+its stamp (arrival order, as hardware does), and the newest disturbance stamped at or before the current
+sample (held); it measures the step-period jitter and, for commands stamped with a sample of the run,
+the sensor-to-command latency (time from publishing y_k to receiving u_k), logged and written to
+``report_file`` at shutdown. The run ends on schedule: at the command that answers the last sample, or
+FINAL_COMMAND_WAIT_S after it was published.
 
 ``report_file`` (both modes) says "running" from k = 0 (``surge-sil run`` places the loop's nodes on
 CPUs then) and holds the run's summary once the plant is done.
@@ -36,6 +40,7 @@ from surge_sil.interface import (
     NS_PER_S,
     TOPIC_CLOCK,
     TOPIC_DISTURBANCE,
+    TOPIC_MEASURED_SPEED,
     TOPIC_THRUST_CMD,
     TOPIC_TRUE_SPEED,
     StampedCodec,
@@ -48,6 +53,13 @@ from surge_sil.nodes.wire import BENCH_QOS
 
 MODES = ("lockstep", "realtime")
 CONNECT_POLL_NS = 2_000_000
+#: What an external controller must do in lockstep (README "Your own controller" states the same).
+LOCKSTEP_COMMAND_RULE = (
+    f"in lockstep each command must carry the header.stamp of the {TOPIC_MEASURED_SPEED} it answers "
+    '(see README "Your own controller"); in real time any stamp is accepted'
+)
+#: Real time: wall seconds the last sample waits for its command (capped by step_timeout) before the run ends.
+FINAL_COMMAND_WAIT_S = 0.5
 
 
 def percentiles_us(values_ns: Sequence[float] | np.ndarray) -> dict[str, float]:
@@ -194,9 +206,8 @@ class PlantNode(BenchNode):
         return k, value
 
     def _on_command(self, payload: bytes) -> None:
-        sample = self._sample_of(payload, TOPIC_THRUST_CMD)
-        if sample is not None:
-            self.stepper.on_command(*sample)
+        if not self.finished:
+            self.stepper.on_command(*self.codec.decode(payload))
 
     def _on_disturbance(self, payload: bytes) -> None:
         sample = self._sample_of(payload, TOPIC_DISTURBANCE)
@@ -329,6 +340,11 @@ class PlantNode(BenchNode):
                 f"sensor-to-command "
                 f"latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us; "
                 f"{summary.late_steps} steps held an older command"
+                + (
+                    f"; {summary.off_grid_commands} commands stamped off the sample grid (applied by arrival)"
+                    if summary.off_grid_commands
+                    else ""
+                )
             )
         self._write_report(summary)
 
@@ -344,8 +360,8 @@ class Stepper(Protocol):
         """Whether an input stamped sample k is still of use."""
         ...
 
-    def on_command(self, k: int, value: float) -> None:
-        """u_k arrived."""
+    def on_command(self, stamp_ns: int, value: float) -> None:
+        """A command stamped ``stamp_ns`` arrived."""
         ...
 
     def on_disturbance(self, k: int, value: float) -> None:
@@ -385,8 +401,19 @@ class LockstepStepper:
         """Inputs of samples already stepped are stale."""
         return k >= self.join.next
 
-    def on_command(self, k: int, value: float) -> None:
-        """Buffer u_k by stamp and step as far as the inputs go."""
+    def on_command(self, stamp_ns: int, value: float) -> None:
+        """Take u_k stamped t_k of the sample waited for and step; any other stamp fails the run at once."""
+        node = self.node
+        if node.k < 0:  # before t = 0 a command answers no measurement
+            node.stale_messages += 1
+            return
+        k = self.join.next
+        if node.grid.index(stamp_ns) != k:
+            node.fail(
+                f"{node.command_subscription.topic_name} stamped {stamp_ns / NS_PER_S:.3f} s while waiting "
+                f"for sample {k} (t = {node.grid.time(k):.3f} s): {LOCKSTEP_COMMAND_RULE}"
+            )
+            return
         self.join.put(TOPIC_THRUST_CMD, k, value)
         self._advance()
 
@@ -457,23 +484,34 @@ class RealTimeStepper:
 
     def __init__(self, node: PlantNode) -> None:
         self.node = node
-        self.last_command = (-1, 0.0)  # (sample, value) of the newest command: what real time holds
+        self.last_command = 0.0  # the latest command received: what real time holds
+        self.answered = -1  # newest sample a command answered (its stamp, else the sample out at arrival)
         self.last_disturbance = (-1, 0.0)
         self.disturbances: dict[int, float] = {}
         self.late_steps = 0
+        self.off_grid_commands = 0
 
     def accepts(self, k: int) -> bool:
         """Every on-grid input counts in real time (a late one is still the newest, or ignored by age)."""
         return True
 
-    def on_command(self, k: int, value: float) -> None:
-        """Hold the newest command; measure its latency; the final sample's command ends the run."""
+    def on_command(self, stamp_ns: int, value: float) -> None:
+        """Hold the latest command whatever its stamp (arrival order); the last sample's answer ends the run.
+
+        A sample's stamp gives the latency; a stamp that is no sample of the run (wall clock, nothing
+        useful) answers the measurement that was out when it arrived.
+        """
         node = self.node
-        if k > self.last_command[0]:
-            self.last_command = (k, value)
-        if 0 <= k < node.samples and node.publish_ns[k] and node.command_latency_ns[k] < 0:
-            node.command_latency_ns[k] = time.monotonic_ns() - int(node.publish_ns[k])
-        if k >= node.samples - 1 and node.k >= node.samples - 1:
+        self.last_command = value
+        k = node.grid.index(stamp_ns)
+        if k is not None and k < node.samples:
+            if node.publish_ns[k] and node.command_latency_ns[k] < 0:
+                node.command_latency_ns[k] = time.monotonic_ns() - int(node.publish_ns[k])
+        else:
+            self.off_grid_commands += 1
+            k = node.k
+        self.answered = max(self.answered, k)
+        if node.k >= node.samples - 1 and self.answered >= node.samples - 1:
             node.finish()
 
     def on_disturbance(self, k: int, value: float) -> None:
@@ -487,7 +525,7 @@ class RealTimeStepper:
 
     def missing(self) -> list[str]:
         """The command, when none came for the current sample."""
-        return [TOPIC_THRUST_CMD] if self.last_command[0] < self.node.k else []
+        return [TOPIC_THRUST_CMD] if self.answered < self.node.k else []
 
     def complete_pending(self) -> None:
         """Nothing is computed ahead in real time."""
@@ -496,17 +534,18 @@ class RealTimeStepper:
         """One wall-clock period: step with the held command and disturbance, publish the next sample."""
         node = self.node
         if node.k >= node.samples - 1:
-            if now_ns - int(node.publish_ns[node.k]) >= int(node.step_timeout * NS_PER_S):
+            wait_s = min(node.step_timeout, FINAL_COMMAND_WAIT_S)
+            if now_ns - int(node.publish_ns[node.k]) >= int(wait_s * NS_PER_S):
                 node.get_logger().warning("no command for the final sample; ending without it")
                 node.finish()
             else:
                 node.next_event = now_ns + CONNECT_POLL_NS
             return
         if node.k >= 0:
-            if self.last_command[0] < node.k:
+            if self.answered < node.k:
                 self.late_steps += 1
             self._hold_due_disturbance(node.k)
-            node.plant.step(self.last_command[1], self.last_disturbance[1])
+            node.plant.step(self.last_command, self.last_disturbance[1])
         node.publish_sample(node.k + 1)
         node.next_event = node.start_ns + (node.k + 1) * node.grid.dt_ns
 
@@ -520,7 +559,7 @@ class RealTimeStepper:
                 del self.disturbances[j]
 
     def add_statistics(self, summary: PlantReport, steps_done: int) -> PlantReport:
-        """Step-period jitter, sensor-to-command latency and late steps."""
+        """Step-period jitter, sensor-to-command latency, late steps, commands stamped off the grid."""
         node = self.node
         if steps_done <= 1:
             return summary
@@ -531,6 +570,7 @@ class RealTimeStepper:
             jitter_us=percentiles_us(np.abs(periods - node.grid.dt_ns)),
             latency_us=percentiles_us(node.command_latency_ns[node.command_latency_ns >= 0]),
             late_steps=self.late_steps,
+            off_grid_commands=self.off_grid_commands,
         )
 
 
