@@ -1,79 +1,88 @@
 """Start the surge_sil graph: `ros2 launch surge_sil sil.launch.py controller:=mrc scenario:=noise_wave`.
 
-Every node gets the package's parameter files (share/surge_sil/config) plus the run's parameters, from
-the same table ``surge-sil run`` uses (surge_sil.graph.launcher.node_parameters: expected readers, clock
-readers, lookahead, run metadata); the recorder writes the run to a rosbag2 MCAP bag, and the launch ends
-when the plant finishes the scenario.
+The arguments are checked before any node starts (surge_sil.graph.launch_arguments: names from the
+config, seed, duration, mode, a bag that must not exist; every bad one named, exit 1). Every node gets the
+package's parameter files (share/surge_sil/config) plus the run's parameters from the same table
+``surge-sil run`` uses (graph.launcher.node_parameters: expected readers, lookahead, run metadata), so a
+launch bag scores like a ``surge-sil run`` bag. ``controller:=external`` starts no controller_node: run
+your own (README "Your own controller"). The launch ends when the plant finishes the run; a node that
+exits non-zero ends it at once with a line naming the node and its last stderr line, and exit 1.
 """
 
-import time
 from pathlib import Path
 
 from launch import LaunchContext, LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
-from launch.event_handlers import OnProcessExit
+from launch.event_handlers import OnProcessExit, OnProcessIO
 from launch.events import Shutdown
+from launch.events.process import ProcessExited, ProcessIO
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-from surge_sil.core.config import CONFIG_FILES, PACKAGE_NAME, load_config
-from surge_sil.graph.launcher import RunSpec, check_new_bag, node_parameters
-from surge_sil.interface import TOPIC_CLOCK
-
-PACKAGE = PACKAGE_NAME
-# (name, default, description, extra DeclareLaunchArgument options)
-LAUNCH_ARGUMENTS = (
-    ("controller", "mrc", "controller preset: a name in config/controllers.yaml", {}),
-    ("scenario", "noise_wave", "scenario: a name in config/scenarios.yaml", {}),
-    ("seed", "0", "seed of the sensor noise (and of an irregular sea)", {}),
-    (
-        "mode",
-        "lockstep",
-        f"lockstep: simulated time on {TOPIC_CLOCK}, deterministic; "
-        "realtime: the plant steps on the wall clock",
-        {"choices": ["lockstep", "realtime"]},
-    ),
-    ("bag", time.strftime("surge_sil_%Y%m%d_%H%M%S"), "bag directory to create (must not exist yet)", {}),
-)
+from surge_sil.core.config import CONFIG_FILES, PACKAGE_NAME
+from surge_sil.graph.launch_arguments import LAUNCH_ARGUMENTS, launch_parameters, run_spec_from_arguments
+from surge_sil.graph.launcher import check_new_bag
 
 
-def _graph(context: LaunchContext) -> list[Node]:
-    """The graph's nodes with the parameters ``surge-sil run`` gives them (graph.launcher.node_parameters)."""
-    argument = {name: LaunchConfiguration(name).perform(context) for name, *_ in LAUNCH_ARGUMENTS}
-    config_dir = Path(FindPackageShare(PACKAGE).perform(context)) / "config"
+class NodeExitedError(RuntimeError):
+    """A node ended with a non-zero code while the run was going on: the launch fails with its reason."""
+
+
+def _graph(context: LaunchContext) -> list:
+    """Check the arguments, then the graph's nodes with the parameters ``surge-sil run`` gives them."""
+    values = {arg.name: LaunchConfiguration(arg.name).perform(context) for arg in LAUNCH_ARGUMENTS}
+    config_dir = Path(FindPackageShare(PACKAGE_NAME).perform(context)) / "config"
     config_files = tuple(config_dir / name for name in CONFIG_FILES)
-    spec = RunSpec(
-        config=load_config(config_files),  # the controller node designs its law
-        config_files=config_files,
-        scenario=argument["scenario"],
-        controller=argument["controller"],
-        bag=Path(argument["bag"]),
-        seed=int(argument["seed"]),
-        mode=argument["mode"],
-    )
-    check_new_bag(spec.bag)
-    sections = node_parameters(spec, report_file=None)
-    nodes = [
-        Node(
-            package=PACKAGE,
+    spec = run_spec_from_arguments(values, config_files)  # raises before any process starts
+    check_new_bag(spec.bag)  # creates its parent
+    parameters = launch_parameters(spec)
+    nodes = {
+        name: Node(
+            package=PACKAGE_NAME,
             executable=name,
             output="screen",
             emulate_tty=True,
-            parameters=[*(str(path) for path in config_files), {**sections["**"], **sections[name]}],
+            parameters=[*(str(path) for path in config_files), parameters[name]],
         )
         for name in spec.nodes
+    }
+    node_of = {id(action): name for name, action in nodes.items()}
+    last_stderr: dict[str, str] = {}  # node -> the last line it wrote on stderr (a failing node's reason)
+
+    def remember_stderr(event: ProcessIO) -> None:
+        lines = event.text.decode(errors="replace").strip().splitlines()
+        if lines:
+            last_stderr[node_of.get(id(event.action), event.action.name)] = lines[-1].strip()
+
+    def on_exit(event: ProcessExited, exit_context: LaunchContext) -> list | None:
+        """The plant's clean end shuts the launch down; any non-zero exit during the run fails it."""
+        name = node_of.get(id(event.action), event.action.name)
+        if exit_context.is_shutdown:  # exits caused by the shutdown's SIGINT are not news
+            return None
+        if event.returncode != 0:
+            reason = last_stderr.get(name, "no message on stderr")
+            raise NodeExitedError(f"{name} exited with code {event.returncode}: {reason}")
+        if name == "plant_node":
+            return [EmitEvent(event=Shutdown(reason="the plant finished the run"))]
+        return None  # the recorder ends by itself after the final lockstep sample
+
+    return [
+        RegisterEventHandler(OnProcessIO(on_stderr=remember_stderr)),
+        RegisterEventHandler(OnProcessExit(on_exit=on_exit)),
+        *nodes.values(),
     ]
-    # The plant ends the run (last sample, or an error naming the missing topic); the rest then get SIGINT.
-    plant = next(node for node, name in zip(nodes, spec.nodes, strict=True) if name == "plant_node")
-    shutdown = EmitEvent(event=Shutdown(reason="the plant finished the run"))
-    return [*nodes, RegisterEventHandler(OnProcessExit(target_action=plant, on_exit=shutdown))]
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Declare the run's arguments and start every node of the graph with the package's parameter files."""
+    """Declare the run's arguments; check them and start the graph's nodes (one OpaqueFunction)."""
     arguments = [
-        DeclareLaunchArgument(name, default_value=default, description=description, **choices)
-        for name, default, description, choices in LAUNCH_ARGUMENTS
+        DeclareLaunchArgument(
+            argument.name,
+            default_value=argument.default,
+            description=argument.description,
+            **({"choices": list(argument.choices)} if argument.choices else {}),
+        )
+        for argument in LAUNCH_ARGUMENTS
     ]
     return LaunchDescription([*arguments, OpaqueFunction(function=_graph)])

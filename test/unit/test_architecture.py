@@ -235,25 +235,22 @@ def launch_assignments(tree: ast.Module) -> dict[str, ast.expr]:
 
 def test_launch_file_starts_installed_executables(setup_distribution: Distribution) -> None:
     from surge_sil.core.config import CONFIG_FILES
+    from surge_sil.graph.launch_arguments import LAUNCH_ARGUMENTS
     from surge_sil.graph.launcher import NODES
 
     tree = launch_file_tree()
     constants = launch_assignments(tree)
     console_scripts = entry_point_specs(setup_distribution, "console_scripts")
-    # The launch file takes the graph's nodes and wiring from the package's one table, computing none itself.
+    # The launch file takes its arguments, checks, nodes and wiring from the package, computing none itself.
     imports = (node for node in ast.walk(tree) if isinstance(node, ast.ImportFrom))
     imported = {alias.name for node in imports for alias in node.names}
-    assert {"node_parameters", "CONFIG_FILES"} <= imported
-    assert "GRAPH_NODES" not in constants and "READERS_PER_OUTPUT" not in constants
+    assert {"LAUNCH_ARGUMENTS", "run_spec_from_arguments", "launch_parameters", "CONFIG_FILES"} <= imported
+    assert not {"GRAPH_NODES", "READERS_PER_OUTPUT", "LAUNCH_ARGUMENTS"} & set(constants)
     assert set(NODES) <= set(console_scripts)
     assert all((REPO / "config" / name).is_file() for name in CONFIG_FILES)
-    arguments = {
-        argument.elts[0].value: argument.elts[1]
-        for argument in constants["LAUNCH_ARGUMENTS"].elts
-        if isinstance(argument, ast.Tuple)
-    }
+    defaults = {argument.name: argument.default for argument in LAUNCH_ARGUMENTS}
     required = {"controller": "mrc", "scenario": "noise_wave", "seed": "0", "mode": "lockstep"}
-    assert {name: ast.literal_eval(arguments[name]) for name in required if name in arguments} == required
+    assert {name: defaults[name] for name in required} == required
 
 
 def string_constants(tree: ast.AST) -> set[str]:

@@ -1,0 +1,104 @@
+"""launch/sil.launch.py's checks and wiring, in pure Python (CI has no `launch`; the launch file calls these).
+
+Every bad argument is refused before any node starts, named with what is wrong, all in one line; good
+arguments give the RunSpec ``surge-sil run`` builds, and each node gets the parameters of the one table.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from surge_sil.core.config import default_config_files, load_config
+from surge_sil.graph.launch_arguments import (
+    LAUNCH_ARGUMENTS,
+    LaunchArgumentError,
+    launch_parameters,
+    run_spec_from_arguments,
+)
+from surge_sil.graph.launcher import EXTERNAL_CONTROLLER, NODES, RunSpec, node_parameters
+
+FILES = tuple(default_config_files())
+
+
+def spec_of(tmp_path: Path, **values: str) -> RunSpec:
+    """The RunSpec of these launch arguments (bag in tmp_path unless given)."""
+    return run_spec_from_arguments({"bag": str(tmp_path / "bag"), **values}, FILES)
+
+
+def refusal(tmp_path: Path, **values: str) -> str:
+    """The one-line message the arguments are refused with."""
+    with pytest.raises(LaunchArgumentError) as caught:
+        spec_of(tmp_path, **values)
+    message = str(caught.value)
+    assert message.startswith("invalid launch arguments: ") and "\n" not in message
+    return message
+
+
+def test_the_defaults_are_the_runs_defaults(tmp_path: Path) -> None:
+    spec = spec_of(tmp_path)
+    assert (spec.scenario, spec.controller, spec.seed, spec.mode) == ("noise_wave", "mrc", 0, "lockstep")
+    assert spec.nodes == NODES and spec.duration is None and spec.bag == tmp_path / "bag"
+    assert {argument.name for argument in LAUNCH_ARGUMENTS} >= {"controller", "scenario", "seed", "bag"}
+
+
+@pytest.mark.parametrize(
+    ("values", "expected"),
+    [
+        ({"controller": "bogus"}, "controller:=bogus: unknown controller; valid: mrc"),
+        ({"scenario": "nope"}, "scenario:=nope: unknown scenario 'nope'"),
+        ({"seed": "-1"}, "seed:=-1: must be an integer >= 0"),
+        ({"seed": "abc"}, "seed:=abc: not an integer"),
+        ({"seed": "1.5"}, "seed:=1.5: not an integer"),
+        ({"mode": "fast"}, "mode:=fast: valid: lockstep, realtime"),
+        ({"duration": "-3"}, "duration:=-3: must be a number of seconds > 0"),
+        ({"duration": "nan"}, "duration:=nan: must be a number of seconds > 0"),
+        ({"duration": "ten"}, "duration:=ten: not a number"),
+        ({"controller": "external", "controller_label": " "}, "controller_label:=: must not be empty"),
+    ],
+)
+def test_a_bad_argument_is_named_with_what_is_wrong(tmp_path: Path, values: dict, expected: str) -> None:
+    assert expected in refusal(tmp_path, **values)
+
+
+def test_an_existing_bag_is_refused_and_every_problem_is_in_the_one_line(tmp_path: Path) -> None:
+    (tmp_path / "bag").mkdir()
+    message = refusal(tmp_path, seed="abc", controller="bogus")
+    assert "bag:=" in message and "exists already" in message
+    assert "seed:=abc" in message and "controller:=bogus" in message
+
+
+def test_the_external_mode_starts_no_controller_node_and_records_the_label(tmp_path: Path) -> None:
+    spec = spec_of(tmp_path, controller=EXTERNAL_CONTROLLER, controller_label="my_pi", scenario="nominal")
+    assert "controller_node" not in spec.nodes and spec.external_controller
+    recorder = launch_parameters(spec)["recorder_node"]
+    assert recorder["controller"] == "my_pi"
+    assert json.loads(recorder["controller_params"]) == {"law": EXTERNAL_CONTROLLER}
+
+
+def test_each_node_gets_the_shared_and_its_own_sections_of_the_one_table(tmp_path: Path) -> None:
+    """What the launch file passes is exactly node_parameters' (shared sections, then the node's own)."""
+    spec = spec_of(tmp_path, scenario="nominal", seed="7", duration="3.5", mode="realtime")
+    table = node_parameters(spec, report_file=None)
+    shared = {k: v for key, section in table.items() if key not in NODES for k, v in section.items()}
+    assert shared  # every node's section (use_sim_time, scenario, name lists)
+    given = launch_parameters(spec)
+    assert set(given) == set(NODES)
+    for name in NODES:
+        assert given[name] == {**shared, **table[name]}
+    assert given["sensor_node"]["seed"] == 7 and given["plant_node"]["mode"] == "realtime"
+    assert given["plant_node"]["duration"] == 3.5
+
+
+def test_a_launch_bag_carries_the_run_metadata_surge_sil_run_writes(tmp_path: Path) -> None:
+    """Window, dt, reference and the preset's parameters: analyze then scores a launch bag like a run's."""
+    spec = spec_of(tmp_path, scenario="nominal", controller="imc")
+    recorder = launch_parameters(spec)["recorder_node"]
+    config = load_config(FILES)
+    preset = config.controller("imc")
+    assert float(recorder["window"]) == config.scenario("nominal").window
+    assert recorder["dt"] == config.plant.dt and recorder["expected_samples"] == spec.samples
+    assert json.loads(recorder["controller_params"]) == {"law": preset.law, **preset.params}
+    assert {"reference", "discretization", "mode", "seed", "scenario", "version"} <= set(recorder)
