@@ -6,7 +6,8 @@ package's parameter files (share/surge_sil/config) plus the run's parameters fro
 ``surge-sil run`` uses (graph.launcher.node_parameters: expected readers, lookahead, run metadata), so a
 launch bag scores like a ``surge-sil run`` bag. ``controller:=external`` starts no controller_node: run
 your own (README "Your own controller"). The launch ends when the plant finishes the run; a node that
-exits non-zero ends it at once with a line naming the node and its last stderr line, and exit 1.
+exits non-zero ends it at once with a line naming the node and its last error line (or the signal that
+killed it), and exit 1.
 """
 
 from pathlib import Path
@@ -21,8 +22,17 @@ from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
 from surge_sil.core.config import CONFIG_FILES, PACKAGE_NAME
-from surge_sil.graph.launch_arguments import LAUNCH_ARGUMENTS, launch_parameters, run_spec_from_arguments
+from surge_sil.graph.launch_arguments import (
+    LAUNCH_ARGUMENTS,
+    error_lines,
+    exit_reason,
+    launch_parameters,
+    run_spec_from_arguments,
+)
 from surge_sil.graph.launcher import check_new_bag
+
+#: After a failure: seconds from the shutdown's SIGINT to SIGTERM (launch's default 5 s is kept otherwise).
+FAILURE_SIGTERM_S = "1.0"
 
 
 class NodeExitedError(RuntimeError):
@@ -48,12 +58,12 @@ def _graph(context: LaunchContext) -> list:
         for name in spec.nodes
     }
     node_of = {id(action): name for name, action in nodes.items()}
-    last_stderr: dict[str, str] = {}  # node -> the last line it wrote on stderr (a failing node's reason)
+    last_error: dict[str, str] = {}  # node -> the last error line it wrote on stderr (its reason)
 
-    def remember_stderr(event: ProcessIO) -> None:
-        lines = event.text.decode(errors="replace").strip().splitlines()
-        if lines:
-            last_stderr[node_of.get(id(event.action), event.action.name)] = lines[-1].strip()
+    def remember_error(event: ProcessIO) -> None:
+        errors = error_lines(event.text.decode(errors="replace"))
+        if errors:
+            last_error[node_of.get(id(event.action), event.action.name)] = errors[-1]
 
     def on_exit(event: ProcessExited, exit_context: LaunchContext) -> list | None:
         """The plant's clean end shuts the launch down; any non-zero exit during the run fails it."""
@@ -61,14 +71,16 @@ def _graph(context: LaunchContext) -> list:
         if exit_context.is_shutdown:  # exits caused by the shutdown's SIGINT are not news
             return None
         if event.returncode != 0:
-            reason = last_stderr.get(name, "no message on stderr")
+            # The run is lost: a node still draining after SIGINT gets SIGTERM (which ends its drain) soon.
+            exit_context.launch_configurations["sigterm_timeout"] = FAILURE_SIGTERM_S
+            reason = exit_reason(event.returncode, last_error.get(name))
             raise NodeExitedError(f"{name} exited with code {event.returncode}: {reason}")
         if name == "plant_node":
             return [EmitEvent(event=Shutdown(reason="the plant finished the run"))]
         return None  # the recorder ends by itself after the final lockstep sample
 
     return [
-        RegisterEventHandler(OnProcessIO(on_stderr=remember_stderr)),
+        RegisterEventHandler(OnProcessIO(on_stderr=remember_error)),
         RegisterEventHandler(OnProcessExit(on_exit=on_exit)),
         *nodes.values(),
     ]

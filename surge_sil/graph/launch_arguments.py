@@ -9,6 +9,8 @@ from the package's one table (graph.launcher.node_parameters), as the one dict l
 from __future__ import annotations
 
 import math
+import re
+import signal
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -26,10 +28,14 @@ __all__ = [
     "LaunchArgument",
     "LaunchArgumentError",
     "default_bag",
+    "error_lines",
+    "exit_reason",
     "launch_parameters",
     "run_spec_from_arguments",
 ]
 
+#: Terminal colour codes (emulate_tty makes rcutils colour its lines), stripped from a quoted reason.
+ANSI_ESCAPE = re.compile(r"\x1b\[[0-9;]*m")
 #: Longest simulated run a launch accepts [s] (the plant's own ``duration`` range).
 MAX_DURATION_S = 1e7
 
@@ -157,3 +163,21 @@ def launch_parameters(spec: RunSpec) -> dict[str, dict[str, Any]]:
         if key not in NODES:  # a wildcard section: applies to every node
             shared.update(section)
     return {name: {**shared, **sections[name]} for name in spec.nodes}
+
+
+def error_lines(text: str) -> list[str]:
+    """The lines of a node's stderr output that report an error (colour codes stripped)."""
+    lines = ANSI_ESCAPE.sub("", text).splitlines()
+    return [line.strip() for line in lines if "error" in line.lower() or "[FATAL]" in line]
+
+
+def exit_reason(returncode: int, error_line: str | None) -> str:
+    """Why a node ended non-zero: its last error line on stderr, else the signal that killed it."""
+    if error_line:
+        return error_line
+    if returncode < 0:
+        try:
+            return f"killed by {signal.Signals(-returncode).name}"
+        except ValueError:
+            return f"killed by signal {-returncode}"
+    return "no error line on stderr"

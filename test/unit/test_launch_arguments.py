@@ -15,6 +15,8 @@ from surge_sil.core.config import default_config_files, load_config
 from surge_sil.graph.launch_arguments import (
     LAUNCH_ARGUMENTS,
     LaunchArgumentError,
+    error_lines,
+    exit_reason,
     launch_parameters,
     run_spec_from_arguments,
 )
@@ -102,3 +104,17 @@ def test_a_launch_bag_carries_the_run_metadata_surge_sil_run_writes(tmp_path: Pa
     assert recorder["dt"] == config.plant.dt and recorder["expected_samples"] == spec.samples
     assert json.loads(recorder["controller_params"]) == {"law": preset.law, **preset.params}
     assert {"reference", "discretization", "mode", "seed", "scenario", "version"} <= set(recorder)
+
+
+def test_a_failing_nodes_reason_is_its_last_error_line_or_the_signal() -> None:
+    """What the launch file quotes when a node exits non-zero (its stderr, colour codes stripped)."""
+    text = (
+        "\x1b[0m[INFO] [1.0] [controller_node]: starting\x1b[0m\n"
+        "controller_node: error: unknown controller 'bogus'; valid: mrc\n"
+        "[INFO] [2.0] [controller_node]: bye\n"
+    )
+    (line,) = error_lines(text)
+    assert line == "controller_node: error: unknown controller 'bogus'; valid: mrc"
+    assert exit_reason(7, line) == line
+    assert exit_reason(-9, None) == "killed by SIGKILL"
+    assert exit_reason(2, None) == "no error line on stderr"
