@@ -7,7 +7,9 @@
 #     -r /surge/thrust_cmd:=/thrusters/surge_force
 # No scenario file is needed. Parameters and files apply in command-line order: append e.g.
 # `-p controller:=mrc` to that line to start another preset.
-# It starts DISARMED (0 N is published until armed):
+# It starts UNCONFIGURED (a managed node; a lifecycle manager or you bring it up):
+#   ros2 lifecycle set /controller_node configure && ros2 lifecycle set /controller_node activate
+# and, active, DISARMED (0 N is published until armed):
 #   ros2 service call /controller_node/enable std_srvs/srv/SetBool "{data: true}"
 # and watch it with: ros2 topic echo /controller_node/status
 # plant.rate_hz (plant.yaml) is the controller's loop rate here: the law is discretised and stepped at it,
@@ -15,6 +17,7 @@
 /**:
   ros__parameters:
     controller: imc
+    autostart: false                # managed: ros2 lifecycle set /controller_node configure, then activate
     start_armed: false              # SIL default true (so `surge-sil run` works); a robot arms explicitly
     sync: latest                    # step every loop period with the latest valid reference/measurement
     measurement_type: odometry      # nav_msgs/Odometry twist.twist.linear.x (twist | odometry | float64)

@@ -174,6 +174,11 @@ class BenchNode(Node):
         self._gates.append((publishers, expected, start))
         self._next_match_poll = time.monotonic_ns()
 
+    def cancel_gates(self) -> None:
+        """Forget every pending ``open_when_matched`` (its publishers are about to be destroyed)."""
+        self._gates = []
+        self._next_match_poll = None
+
     def _poll_gates(self) -> None:
         pending = []
         for publishers, expected, start in self._gates:

@@ -8,7 +8,9 @@ the parameter callbacks and calls ``check`` and ``apply`` from them.
 
 Time base of the watchdog: with ``sync: stamp`` (the SIL protocol) it is the header stamp t_k, so it is
 deterministic in lockstep and trips in real time when references keep arriving but measurements do
-not; with ``sync: latest`` (a real stack) it is the monotonic wall clock, checked on a timer.
+not; with ``sync: latest`` (a real stack) it is ROS time (the node clock), checked every loop period.
+Lifecycle: parameters, ``~/enable`` and ``~/status`` exist from the start; ``configure`` checks them and
+builds the supervisor, ``activate`` arms per ``start_armed``; ``~/enable`` refuses outside active.
 """
 
 from __future__ import annotations
@@ -59,69 +61,99 @@ class ControllerIO:
     OPTIONS = ("measurement_type", "reference_type", "command_type", "sync", "input_reliability", "frame_id",
                "start_armed", "status_rate", "command_sign", "command_scale")
 
-    def __init__(self, node: Node, law: DiscreteController, dt: float, dt_ns: int) -> None:
+    def __init__(self, node: Node, dt: float, dt_ns: int, lifecycle_state: Callable[[], str]) -> None:
+        """Declare the parameters and create ``~/enable`` and ``~/status``; ``configure`` checks and arms."""
         self.node = node
+        self.dt = dt
         self.dt_ns = dt_ns
-        values = {name: self._declare_safety(name, default, text)
-                  for name, (default, text) in SAFETY_PARAMETERS.items()}
-        self.measurement_type = self._declare_choice("measurement_type", "twist", MEASUREMENT_TYPES,
-                                                     "measured speed message (twist.linear.x)")
-        self.reference_type = self._declare_choice("reference_type", "twist", REFERENCE_TYPES,
-                                                   "reference message (linear.x or data) [m/s]")
-        self.command_type = self._declare_choice("command_type", "wrench", COMMAND_TYPES,
-                                                 "command message (force.x or data) [N]")
-        self.sync = self._declare_choice("sync", "stamp", SYNC_MODES,
-                                         "stamp: pair r_k with y_m,k by header stamp (SIL); latest: each "
-                                         "measurement uses the latest reference (real stacks)")
-        reliability = self._declare_choice("input_reliability", "reliable", RELIABILITIES,
-                                           "input QoS; best_effort also matches sensor-data publishers")
-        self.frame_id = self._declare_read_only("frame_id", FRAME_ID,
-                                                "frame of stamped inputs (others dropped, counted) and "
-                                                "of the command; '' = not checked")
-        armed = self._declare_read_only("start_armed", True, "armed at start (SIL); false on a real robot")
-        self.status_period_ns = self._status_period(self._declare_number("status_rate", 2.0,
-                                                                        "~/status rate [Hz]", (0.01, 100.0)))
-        self.command_sign = self._declare_number("command_sign", 1.0, "command sign: +1 or -1", (-1.0, 1.0))
-        self.command_scale = self._declare_number("command_scale", 1.0, "newtons -> command units (> 0)",
-                                                  (1e-9, 1e9))
-        if self.sync == "stamp" and "float64" in (self.measurement_type, self.reference_type):
-            raise NodeFailure("sync 'stamp' needs stamped inputs; a float64 measurement or reference needs "
-                              "sync 'latest'")
-        if self.command_sign not in (-1.0, 1.0):
-            raise NodeFailure(f"parameter 'command_sign': must be +1 or -1, got {self.command_sign:g}")
-        try:
-            settings = SafetySettings.from_parameters(values)
-            self.supervisor = SafetySupervisor.from_settings(law, dt, settings, armed=bool(armed))
-        except ConfigError as error:
-            raise NodeFailure(f"safety parameters: {error}") from None
-        self.input_qos = BENCH_QOS if reliability == "reliable" else QoSProfile(
-            depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.codec = StampedCodec(self.frame_id or FRAME_ID)
+        self.lifecycle_state = lifecycle_state
+        for name, (default, text) in SAFETY_PARAMETERS.items():
+            node.declare_parameter(name, default, ParameterDescriptor(name=name, description=text))
+        self._declare_choice("measurement_type", "twist", MEASUREMENT_TYPES,
+                             "measured speed message (twist.linear.x)")
+        self._declare_choice("reference_type", "twist", REFERENCE_TYPES,
+                             "reference message (linear.x or data) [m/s]")
+        self._declare_choice("command_type", "wrench", COMMAND_TYPES, "command message (force.x or data) [N]")
+        self._declare_choice("sync", "stamp", SYNC_MODES,
+                             "stamp: pair r_k with y_m,k by header stamp (SIL); latest: each "
+                             "measurement uses the latest reference (real stacks)")
+        self._declare_choice("input_reliability", "reliable", RELIABILITIES,
+                             "input QoS; best_effort also matches sensor-data publishers")
+        self._declare_read_only("frame_id", FRAME_ID, "frame of stamped inputs (others dropped, counted) and "
+                                "of the command; '' = not checked")
+        self._declare_read_only("start_armed", True, "armed on activate (SIL); false on a real robot")
+        self._declare_number("status_rate", 2.0, "~/status rate [Hz]", (0.01, 100.0))
+        self._declare_number("command_sign", 1.0, "command sign: +1 or -1", (-1.0, 1.0))
+        self._declare_number("command_scale", 1.0, "newtons -> command units (> 0)", (1e-9, 1e9))
+        self.supervisor: SafetySupervisor | None = None
         self.published = 0
-        self.next_status_ns = time.monotonic_ns()
-        self.next_step_ns: int | None = time.monotonic_ns() if self.sync == "latest" else None
+        self.next_status_ns: int | None = None
+        self.next_step_ns: int | None = None
         self.status_publisher = node.create_publisher(DiagnosticStatus, "~/status", 10)
         self.enable_service = node.create_service(SetBool, "~/enable", self._on_enable)
 
-    # --- parameters ------------------------------------------------------------------------------
-    def _declare_safety(self, name: str, default: float | str, text: str) -> Any:
-        descriptor = ParameterDescriptor(name=name, description=text)
-        return self.node.declare_parameter(name, default, descriptor).value
+    def configure(self, law: DiscreteController) -> None:
+        """Check every option and safety parameter and build the supervisor; NodeFailure says why not."""
+        value = self._value
+        for name, choices in (("measurement_type", MEASUREMENT_TYPES), ("reference_type", REFERENCE_TYPES),
+                              ("command_type", COMMAND_TYPES), ("sync", SYNC_MODES),
+                              ("input_reliability", RELIABILITIES)):
+            if value(name) not in choices:
+                raise NodeFailure(f"parameter '{name}': unknown value '{value(name)}'; "
+                                  f"valid: {', '.join(choices)}")
+        self.measurement_type, self.reference_type = value("measurement_type"), value("reference_type")
+        self.command_type, self.sync, self.frame_id = value("command_type"), value("sync"), value("frame_id")
+        if self.sync == "stamp" and "float64" in (self.measurement_type, self.reference_type):
+            raise NodeFailure("sync 'stamp' needs stamped inputs; a float64 measurement or reference needs "
+                              "sync 'latest'")
+        options = [self.node.get_parameter(n) for n in ("command_sign", "command_scale", "status_rate")]
+        reason = self._reason(options, None, check_limits=False)
+        if reason:
+            raise NodeFailure(f"parameter {reason}")
+        self.command_sign, self.command_scale = float(value("command_sign")), float(value("command_scale"))
+        self.status_period_ns = self._status_period(float(value("status_rate")))
+        try:
+            settings = SafetySettings.from_parameters({name: value(name) for name in SAFETY_PARAMETERS})
+            armed = bool(value("start_armed"))  # as built: a fresh law needs no reset on the first activate
+            self.supervisor = SafetySupervisor.from_settings(law, self.dt, settings, armed=armed)
+        except ConfigError as error:
+            raise NodeFailure(f"safety parameters: {error}") from None
+        self.input_qos = BENCH_QOS if value("input_reliability") == "reliable" else QoSProfile(
+            depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.codec = StampedCodec(self.frame_id or FRAME_ID)
+        self.next_status_ns = time.monotonic_ns()
 
-    def _declare_choice(self, name: str, default: str, choices: tuple[str, ...], text: str) -> str:
-        value = self._declare_read_only(name, default, f"{text} (one of: {', '.join(choices)})")
-        if value not in choices:
-            raise NodeFailure(f"parameter '{name}': unknown value '{value}'; valid: {', '.join(choices)}")
-        return value
+    def activate(self) -> None:
+        """Arm per ``start_armed`` (re-arming restarts the law from zero state); sync 'latest': step."""
+        if self.supervisor.armed != bool(self._value("start_armed")):
+            self.supervisor.set_armed(not self.supervisor.armed)
+        self.next_step_ns = time.monotonic_ns() if self.sync == "latest" else None
+
+    def deactivate(self) -> None:
+        """Stop stepping and disarm (a later activate re-arms per ``start_armed``)."""
+        self.next_step_ns = None
+        self.supervisor.set_armed(False)
+
+    def release(self) -> None:
+        """Drop the supervisor (and with it the law): back to unconfigured."""
+        self.supervisor = None
+        self.next_status_ns = self.next_step_ns = None
+
+    def _value(self, name: str) -> Any:
+        return self.node.get_parameter(name).value
+
+    # --- parameters ------------------------------------------------------------------------------
+    def _declare_choice(self, name: str, default: str, choices: tuple[str, ...], text: str) -> None:
+        self._declare_read_only(name, default, f"{text} (one of: {', '.join(choices)})")
 
     def _declare_read_only(self, name: str, default: Any, text: str) -> Any:
         descriptor = ParameterDescriptor(name=name, description=text, read_only=True)
         return self.node.declare_parameter(name, default, descriptor).value
 
-    def _declare_number(self, name: str, default: float, text: str, bounds: tuple[float, float]) -> float:
+    def _declare_number(self, name: str, default: float, text: str, bounds: tuple[float, float]) -> None:
         descriptor = ParameterDescriptor(name=name, description=text,
                                          floating_point_range=[float_range(*bounds)])
-        return float(self.node.declare_parameter(name, default, descriptor).value)
+        self.node.declare_parameter(name, default, descriptor)
 
     def _status_period(self, rate: float) -> int:
         return int(NS_PER_S / rate)
@@ -129,18 +161,21 @@ class ControllerIO:
     def check(self, parameters: list[Parameter], law: DiscreteController | None) -> str | None:
         """Why this change cannot be applied with ``law`` (the new one, or None): None when it can.
 
-        Nothing changes here; a refusal is kept as the status's last error.
+        Nothing changes here; a refusal is kept as the status's last error. Unconfigured, the limits are
+        checked against the law at configure.
         """
-        reason = self._reason(parameters, law)
-        if reason is not None:
+        reason = self._reason(parameters, law, check_limits=self.supervisor is not None)
+        if reason is not None and self.supervisor is not None:
             self.supervisor.last_error = reason
         return reason
 
-    def _reason(self, parameters: list[Parameter], law: DiscreteController | None) -> str | None:
-        try:
-            self.supervisor.controller.check_limits(self._settings(parameters).limits, law)
-        except ConfigError as error:
-            return f"refused, old values kept: {error}"
+    def _reason(self, parameters: list[Parameter], law: DiscreteController | None, *,
+                check_limits: bool) -> str | None:
+        if check_limits:
+            try:
+                self.supervisor.controller.check_limits(self._settings(parameters).limits, law)
+            except ConfigError as error:
+                return f"refused, old values kept: {error}"
         for parameter in parameters:
             if parameter.name == "command_sign" and parameter.value not in (-1.0, 1.0):
                 return f"command_sign: must be +1 or -1, got {parameter.value!r}"
@@ -154,9 +189,11 @@ class ControllerIO:
         """Hand a new law to the supervisor; it takes over at the next step, bumplessly."""
         self.supervisor.controller.replace(law)
 
-    def apply(self, parameters: list[Parameter], law: DiscreteController | None) -> None:
-        """Apply an accepted change: limits and ranges at the next step; a new law bumplessly."""
-        self.supervisor.apply(self._settings(parameters), law)
+    def apply(self, parameters: list[Parameter]) -> None:
+        """Apply an accepted change (configured only; configure reads them all): limits, ranges, options."""
+        if self.supervisor is None:
+            return
+        self.supervisor.apply(self._settings(parameters), None)
         for parameter in parameters:
             if parameter.name == "command_sign":
                 self.command_sign = float(parameter.value)
@@ -172,15 +209,18 @@ class ControllerIO:
 
     # --- inputs ----------------------------------------------------------------------------------
     def subscribe(self, reference_topic: str, on_reference: Callable[[int, float], None],
-                  measurement_topic: str, on_measurement: Callable[[int, float], None]) -> None:
+                  measurement_topic: str, on_measurement: Callable[[int, float], None]) -> list[Any]:
         """Create the input subscriptions for the configured message types; callbacks get (stamp ns, value).
 
         Topics are remapped the ROS way (``--ros-args -r /surge/measured_speed:=/dvl/odom``).
         """
-        self._subscribe(self.reference_type, reference_topic, self.supervisor.reference, on_reference)
-        self._subscribe(self.measurement_type, measurement_topic, self.supervisor.measurement, on_measurement)
+        supervisor = self.supervisor
+        reference = self._subscribe(self.reference_type, reference_topic, supervisor.reference, on_reference)
+        measurement = self._subscribe(self.measurement_type, measurement_topic, supervisor.measurement,
+                                      on_measurement)
+        return [reference, measurement]
 
-    def _subscribe(self, kind: str, topic: str, check: Any, deliver: Callable[[int, float], None]) -> None:
+    def _subscribe(self, kind: str, topic: str, check: Any, deliver: Callable[[int, float], None]) -> Any:
         node = self.node
         if kind == "twist":
             def on_twist(payload: bytes) -> None:
@@ -190,8 +230,8 @@ class ControllerIO:
                     self.supervisor.last_error = f"{topic}: frame_id '{frame}' != '{self.frame_id}'"
                     return
                 deliver(*StampedCodec.decode(payload))
-            node.create_subscription(TwistStamped, topic, on_twist, self.input_qos, raw=True)
-        elif kind == "odometry":
+            return node.create_subscription(TwistStamped, topic, on_twist, self.input_qos, raw=True)
+        if kind == "odometry":
             def on_odometry(message: Odometry) -> None:
                 if self.frame_id and message.child_frame_id != self.frame_id:
                     check.drop("frame_id")
@@ -200,11 +240,11 @@ class ControllerIO:
                     return
                 stamp = message.header.stamp
                 deliver(stamp.sec * NS_PER_S + stamp.nanosec, message.twist.twist.linear.x)
-            node.create_subscription(Odometry, topic, on_odometry, self.input_qos)
-        else:
-            def on_float(message: Float64) -> None:
-                deliver(self.node.get_clock().now().nanoseconds, message.data)
-            node.create_subscription(Float64, topic, on_float, self.input_qos)
+            return node.create_subscription(Odometry, topic, on_odometry, self.input_qos)
+
+        def on_float(message: Float64) -> None:
+            deliver(self.node.get_clock().now().nanoseconds, message.data)
+        return node.create_subscription(Float64, topic, on_float, self.input_qos)
 
     # --- commands --------------------------------------------------------------------------------
     def update(self, stamp_ns: int, reference: float | None, measurement: float) -> Command:
@@ -240,21 +280,30 @@ class ControllerIO:
     def on_latest_measurement(self, stamp_ns: int, value: float) -> None:
         """Keep the newest valid measurement and feed the wall-clock watchdog (sync 'latest')."""
         del stamp_ns
-        self.supervisor.set_measurement(time.monotonic_ns(), value)
+        self.supervisor.set_measurement(self.now_ns(), value)
+
+    def now_ns(self) -> int:
+        """ROS time of the node clock [ns]: the watchdog's time base in sync 'latest'."""
+        return self.node.get_clock().now().nanoseconds
 
     # --- enable, status --------------------------------------------------------------------------
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
-        response.message = self.supervisor.set_armed(bool(request.data))
-        response.success = True
+        state = self.lifecycle_state()
+        if state != "active":
+            response.success = False
+            response.message = f"not active (state {state}): activate first"
+        else:
+            response.message = self.supervisor.set_armed(bool(request.data))
+            response.success = True
+            self.publish_status()
         self.node.get_logger().info(f"~/enable: {response.message}")
-        self.publish_status()
         return response
 
-    def publish_status(self, law: str = "") -> None:
-        """Publish ~/status now: armed, active law, saturation, watchdog, drop counters, last error."""
+    def publish_status(self) -> None:
+        """Publish ~/status (configured only): lifecycle state, armed, law, saturation, watchdog, drops."""
         level, message, values = self.supervisor.status()
-        law = law or self._law_name()
-        values = {"law": law, **values, "published_commands": str(self.published)}
+        values = {"lifecycle_state": self.lifecycle_state(), "law": self._law_name(), **values,
+                  "published_commands": str(self.published)}
         self.status_publisher.publish(DiagnosticStatus(
             level=_LEVELS[level], name=f"{self.node.get_fully_qualified_name()}: safety", message=message,
             hardware_id="", values=[KeyValue(key=k, value=v) for k, v in values.items()]))
@@ -263,17 +312,17 @@ class ControllerIO:
         law = self.supervisor.controller.controller
         return f"{law.name or 'custom'} ({law.law}, {law.method})"
 
-    def deadline_ns(self) -> int:
-        """Next status publication or, in sync 'latest', the next loop period (monotonic ns)."""
-        if self.next_step_ns is not None:
-            return min(self.next_status_ns, self.next_step_ns)
-        return self.next_status_ns
+    def deadline_ns(self) -> int | None:
+        """Next status publication or, in sync 'latest' while active, the next loop period (monotonic ns)."""
+        due = [t for t in (self.next_status_ns, self.next_step_ns) if t is not None]
+        return min(due) if due else None
 
     def on_deadline(self, now_ns: int, publisher: Any) -> None:
         """Publish the status when due; in sync 'latest', step the law once per period (watchdog included)."""
         if self.next_step_ns is not None and now_ns >= self.next_step_ns:
             self.next_step_ns += self.dt_ns * max(1, (now_ns - self.next_step_ns) // self.dt_ns + 1)
-            self.publish(publisher, self.node.get_clock().now().nanoseconds, self.supervisor.step(now_ns))
-        if now_ns >= self.next_status_ns:
+            now = self.now_ns()
+            self.publish(publisher, now, self.supervisor.step(now))
+        if self.next_status_ns is not None and now_ns >= self.next_status_ns:
             self.next_status_ns = now_ns + self.status_period_ns
             self.publish_status()

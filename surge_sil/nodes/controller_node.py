@@ -15,14 +15,22 @@ validated inputs (NaN/inf, out of range, wrong frame_id: dropped and counted), a
 ``~/enable`` and ``~/status``. In real time (never in lockstep, where y_{k+1} cannot precede u_k) a
 measurement that never came is skipped when a later one arrives, and a reference for a later sample
 than the one waiting for its measurement runs the watchdog, which commands 0 N once it trips.
+
+Managed node (rclpy.lifecycle, ``ros2 lifecycle get/set``): configure checks every parameter and designs
+the law (a refusal logs its reason and stays unconfigured), activate arms it per ``start_armed`` and
+starts stepping, deactivate publishes 0 N once and goes silent, cleanup releases inputs, output and law,
+shutdown (from any state) publishes 0 N once if active, releases everything and ends the process with 0.
+``autostart`` (default true) configures and activates at start, so runs and launch need no manager.
 """
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 
 from surge_sil.core.config import ControllerSpec
@@ -35,64 +43,202 @@ from surge_sil.core.controllers import (
     law_parameters,
 )
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
+from surge_sil.core.safety import Command
 from surge_sil.interface import TOPIC_CLOCK, TOPIC_MEASURED_SPEED, TOPIC_REFERENCE, TOPIC_THRUST_CMD
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.controller_io import ControllerIO
-from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, refuse
+from surge_sil.nodes.parameters import NodeFailure, accept, check_finite, declare, declare_config, refuse
 from surge_sil.nodes.wire import BENCH_QOS
 
 CUSTOM = "custom"
 GAINS_PREFIX = "gains."
+SUCCESS = TransitionCallbackReturn.SUCCESS
+FAILURE = TransitionCallbackReturn.FAILURE
 
 
-class ControllerNode(BenchNode):
-    """u_k = C_d(r_k − y_m,k) for every sample, with bumpless run-time swaps of the law."""
+class ControllerNode(LifecycleNodeMixin, BenchNode):
+    """u_k = C_d(r_k − y_m,k) for every sample, with bumpless run-time swaps of the law; a managed node."""
 
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("controller_node", **node_kwargs)
+        BenchNode.__init__(self, "controller_node", **node_kwargs)
+        LifecycleNodeMixin.__init__(self, enable_communication_interface=True)
+        self.state_label = "unconfigured"  # our own record of the lifecycle state (set by the callbacks)
         self.config = declare_config(self, presets=True)
         self.grid = SampleGrid(self.config)
         presets = self.config.controllers
-        first = next(iter(presets), CUSTOM)
-        name = declare(self, "controller", first, f"preset name, or '{CUSTOM}' for law + gains.*")
-        start = presets.get(name)
+        name = declare(self, "controller", next(iter(presets), CUSTOM),
+                       f"preset name, or '{CUSTOM}' for law + gains.*")
         self.laws = list(available_laws())
-        law = declare(self, "law", start.law if start else "pid",
-                      f"law used when controller is '{CUSTOM}'", choices=self.laws)
-        self._declare_gains(start)
-        method = declare(self, "discretization", "tustin", "continuous -> discrete mapping", choices=METHODS)
-        expected = declare(self, "expected_subscribers", 1,
-                           f"matched readers {TOPIC_THRUST_CMD} needs before the controller listens",
-                           read_only=True, integer=(0, 1000))
+        start = presets.get(name)
+        declare(self, "law", start.law if start else "pid",
+                f"law used when controller is '{CUSTOM}' (one of: {', '.join(self.laws)})")
+        self.gain_defaults = self._declare_gains(start)
+        declare(self, "discretization", "tustin",
+                f"continuous -> discrete mapping (one of: {', '.join(METHODS)})")
+        self.expected_readers = declare(
+            self, "expected_subscribers", 1,
+            f"matched readers {TOPIC_THRUST_CMD} needs before the controller listens",
+            read_only=True, integer=(0, 1000))
         self.reference_lookahead = declare(self, "reference_lookahead", 0,
                                            f"samples the reference source publishes ahead of {TOPIC_CLOCK} "
                                            "(its lookahead); r_k then proves only that t_(k - this) has come",
                                            read_only=True, integer=(0, 100_000))
-        self.law = self.build_law(name, law, self._gains(), method)
-        self.io = ControllerIO(self, self.law, self.grid.dt, self.grid.dt_ns)
+        autostart = declare(self, "autostart", True,
+                            "configure and activate at start (no lifecycle manager); false: wait for "
+                            "`ros2 lifecycle set /controller_node configure`", read_only=True)
+        self.io = ControllerIO(self, self.grid.dt, self.grid.dt_ns, lambda: self.state_label)
+        self.law: DiscreteController | None = None
+        self.publisher: Any = None
+        self.inputs: list[Any] = []
         self.join = StampJoin([TOPIC_REFERENCE, TOPIC_MEASURED_SPEED])
         self.zeroed_sample = -1  # sample already answered with the watchdog's 0 N (real time)
-        self.publisher = self.create_publisher(self.io.command_message_type(), TOPIC_THRUST_CMD, BENCH_QOS)
+        self.resync = False  # after a manual activate: the first sample seen starts the join
+        self.refusal: SurgeSilError | None = None
+        self._guard_change_state()
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.open_when_matched([self.publisher], expected, self._listen)
+        self.autostarting = bool(autostart)
+        if self.autostarting:
+            if self.trigger_configure() != SUCCESS:
+                raise self.refusal or NodeFailure("configure failed")
+            self.trigger_activate()
+            self.autostarting = False
+
+    # --- lifecycle -------------------------------------------------------------------------------
+    def _guard_change_state(self) -> None:
+        """Answer ``~/change_state`` with success false for a transition the state does not have.
+
+        rclpy's handler raises for it (a raw client, not ``ros2 lifecycle set``, can ask), which would end
+        the spin loop; guarded, the node logs one line and stays in its state.
+        """
+        for service in self.services:
+            if service.srv_name.endswith("/change_state"):
+                handle = service.callback
+
+                def guarded(request: Any, response: Any, handle: Callable[..., Any] = handle) -> Any:
+                    try:
+                        return handle(request, response)
+                    except Exception as error:  # noqa: BLE001 - rclpy raises RCLError (not public) here
+                        transition = request.transition.label or request.transition.id
+                        self.get_logger().warning(
+                            f"transition {transition!r} refused in state {self.state_label}: {error}")
+                        response.success = False
+                        return response
+                service.callback = guarded
+
+    def _refuse(self, transition: str, error: SurgeSilError) -> TransitionCallbackReturn:
+        """Keep the reason; log it in one line (autostart: run_node prints it as the process's error)."""
+        self.refusal = error
+        if not self.autostarting:
+            self.get_logger().error(f"{transition} refused: {error}")
+        return FAILURE
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Check every parameter, design the law, create the command output (inputs once it is matched)."""
+        try:
+            self.law = self._configured_law()
+            self.io.configure(self.law)
+        except SurgeSilError as error:
+            self.law = None
+            self.io.release()
+            return self._refuse("configure", error)
+        self.publisher = self.create_publisher(self.io.command_message_type(), TOPIC_THRUST_CMD, BENCH_QOS)
+        self.join = StampJoin([TOPIC_REFERENCE, TOPIC_MEASURED_SPEED])
+        self.open_when_matched([self.publisher], self.expected_readers, self._listen)
+        self.state_label = "inactive"
         self.get_logger().info(f"controller {self.describe()}")
+        return SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Arm per ``start_armed`` and start stepping and publishing."""
+        self.io.activate()
+        self.zeroed_sample = -1
+        self.resync = not self.autostarting
+        self.state_label = "active"
+        if not self.autostarting:
+            self.get_logger().info(f"activated ({'armed' if self.io.supervisor.armed else 'disarmed'})")
+        return SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Publish 0 N once, then nothing until activated again."""
+        self._publish_zero()
+        self.io.deactivate()
+        self.state_label = "inactive"
+        self.get_logger().info("deactivated: 0 N published once, silent now")
+        return SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release inputs, command output and law: back to unconfigured."""
+        self._release()
+        self.get_logger().info("cleaned up: inputs, output and law released")
+        return SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """From any state: 0 N once if active, release everything, end the process (exit 0)."""
+        if self.state_label == "active":
+            self._publish_zero()
+        self._release()
+        self.state_label = "finalized"
+        self.get_logger().info(f"shut down from {state.label}")
+        self.finished = True  # run_node ends the process
+        return SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """An unexpected error in a transition: release everything and go back to unconfigured."""
+        self.get_logger().error(f"error in a transition from {state.label}: released, unconfigured")
+        self._release()
+        return SUCCESS
+
+    def _release(self) -> None:
+        self.cancel_gates()
+        for subscription in self.inputs:
+            self.destroy_subscription(subscription)
+        self.inputs = []
+        if self.publisher is not None:
+            self.destroy_publisher(self.publisher)
+            self.publisher = None
+        self.io.release()
+        self.law = None
+        self.state_label = "unconfigured"
+
+    def _publish_zero(self) -> None:
+        """0 N once: stamped for the sample the plant waits for (sync 'stamp'), or now (sync 'latest')."""
+        stamp = self.grid.stamp(self.join.next) if self.io.sync == "stamp" else self.io.now_ns()
+        self.io.publish(self.publisher, stamp, Command(0.0, 0.0, reason="inactive"))
+
+    def _configured_law(self) -> DiscreteController:
+        """The law configure designs, after checking its names and gains; SurgeSilError says what is wrong."""
+        name, law, method = (self.get_parameter(n).value for n in ("controller", "law", "discretization"))
+        self._check_names({"controller": name, "law": law, "discretization": method})
+        gains = self._gains()
+        for key, value in gains.items():
+            reason = check_finite(Parameter(GAINS_PREFIX + key, value=value))
+            if reason:
+                raise NodeFailure(f"parameter {reason}")
+        given = {k: v for k, v in gains.items() if v != self.gain_defaults.get(k)}
+        reason = self._gain_problem(given, {**gains, **self.gain_defaults})
+        if reason:
+            raise NodeFailure(reason)
+        return self.build_law(name, law, gains, method)
 
     # --- law -------------------------------------------------------------------------------------
-    def _declare_gains(self, start: ControllerSpec | None) -> None:
+    def _declare_gains(self, start: ControllerSpec | None) -> dict[str, float]:
         """``gains.<name>`` for every parameter of every law; defaults from the start preset, then others."""
         defaults: dict[str, float] = {}
         for spec in ([start] if start else []) + list(self.config.controllers.values()):
             for key, value in spec.params.items():
                 defaults.setdefault(key, value)
+        declared: dict[str, float] = {}
         for law in self.laws:
             for key, text in law_parameters(law).items():
                 name = GAINS_PREFIX + key
-                if self.has_parameter(name):
+                if key in declared:
                     continue
-                description = f"{law}: {text} (controller '{CUSTOM}')"
+                declared[key] = float(defaults.get(key, 0.0))
+                description = f"{law}: {text} (controller '{CUSTOM}'; checked against every law using it)"
                 descriptor = ParameterDescriptor(name=name, description=description, dynamic_typing=True)
-                self.declare_parameter(name, float(defaults.get(key, 0.0)), descriptor)
+                self.declare_parameter(name, declared[key], descriptor)
+        return declared
 
     def _gains(self, overrides: dict[str, Any] | None = None) -> dict[str, float]:
         names = self.list_parameters([GAINS_PREFIX.rstrip(".")], 1).names
@@ -100,6 +246,39 @@ class ControllerNode(BenchNode):
         for name, value in (overrides or {}).items():
             gains[name[len(GAINS_PREFIX):]] = value
         return gains
+
+    def _gain_problem(self, changed: dict[str, float], before: dict[str, float]) -> str | None:
+        """Why gains ``changed`` (name -> value) break a law they belong to, whatever preset is active.
+
+        Each law using a changed gain is designed with it; it is refused when that design fails and the
+        same law designed with the ``before`` gains did not (a law that never designs is not its fault).
+        """
+        after = {**before, **changed}
+        for law in self.laws:
+            keys = law_parameters(law)
+            if not changed.keys() & keys.keys():
+                continue
+            reason = self._design_problem(law, {k: after[k] for k in keys if k in after})
+            if reason and not self._design_problem(law, {k: before[k] for k in keys if k in before}):
+                names = ", ".join(GAINS_PREFIX + k for k in sorted(changed.keys() & keys.keys()))
+                return f"{names}: {reason} (gains are checked for every law using them, whatever the preset)"
+        return None
+
+    def _design_problem(self, law: str, params: dict[str, float]) -> str | None:
+        try:
+            design(ControllerSpec(name=CUSTOM, law=law, params=params), self.config.plant)
+        except SurgeSilError as error:
+            return str(error)
+        return None
+
+    def _check_names(self, values: dict[str, Any]) -> None:
+        """UnknownNameError for a controller, law or discretization that does not exist."""
+        if "controller" in values and values["controller"] not in (*self.config.controllers, CUSTOM):
+            raise UnknownNameError("controller", values["controller"], [*self.config.controllers, CUSTOM])
+        if "law" in values and values["law"] not in self.laws:
+            raise UnknownNameError("controller law", values["law"], self.laws)
+        if "discretization" in values and values["discretization"] not in METHODS:
+            raise UnknownNameError("discretization method", values["discretization"], METHODS)
 
     def build_law(self, name: str, law: str, gains: dict[str, float], method: str) -> DiscreteController:
         """Design and discretise preset ``name`` (or ``custom`` = law + gains); SurgeSilError says why not."""
@@ -124,11 +303,13 @@ class ControllerNode(BenchNode):
         """The law a change asks for, designed (None when it leaves the law alone); SurgeSilError: why not.
 
         A pure function of the node's parameters with ``parameters`` applied: the validate callback calls
-        it to refuse a bad design, the apply callback calls it again for the law to swap in.
+        it to refuse a bad design, the apply callback calls it again for the law to swap in. Unconfigured
+        there is no law to swap (configure designs it).
         """
         changed = {p.name: p.value for p in parameters}
-        if not ({"controller", "law", "discretization"} & changed.keys()
-                or any(n.startswith(GAINS_PREFIX) for n in changed)):
+        self._check_names(changed)
+        if self.law is None or not ({"controller", "law", "discretization"} & changed.keys()
+                                    or any(n.startswith(GAINS_PREFIX) for n in changed)):
             return None
         name = changed.get("controller", self.get_parameter("controller").value)
         law = changed.get("law", self.get_parameter("law").value)
@@ -136,19 +317,21 @@ class ControllerNode(BenchNode):
         gains = self._gains({n: v for n, v in changed.items() if n.startswith(GAINS_PREFIX)})
         if name != CUSTOM and "controller" not in changed and "discretization" not in changed:
             return None  # law/gains edits only matter to the custom controller
-        if name == CUSTOM and law not in self.laws:
-            raise UnknownNameError("controller law", law, self.laws)
-        if method not in METHODS:
-            raise UnknownNameError("discretization method", method, METHODS)
+        self._check_names({"law": law, "discretization": method})
         return self.build_law(name, law, gains, method)
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """The one check of a change: finite gains, a law that can be designed, limits that fit it."""
+        """The one check of a change: finite gains good for their laws, a law that designs, fitting limits."""
+        gains = {}
         for parameter in parameters:
             if parameter.name.startswith(GAINS_PREFIX):
                 reason = check_finite(parameter)
                 if reason:
                     return refuse(reason)
+                gains[parameter.name[len(GAINS_PREFIX):]] = float(parameter.value)
+        reason = self._gain_problem(gains, self._gains()) if gains else None
+        if reason:
+            return refuse(reason)
         try:
             law = self._requested_law(parameters)
         except SurgeSilError as error:
@@ -161,7 +344,7 @@ class ControllerNode(BenchNode):
         law = self._requested_law(parameters)  # the parameters are set now; validated, so it designs
         if law is not None:
             self.swap_law(law)
-        self.io.apply(parameters, None)
+        self.io.apply(parameters)
 
     def swap_law(self, law: DiscreteController) -> None:
         """Switch to ``law`` without a bump: at the next step it continues from the last command."""
@@ -172,15 +355,27 @@ class ControllerNode(BenchNode):
     # --- samples ---------------------------------------------------------------------------------
     def _listen(self) -> None:
         if self.io.sync == "latest":
-            self.io.subscribe(TOPIC_REFERENCE, self.io.on_latest_reference,
-                                  TOPIC_MEASURED_SPEED, self.io.on_latest_measurement)
+            self.inputs = self.io.subscribe(TOPIC_REFERENCE, self._while_active(self.io.on_latest_reference),
+                                            TOPIC_MEASURED_SPEED,
+                                            self._while_active(self.io.on_latest_measurement))
         else:
-            self.io.subscribe(TOPIC_REFERENCE, self._on_reference,
-                                  TOPIC_MEASURED_SPEED, self._on_measurement)
+            self.inputs = self.io.subscribe(TOPIC_REFERENCE, self._on_reference,
+                                            TOPIC_MEASURED_SPEED, self._on_measurement)
+
+    def _while_active(self, deliver: Callable[[int, float], None]) -> Callable[[int, float], None]:
+        def gated(stamp: int, value: float) -> None:
+            if self.state_label == "active":
+                deliver(stamp, value)
+        return gated
 
     def _store(self, stamp: int, value: float, topic: str) -> None:
+        if self.state_label != "active":
+            return  # inputs of an inactive controller are not stepped
         join = self.join
         k = self.grid.index(stamp)
+        if self.resync and k is not None:
+            self.resync = False
+            join.skip_to(max(k, join.next))
         if k is None or not join.put(topic, k, value):
             if k is not None and topic == TOPIC_MEASURED_SPEED:
                 self.io.late_measurement(stamp, value)
@@ -233,9 +428,8 @@ class ControllerNode(BenchNode):
     # --- time-driven work ------------------------------------------------------------------------
     def deadline_ns(self) -> int | None:
         """Output-gate polling, ~/status, and in sync 'latest' the loop period."""
-        gate = super().deadline_ns()
-        own = self.io.deadline_ns()
-        return own if gate is None else min(gate, own)
+        due = [t for t in (super().deadline_ns(), self.io.deadline_ns()) if t is not None]
+        return min(due) if due else None
 
     def on_deadline(self, now_ns: int) -> None:
         """Poll the output gate; publish ~/status; step the law in sync 'latest'."""

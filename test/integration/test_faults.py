@@ -699,6 +699,8 @@ def test_rov_dropin_preset_starts_disarmed_checks_frames_and_times_out(
 ) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
     from geometry_msgs.msg import TwistStamped, WrenchStamped
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
     from nav_msgs.msg import Odometry
     from std_srvs.srv import SetBool
 
@@ -712,6 +714,9 @@ def test_rov_dropin_preset_starts_disarmed_checks_frames_and_times_out(
         files=(f"{ROOT}/config/rov_dropin.yaml",),
         remap={"/surge/measured_speed": "/dvl/odom", "/surge/thrust_cmd": "/thrusters/surge"},
     )
+    for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):  # managed there
+        request = ChangeState.Request(transition=Transition(id=transition))
+        assert listener.call(ChangeState, "/controller_node/change_state", request, timeout=30.0).success
 
     def send(speed: float, frame: str = "base_link", pings: int = 10) -> None:
         for _ in range(pings):  # a 20 Hz DVL
