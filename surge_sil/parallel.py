@@ -12,8 +12,10 @@ contiguous pieces so callers can hand each worker a batch. ``fn`` and the items 
 from __future__ import annotations
 
 import multiprocessing
-from collections.abc import Callable, Iterable, Sequence
+import signal
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from typing import Any, TypeVar
 
 from surge_sil.core.errors import SurgeSilError
@@ -93,8 +95,27 @@ class ParallelMap:
             futures = self._client.map(fn, items, pure=False)
             return list(self._client.gather(futures))
         if self._pool is not None and len(items) > 1:
-            return list(self._pool.map(fn, items))
+            with _sigint_blocked():  # workers spawned by the submits inherit the mask: Ctrl-C is ours
+                futures = [self._pool.submit(fn, item) for item in items]
+            try:
+                return [future.result() for future in futures]
+            except KeyboardInterrupt:  # end now, not after the items in work (the workers print nothing)
+                for worker in multiprocessing.active_children():
+                    worker.terminate()
+                self._pool.shutdown(wait=False)  # broken now: every pending future fails, none is cancelled
+                self._pool = None
+                raise
         return [fn(item) for item in items]
+
+
+@contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Hold SIGINT pending in this thread (delivered on exit); processes started meanwhile never see it."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def connect_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:

@@ -116,21 +116,27 @@ def run_replay(args: argparse.Namespace) -> int:
 
         return run_regression(args)
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
 
     from surge_sil.nodes.replay_node import ReplayNode
+    from surge_sil.nodes.spinning import stop_requests
 
     bag = open_bag(args.bag)
     options = PlaybackOptions(args.rate, args.loop, args.start_offset, tuple(args.topics), args.clock)
     options.validate(bag)
-    context = rclpy.Context()
-    rclpy.init(args=["surge-sil-replay", *_ros_arguments(args.remap)], context=context)
-    node = None
-    try:
-        node = ReplayNode(bag, options, delay=args.delay, context=context)
-        sent = node.play()
-        print(f"replayed {sent} messages from {bag.path}", file=sys.stderr)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
+    with stop_requests() as stops:  # the loop stops before its next publish; then the context ends
+        context = rclpy.Context()
+        rclpy.init(args=["surge-sil-replay", *_ros_arguments(args.remap)], context=context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        node = None
+        try:
+            node = ReplayNode(bag, options, delay=args.delay, context=context)
+            sent = node.play(lambda: stops.count > 0)
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown(context=context)
+    if stops.count:
+        raise KeyboardInterrupt  # "interrupted", exit 130, as for every command
+    print(f"replayed {sent} messages from {bag.path}", file=sys.stderr)
     return ExitCode.OK

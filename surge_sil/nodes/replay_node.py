@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
@@ -23,9 +24,12 @@ from surge_sil.bags.reader import Bag, open_bag
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import CLOCK, TOPIC_CLOCK, encode_clock
 from surge_sil.nodes.playback import DEFAULT_DELAY_S, PlaybackOptions, playback
+from surge_sil.nodes.spinning import init_ros
 from surge_sil.nodes.wire import REPLAY_QOS, message_class
 
 ACK_TIMEOUT_S = 5.0
+#: After a stop (SIGINT), how long in all the readers may take to acknowledge what was sent [s].
+STOP_ACK_TIMEOUT_S = 0.5
 _POLL_S = 0.05
 
 
@@ -78,56 +82,71 @@ class ReplayNode(Node):
             else None
         )
 
-    def play(self) -> int:
-        """Publish the whole plan, sleeping to keep the recorded timing; returns the messages sent."""
-        self.wait_for_subscribers(self.delay)
+    def play(self, stopped: Callable[[], bool] = lambda: False) -> int:
+        """Publish the plan with the recorded timing until it ends or ``stopped()``; returns the messages sent.
+
+        The loop checks ``stopped`` before every publish and while it sleeps, and the caller shuts the
+        context down only after it returns: a stop never races a publish.
+        """
+        self.wait_for_subscribers(self.delay, stopped)
         start = time.monotonic()
         sent = 0
         last_clock: int | None = None
         for item in playback(self.bag, self.options):
-            wait = start + item.wall_offset_s - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
+            if not self._sleep_until(start + item.wall_offset_s, stopped):
+                break
             if self.clock_publisher is not None and item.bag_time_ns != last_clock:
                 self.clock_publisher.publish(encode_clock(item.bag_time_ns))
                 last_clock = item.bag_time_ns
             self.publishers_by_topic[item.topic].publish(item.payload)
             sent += 1
-        self.wait_for_delivery()
+        self.wait_for_delivery(STOP_ACK_TIMEOUT_S if stopped() else ACK_TIMEOUT_S)
         return sent
+
+    @staticmethod
+    def _sleep_until(deadline: float, stopped: Callable[[], bool]) -> bool:
+        """Sleep until ``deadline`` (monotonic) in short slices; False as soon as ``stopped()``."""
+        while not stopped():
+            wait = deadline - time.monotonic()
+            if wait <= 0:
+                return True
+            time.sleep(min(wait, _POLL_S))
+        return False
 
     def all_publishers(self) -> list:
         """The topic publishers and, with ``clock``, the /clock publisher."""
         clock = [self.clock_publisher] if self.clock_publisher is not None else []
         return [*self.publishers_by_topic.values(), *clock]
 
-    def wait_for_subscribers(self, timeout_s: float) -> None:
-        """Wait until every publisher has matched a subscriber, or ``timeout_s`` has passed."""
+    def wait_for_subscribers(self, timeout_s: float, stopped: Callable[[], bool] = lambda: False) -> None:
+        """Wait until every publisher has matched a subscriber, ``timeout_s`` has passed, or ``stopped()``."""
         publishers = self.all_publishers()
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline and any(p.get_subscription_count() == 0 for p in publishers):
+        while (time.monotonic() < deadline and not stopped()
+               and any(p.get_subscription_count() == 0 for p in publishers)):
             time.sleep(_POLL_S)
 
     def wait_for_delivery(self, timeout_s: float = ACK_TIMEOUT_S) -> None:
-        """Block until reliable subscribers acknowledged everything, so an exit right after loses nothing."""
+        """Block until reliable subscribers acknowledged everything (at most ``timeout_s`` in all)."""
+        deadline = time.monotonic() + timeout_s
         for publisher in self.all_publishers():
-            publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+            left = max(0.0, deadline - time.monotonic())
+            publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point of ``replay_node``: play the bag once (or forever with loop), then exit."""
-    rclpy.init(args=args)
+    """Entry point of ``replay_node``: play the bag (once, or with loop forever); a signal stops it: 0."""
+    stops = init_ros(args)  # rclpy's own handler off: the node owns the shutdown, after the last publish
     node: ReplayNode | None = None
     try:
         node = ReplayNode()
-        sent = node.play()
-        node.get_logger().info(f"replayed {sent} messages from {node.bag.path}")
+        sent = node.play(lambda: stops.count > 0)
+        verb = "stopped by a signal after" if stops.count else "replayed"
+        node.get_logger().info(f"{verb} {sent} messages from {node.bag.path}")
         return 0
     except (SurgeSilError, ParameterException) as error:  # rclpy's: a start-up value of the wrong type
         print(f"replay_node: error: {error}", file=sys.stderr)
         return getattr(error, "exit_code", SurgeSilError.exit_code)
-    except KeyboardInterrupt:
-        return 130
     finally:
         if node is not None:
             node.destroy_node()

@@ -12,7 +12,8 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from types import FrameType
 from typing import Any, NoReturn
 
@@ -24,7 +25,7 @@ from rclpy.signals import SignalHandlerOptions
 from surge_sil.interface import NS_PER_S
 from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take
 
-__all__ = ["SLOW_POLL_NS", "Spinner", "StopRequests", "exit_process", "init_ros"]
+__all__ = ["SLOW_POLL_NS", "Spinner", "StopRequests", "exit_process", "init_ros", "stop_requests"]
 
 #: Period of the slow path (parameter services, QoS events) and the longest single wait [ns].
 SLOW_POLL_NS = 50_000_000
@@ -187,6 +188,17 @@ class Spinner:
     def shutdown(self) -> None:
         """Release the executor (the nodes stay alive for their owner to destroy)."""
         self.executor.shutdown(timeout_sec=0.0)
+
+
+@contextmanager
+def stop_requests() -> Iterator[StopRequests]:
+    """SIGINT/SIGTERM counted while the block runs (a playback); the old handlers come back after."""
+    previous = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield StopRequests().install()
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def init_ros(args: Sequence[str] | None = None) -> StopRequests:

@@ -76,7 +76,8 @@ class Client:
     def set_string(self, name: str, value: str) -> bool:
         parameter = ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
                                                                  string_value=value))
-        return self.call(self.set_parameters, SetParameters.Request(parameters=[parameter])).results[0].successful
+        answer = self.call(self.set_parameters, SetParameters.Request(parameters=[parameter]))
+        return answer.results[0].successful
 
     def _sample(self, value: float) -> TwistStamped:
         message = TwistStamped()
@@ -87,7 +88,7 @@ class Client:
         return message
 
     def feed(self, seconds: float) -> list[tuple[int, float]]:
-        """Publish matching (r_k = 1, y_k = 0) every 10 ms for ``seconds``; the commands since the last clear."""
+        """Publish matching r_k = 1, y_k = 0 every 10 ms for ``seconds``; the commands since the last clear."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.reference.publish(self._sample(1.0))
