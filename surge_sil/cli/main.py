@@ -37,17 +37,21 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one subcommand; user errors print one line on stderr and return their exit code."""
+    """Run one subcommand; user errors print one line on stderr and return their exit code.
+
+    Ctrl-C (SIGINT) at any point, parsing and imports included, prints one line and returns 130.
+    """
     words = list(sys.argv[1:] if argv is None else argv)
     chosen = words[0] if words and words[0] in SUBCOMMANDS else None
-    args = build_parser(chosen).parse_args(words)
+    name = f"surge-sil {chosen}" if chosen else "surge-sil"
     try:
+        args = build_parser(chosen).parse_args(words)
         return int(args.func(args) or ExitCode.OK)
     except SurgeSilError as error:
-        print(f"surge-sil {args.command}: error: {error}", file=sys.stderr)
+        print(f"{name}: error: {error}", file=sys.stderr)
         return error.exit_code
     except KeyboardInterrupt:
-        print(f"surge-sil {args.command}: interrupted", file=sys.stderr)
+        print(f"{name}: interrupted", file=sys.stderr)
         return ExitCode.INTERRUPTED
     except BrokenPipeError:
         return ExitCode.OK

@@ -31,6 +31,7 @@ from surge_sil.nodes.wire import BENCH_QOS
 
 __all__ = [
     "ACK_TIMEOUT_S",
+    "STOP_ACK_TIMEOUT_S",
     "BenchNode",
     "ClockDrivenSource",
     "RunNode",
@@ -41,8 +42,10 @@ __all__ = [
 
 #: How often a node re-checks whether its outputs have matched their readers [ns].
 MATCH_POLL_NS = 2_000_000
-#: On shutdown, how long each publisher may wait for its readers to acknowledge everything [s].
+#: On shutdown, how long the readers may take to acknowledge everything the node published, in all [s].
 ACK_TIMEOUT_S = 2.0
+#: The same after a SIGINT/SIGTERM: the process must be gone within 2 s of the signal [s].
+STOP_ACK_TIMEOUT_S = 0.75
 #: A source with lookahead sleeps this long after each drain so /clock ticks arrive in batches [s].
 SOURCE_BATCH_S = 0.010
 
@@ -212,9 +215,10 @@ class BenchNode(Node):
         """The run is over: write what the node leaves behind (the plant's report); no-op by default."""
 
     def wait_for_acks(self, timeout_s: float = ACK_TIMEOUT_S) -> None:
-        """Before exiting: let every reader acknowledge what this node published (nothing is lost)."""
+        """Before exiting: let every reader acknowledge what this node published, ``timeout_s`` in all."""
+        deadline = time.monotonic_ns() + int(timeout_s * NS_PER_S)
         for publisher in self.publishers:
-            publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * NS_PER_S)))
+            publisher.wait_for_all_acked(Duration(nanoseconds=max(0, deadline - time.monotonic_ns())))
 
 
 class ClockDrivenSource(BenchNode):
@@ -297,7 +301,11 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
     """
     stops = init_ros(args)
     try:
-        node = factory()
+        with stops.interrupting():
+            node = factory()
+    except KeyboardInterrupt:  # a signal while it was being built: nothing ran, nothing to finalise
+        rclpy.try_shutdown()
+        return 0
     except (SurgeSilError, ParameterException) as error:  # rclpy's: a start-up value outside its descriptor
         program = sys.argv[0].rsplit("/", 1)[-1] if sys.argv else "node"
         print(f"{program}: error: {error}", file=sys.stderr)
@@ -310,7 +318,7 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
             spinner.drain()
         node.complete_pending()
         node.end_run()  # e.g. the plant's report: the run is over, whatever the readers still acknowledge
-        node.wait_for_acks()
+        node.wait_for_acks(ACK_TIMEOUT_S if node.finished else STOP_ACK_TIMEOUT_S)
     finally:
         spinner.shutdown()
         node.destroy_node()

@@ -86,7 +86,7 @@ class RecorderNode(Node):
         chunk_messages = declare("chunk_messages", DEFAULT_CHUNK_MESSAGES, "messages per MCAP chunk, at most")
         chunk_period = declare("chunk_period", DEFAULT_CHUNK_PERIOD_S, "seconds before a chunk is flushed")
         self.drain_quiet = declare("drain_quiet", 0.25, "on stop, drain until no message for this many s")
-        self.drain_timeout = declare("drain_timeout", 4.0, "on stop, drain for at most this many s")
+        self.drain_timeout = declare("drain_timeout", 1.0, "on stop, drain for at most this many s")
         expected_samples = declare(
             "expected_samples", 0, "stop after sample N-1 on all stamped topics; 0: off"
         )
@@ -270,7 +270,11 @@ def main(args: list[str] | None = None) -> int:
     stops = StopRequests().install()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        node = RecorderNode()
+        with stops.interrupting():
+            node = RecorderNode()
+    except KeyboardInterrupt:  # a signal while it was being built: no bag was created yet
+        rclpy.try_shutdown()
+        return 0
     except (SurgeSilError, ParameterException) as error:  # rclpy's: a start-up value of the wrong type
         print(f"recorder_node: {error}", file=sys.stderr)
         rclpy.try_shutdown()

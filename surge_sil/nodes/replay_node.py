@@ -83,7 +83,7 @@ class ReplayNode(Node):
         )
 
     def play(self, stopped: Callable[[], bool] = lambda: False) -> int:
-        """Publish the plan with the recorded timing until it ends or ``stopped()``; returns the messages sent.
+        """Publish the plan with the recorded timing until it ends or ``stopped()``; the messages sent.
 
         The loop checks ``stopped`` before every publish and while it sleeps, and the caller shuts the
         context down only after it returns: a stop never races a publish.
@@ -139,10 +139,13 @@ def main(args: list[str] | None = None) -> int:
     stops = init_ros(args)  # rclpy's own handler off: the node owns the shutdown, after the last publish
     node: ReplayNode | None = None
     try:
-        node = ReplayNode()
+        with stops.interrupting():
+            node = ReplayNode()
         sent = node.play(lambda: stops.count > 0)
         verb = "stopped by a signal after" if stops.count else "replayed"
         node.get_logger().info(f"{verb} {sent} messages from {node.bag.path}")
+        return 0
+    except KeyboardInterrupt:  # a signal while it was being built
         return 0
     except (SurgeSilError, ParameterException) as error:  # rclpy's: a start-up value of the wrong type
         print(f"replay_node: error: {error}", file=sys.stderr)

@@ -36,10 +36,27 @@ class StopRequests:
 
     def __init__(self) -> None:
         self.count = 0
+        self._raising = False
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
         """Signal handler: count the request; the spin loop acts on it within SLOW_POLL_NS."""
         self.count += 1
+        if self._raising:
+            raise KeyboardInterrupt
+
+    @contextmanager
+    def interrupting(self) -> Iterator[None]:
+        """While the block runs, a request raises KeyboardInterrupt at once (one made before: on entry).
+
+        For a node being built (seconds of imports and design under load): it still ends within 2 s.
+        """
+        self._raising = True
+        try:
+            if self.count:
+                raise KeyboardInterrupt
+            yield
+        finally:
+            self._raising = False
 
     def install(self) -> StopRequests:
         """Handle SIGINT and SIGTERM in Python (rclpy's own handlers are disabled by ``init_ros``)."""

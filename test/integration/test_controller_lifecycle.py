@@ -88,7 +88,7 @@ class Client:
         return message
 
     def feed(self, seconds: float) -> list[tuple[int, float]]:
-        """Publish matching r_k = 1, y_k = 0 every 10 ms for ``seconds``; the commands since the last clear."""
+        """Publish matching r_k = 1, y_k = 0 every 10 ms for ``seconds``; the commands since the clear."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.reference.publish(self._sample(1.0))

@@ -1,0 +1,170 @@
+"""Ctrl-C of every executable: each node and each long-running ``surge-sil`` subcommand, a real SIGINT.
+
+Each one is started as a real process (in a session of its own, SIGINT at default as in a terminal),
+observed until it really works (its node in the ROS graph, its bag on disk, its imports done), then
+SIGINTed: nodes end with 0, subcommands with 130, within 2 s, without a traceback, outputs finalised
+(bags with metadata.yaml that rosbags reads). The processes start together in a module fixture, so the
+whole file costs about one start-up and one lockstep run's first seconds.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+import rclpy
+from conftest import next_domain_id
+from rosbags.rosbag2 import Reader
+
+pytestmark = pytest.mark.integration
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = [arg for name in ("plant", "scenarios", "controllers")
+          for arg in ("--params-file", str(ROOT / "config" / f"{name}.yaml"))]
+BAG = ROOT / "bags" / "mrc"
+GRACE_S = 2.0
+LOOP_NODES = ("plant_node", "wave_node", "sensor_node", "reference_node", "controller_node")
+
+
+@dataclass
+class Started:
+    """One executable under test: its process, log, and what says it works and what it leaves behind."""
+
+    name: str
+    process: subprocess.Popen
+    log: Path
+    expected_code: int
+    domain: int | None = None  # ROS domain: ready once a node of this name is in its graph
+    node: str = ""
+    built: bool = False  # ready once the node has logged (a bench node logs when it is built)
+    bag: Path | None = None  # ready once messages are in it; finalised after the signal
+    settle_s: float = 0.0  # then this long more (imports, playback under way)
+    started: float = field(default_factory=time.monotonic)
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)  # a shell's `cmd &` would start it ignored
+
+
+class Graph:
+    """A node of our own per domain that lists the node names there."""
+
+    def __init__(self) -> None:
+        self.nodes: dict[int, tuple[rclpy.Context, object]] = {}
+
+    def names(self, domain: int) -> set[str]:
+        if domain not in self.nodes:
+            context = rclpy.Context()
+            rclpy.init(context=context, domain_id=domain)
+            self.nodes[domain] = (context, rclpy.create_node("signal_test_observer", context=context))
+        return set(self.nodes[domain][1].get_node_names())
+
+    def close(self) -> None:
+        for context, node in self.nodes.values():
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture(scope="module")
+def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Started]]:
+    """Every executable of the table, started at once, each in the ROS domain it needs."""
+    work = tmp_path_factory.mktemp("signals")
+    loop, playback, run, replay = (next_domain_id() for _ in range(4))
+    python = [sys.executable, "-m"]
+    table: list[tuple[str, list[str], int, dict]] = [
+        *((name, [*python, f"surge_sil.nodes.{name}", "--ros-args", *CONFIG], loop,
+           {"node": name, "built": True}) for name in LOOP_NODES),
+        ("recorder_node", [*python, "surge_sil.nodes.recorder_node", "--ros-args", *CONFIG,
+                           "-p", f"bag_path:={work / 'recorded'}"], playback,
+         {"node": "recorder_node", "built": True, "bag": work / "recorded"}),
+        ("replay_node", [*python, "surge_sil.nodes.replay_node", "--ros-args", "-p", f"bag:={BAG}",
+                         "-p", "rate:=0.2", "-p", "delay:=0.0"], playback,
+         {"node": "replay_node", "settle_s": 1.0}),
+        ("surge-sil run", [*python, "surge_sil.cli", "run", "--scenario", "nominal", "--controller", "mrc",
+                           "--bag", str(work / "run")], run, {"bag": work / "run", "settle_s": 1.0}),
+        ("surge-sil replay", [*python, "surge_sil.cli", "replay", str(BAG), "--rate", "0.2", "--delay", "0"],
+         replay, {"node": "replay_node", "settle_s": 1.0}),
+        ("surge-sil tune", [*python, "surge_sil.cli", "tune", "--method", "pso", "--budget", "100000"],
+         None, {"settle_s": 4.0}),
+        ("surge-sil reproduce", [*python, "surge_sil.cli", "reproduce", "--runs", "1000", "--workers", "2"],
+         None, {"settle_s": 4.0}),
+        ("surge-sil simulate", [*python, "surge_sil.cli", "simulate", "--runs", "3000", "--workers", "2"],
+         None, {"settle_s": 4.0}),
+    ]
+    processes: dict[str, Started] = {}
+    for name, command, domain, options in table:
+        env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+               "ROS_DOMAIN_ID": str(domain if domain is not None else next_domain_id())}
+        log = work / f"{name.replace(' ', '_')}.log"
+        with log.open("w") as out:
+            process = subprocess.Popen(command, env=env, stdout=out, stderr=subprocess.STDOUT, cwd=work,
+                                       start_new_session=True, preexec_fn=_default_sigint)
+        code = 130 if name.startswith("surge-sil") else 0
+        domain = domain if options.get("node") else None
+        processes[name] = Started(name, process, log, code, domain, **options)
+    try:
+        yield processes
+    finally:
+        for entry in processes.values():
+            if entry.process.poll() is None:
+                os.killpg(entry.process.pid, signal.SIGKILL)
+            entry.process.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def graph() -> Iterator[Graph]:
+    observer = Graph()
+    yield observer
+    observer.close()
+
+
+def _recorded_bytes(bag: Path) -> int:
+    return sum(path.stat().st_size for path in bag.glob("*.mcap")) if bag.is_dir() else 0
+
+
+def wait_until(condition: Callable[[], bool], timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.05)
+    return condition()
+
+
+@pytest.mark.parametrize("name", [*LOOP_NODES, "recorder_node", "replay_node", "surge-sil run",
+                                  "surge-sil replay", "surge-sil tune", "surge-sil reproduce",
+                                  "surge-sil simulate"])
+def test_sigint_ends_it_cleanly_within_two_seconds(name: str, started: dict[str, Started],
+                                                   graph: Graph) -> None:
+    entry = started[name]
+    process = entry.process
+    if entry.domain is not None:
+        assert wait_until(lambda: entry.node in graph.names(entry.domain), 30), entry.log.read_text()
+    if entry.built:
+        assert wait_until(lambda: f"[{entry.node}]" in entry.log.read_text(), 30), entry.log.read_text()
+    if entry.bag is not None and entry.name != "recorder_node":  # the recorder's fills with the replay's
+        assert wait_until(lambda: _recorded_bytes(entry.bag) > 20_000, 60), entry.log.read_text()
+    time.sleep(max(0.0, entry.started + entry.settle_s - time.monotonic()))
+    assert process.poll() is None, f"{name} ended before the signal: {entry.log.read_text()}"
+
+    sent = time.monotonic()
+    os.killpg(process.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole process group
+    try:
+        code = process.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{name} still runs 10 s after SIGINT")
+    took = time.monotonic() - sent
+    output = entry.log.read_text()
+    assert code == entry.expected_code, output
+    assert took < GRACE_S, f"{name} took {took:.2f} s"
+    assert "Traceback" not in output, output
+    if entry.bag is not None:
+        assert (entry.bag / "metadata.yaml").exists(), output
+        with Reader(entry.bag) as reader:  # an independent reader opens the finalised bag
+            assert reader.duration >= 0
