@@ -1,9 +1,9 @@
 """Ctrl-C of every executable: each node and each long-running ``surge-sil`` subcommand, a real SIGINT.
 
 Each one is started as a real process (in a session of its own, SIGINT at default as in a terminal),
-observed until it really works (its node in the ROS graph, its bag on disk, its imports done), then
-SIGINTed: nodes end with 0, subcommands with 130, within 2 s, without a traceback, outputs finalised
-(bags with metadata.yaml that rosbags reads). The processes start together in a module fixture, so the
+observed until it really works (its node in the ROS graph and built, messages in its bag, CPU spent
+computing), then SIGINTed: nodes end with 0, subcommands with 130, within 2 s, without a traceback,
+outputs finalised (bags with metadata.yaml that rosbags reads). The processes start together in a module fixture, so the
 whole file costs about one start-up and one lockstep run's first seconds.
 """
 
@@ -44,7 +44,8 @@ class Started:
     node: str = ""
     built: bool = False  # ready once the node has logged (a bench node logs when it is built)
     bag: Path | None = None  # ready once messages are in it; finalised after the signal
-    settle_s: float = 0.0  # then this long more (imports, playback under way)
+    settle_s: float = 0.0  # then this long more (playback under way)
+    cpu_s: float = 0.0  # ready once its process tree has used this much CPU (imports done, computing)
     started: float = field(default_factory=time.monotonic)
 
 
@@ -91,11 +92,11 @@ def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Star
         ("surge-sil replay", [*python, "surge_sil.cli", "replay", str(BAG), "--rate", "0.2", "--delay", "0"],
          replay, {"node": "replay_node", "settle_s": 1.0}),
         ("surge-sil tune", [*python, "surge_sil.cli", "tune", "--method", "pso", "--budget", "100000"],
-         None, {"settle_s": 4.0}),
+         None, {"cpu_s": 4.0}),
         ("surge-sil reproduce", [*python, "surge_sil.cli", "reproduce", "--runs", "1000", "--workers", "2"],
-         None, {"settle_s": 4.0}),
+         None, {"cpu_s": 6.0}),
         ("surge-sil simulate", [*python, "surge_sil.cli", "simulate", "--runs", "3000", "--workers", "2"],
-         None, {"settle_s": 4.0}),
+         None, {"cpu_s": 6.0}),
     ]
     processes: dict[str, Started] = {}
     for name, command, domain, options in table:
@@ -128,6 +129,26 @@ def _recorded_bytes(bag: Path) -> int:
     return sum(path.stat().st_size for path in bag.glob("*.mcap")) if bag.is_dir() else 0
 
 
+def _tree_cpu_s(pid: int) -> float:
+    """CPU time [s] used so far by ``pid`` and its live descendants (from /proc)."""
+    parents: dict[int, int] = {}
+    cpu: dict[int, float] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            parents[int(entry.name)] = int(fields[1])
+            cpu[int(entry.name)] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    tree, frontier = {pid}, [pid]
+    while frontier:
+        children = [child for child, parent in parents.items() if parent in frontier and child not in tree]
+        tree.update(children)
+        frontier = children
+    return sum(cpu.get(member, 0.0) for member in tree)
+
+
 def wait_until(condition: Callable[[], bool], timeout_s: float) -> bool:
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
@@ -150,6 +171,8 @@ def test_sigint_ends_it_cleanly_within_two_seconds(name: str, started: dict[str,
         assert wait_until(lambda: f"[{entry.node}]" in entry.log.read_text(), 30), entry.log.read_text()
     if entry.bag is not None and entry.name != "recorder_node":  # the recorder's fills with the replay's
         assert wait_until(lambda: _recorded_bytes(entry.bag) > 20_000, 60), entry.log.read_text()
+    if entry.cpu_s:
+        assert wait_until(lambda: _tree_cpu_s(process.pid) >= entry.cpu_s, 60), entry.log.read_text()
     time.sleep(max(0.0, entry.started + entry.settle_s - time.monotonic()))
     assert process.poll() is None, f"{name} ended before the signal: {entry.log.read_text()}"
 
