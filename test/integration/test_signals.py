@@ -3,8 +3,8 @@
 Each one is started as a real process (in a session of its own, SIGINT at default as in a terminal),
 observed until it really works (its node in the ROS graph and built, messages in its bag, CPU spent
 computing), then SIGINTed: nodes end with 0, subcommands with 130, within 2 s, without a traceback,
-outputs finalised (bags with metadata.yaml that rosbags reads). The processes start together in a module fixture, so the
-whole file costs about one start-up and one lockstep run's first seconds.
+outputs finalised (bags with metadata.yaml that rosbags reads). The processes start together in a module
+fixture, so the whole file costs about one start-up and one lockstep run's first seconds.
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ class Graph:
 def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Started]]:
     """Every executable of the table, started at once, each in the ROS domain it needs."""
     work = tmp_path_factory.mktemp("signals")
-    loop, playback, run, replay = (next_domain_id() for _ in range(4))
+    loop, playback, run, replay, campaign = (next_domain_id() for _ in range(5))
     python = [sys.executable, "-m"]
     table: list[tuple[str, list[str], int, dict]] = [
         *((name, [*python, f"surge_sil.nodes.{name}", "--ros-args", *CONFIG], loop,
@@ -91,6 +91,11 @@ def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Star
                            "--bag", str(work / "run")], run, {"bag": work / "run", "settle_s": 1.0}),
         ("surge-sil replay", [*python, "surge_sil.cli", "replay", str(BAG), "--rate", "0.2", "--delay", "0"],
          replay, {"node": "replay_node", "settle_s": 1.0}),
+        ("surge-sil campaign", [*python, "surge_sil.cli", "campaign", "--controller", "mrc", "--scenario",
+                                "nominal", "--seeds", "0:10", "--jobs", "1", "--domains",
+                                f"{campaign}-{campaign}", "--out", str(work / "campaign"),
+                                "--progress", "lines"],
+         None, {"bag": work / "campaign" / "nominal" / "mrc" / "seed0"}),
         ("surge-sil tune", [*python, "surge_sil.cli", "tune", "--method", "pso", "--budget", "100000"],
          None, {"cpu_s": 4.0}),
         ("surge-sil reproduce", [*python, "surge_sil.cli", "reproduce", "--runs", "1000", "--workers", "2"],
@@ -159,8 +164,8 @@ def wait_until(condition: Callable[[], bool], timeout_s: float) -> bool:
 
 
 @pytest.mark.parametrize("name", [*LOOP_NODES, "recorder_node", "replay_node", "surge-sil run",
-                                  "surge-sil replay", "surge-sil tune", "surge-sil reproduce",
-                                  "surge-sil simulate"])
+                                  "surge-sil replay", "surge-sil campaign", "surge-sil tune",
+                                  "surge-sil reproduce", "surge-sil simulate"])
 def test_sigint_ends_it_cleanly_within_two_seconds(name: str, started: dict[str, Started],
                                                    graph: Graph) -> None:
     entry = started[name]
