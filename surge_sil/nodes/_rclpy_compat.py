@@ -15,7 +15,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-__all__ = ["RawTake", "new_wait_set", "raw_take", "remove_time_source_clock_reader"]
+__all__ = ["RawTake", "new_wait_set", "raw_take", "rcl_error", "remove_time_source_clock_reader"]
 
 #: What ``raw_take`` returns: (message or serialized bytes, message info dict), None when nothing is waiting.
 RawTake = tuple[Any, dict[str, Any]] | None
@@ -26,6 +26,13 @@ def new_wait_set(subscriptions: int, context: Context) -> Any:
     from rclpy.impl.implementation_singleton import rclpy_implementation
 
     return rclpy_implementation.WaitSet(subscriptions, 0, 0, 0, 0, 0, context.handle)
+
+
+def rcl_error() -> type[Exception]:
+    """The exception rcl's C layer raises (e.g. ``rclpy.init`` with an unreadable ``--params-file``)."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    return rclpy_implementation.RCLError
 
 
 def raw_take(subscription: Subscription) -> Callable[[], RawTake]:

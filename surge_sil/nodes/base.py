@@ -299,8 +299,8 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
 
     Returns the exit code when the node cannot start; after a run the process ends in ``exit_process``.
     """
-    stops = init_ros(args)
     try:
+        stops = init_ros(args)
         with stops.interrupting():
             node = factory()
     except KeyboardInterrupt:  # a signal while it was being built: nothing ran, nothing to finalise

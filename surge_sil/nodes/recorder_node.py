@@ -31,7 +31,6 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 
 import surge_sil
@@ -40,7 +39,7 @@ from surge_sil.bags.schemas import is_stamped
 from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S, BagWriter
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import METADATA_PREFIX, TOPIC_TYPES, RunMetadata, cdr_stamp_ns
-from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process
+from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process, init_ros
 from surge_sil.nodes.wire import RECORDER_QOS, message_class
 
 #: Seconds the recorder lets messages accumulate between wake-ups.
@@ -267,9 +266,8 @@ def record(node: RecorderNode, spin_once: Callable[[], None], stops: StopRequest
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``recorder_node``: record until SIGINT/SIGTERM (or completion), then finalise."""
-    stops = StopRequests().install()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
+        stops = init_ros(args)
         with stops.interrupting():
             node = RecorderNode()
     except KeyboardInterrupt:  # a signal while it was being built: no bag was created yet

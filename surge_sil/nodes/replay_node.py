@@ -136,9 +136,9 @@ class ReplayNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``replay_node``: play the bag (once, or with loop forever); a signal stops it: 0."""
-    stops = init_ros(args)  # rclpy's own handler off: the node owns the shutdown, after the last publish
     node: ReplayNode | None = None
     try:
+        stops = init_ros(args)  # rclpy's own handler off: the node owns the shutdown, after the last publish
         with stops.interrupting():
             node = ReplayNode()
         sent = node.play(lambda: stops.count > 0)

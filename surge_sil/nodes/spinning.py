@@ -22,13 +22,28 @@ from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from surge_sil.errors import ExitCode, SurgeSilError
 from surge_sil.interface import NS_PER_S
-from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take
+from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take, rcl_error
 
-__all__ = ["SLOW_POLL_NS", "Spinner", "StopRequests", "exit_process", "init_ros", "stop_requests"]
+__all__ = [
+    "SLOW_POLL_NS",
+    "RosArgumentsError",
+    "Spinner",
+    "StopRequests",
+    "exit_process",
+    "init_ros",
+    "stop_requests",
+]
 
 #: Period of the slow path (parameter services, QoS events) and the longest single wait [ns].
 SLOW_POLL_NS = 50_000_000
+
+
+class RosArgumentsError(SurgeSilError):
+    """rcl refused the command line's ROS arguments (``--ros-args``)."""
+
+    exit_code = ExitCode.USAGE
 
 
 class StopRequests:
@@ -221,7 +236,11 @@ def stop_requests() -> Iterator[StopRequests]:
 def init_ros(args: Sequence[str] | None = None) -> StopRequests:
     """rclpy.init with our own SIGINT/SIGTERM handling (the spin loop stops; the node shuts down cleanly)."""
     stops = StopRequests().install()
-    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        arguments = list(args) if args is not None else None
+        rclpy.init(args=arguments, signal_handler_options=SignalHandlerOptions.NO)
+    except rcl_error() as error:  # e.g. an unreadable --params-file: one line, not a traceback
+        raise RosArgumentsError(f"ROS arguments: {str(error).split(', at ')[0]}") from None
     return stops
 
 

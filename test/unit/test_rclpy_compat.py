@@ -86,3 +86,13 @@ def test_time_source_clock_reader_is_removed_and_the_clock_stays_ros_time(contex
         assert remove_time_source_clock_reader(node) is False
     finally:
         node.destroy_node()
+
+
+def test_rcl_error_is_what_rclpy_init_raises_for_an_unreadable_params_file(tmp_path) -> None:
+    import rclpy
+
+    from surge_sil.nodes._rclpy_compat import rcl_error
+
+    context = rclpy.Context()
+    with pytest.raises(rcl_error(), match="params file"):
+        rclpy.init(args=["--ros-args", "--params-file", str(tmp_path / "missing.yaml")], context=context)
