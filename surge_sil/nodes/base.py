@@ -45,7 +45,7 @@ MATCH_POLL_NS = 2_000_000
 #: On shutdown, how long the readers may take to acknowledge everything the node published, in all [s].
 ACK_TIMEOUT_S = 2.0
 #: The same after a SIGINT/SIGTERM: the process must be gone within 2 s of the signal [s].
-STOP_ACK_TIMEOUT_S = 0.75
+STOP_ACK_TIMEOUT_S = 0.5
 #: A source with lookahead sleeps this long after each drain so /clock ticks arrive in batches [s].
 SOURCE_BATCH_S = 0.010
 

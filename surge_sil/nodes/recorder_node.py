@@ -8,10 +8,11 @@ that stamp, i.e. at its simulated sample time t_k; other types at the node clock
 then have identical log times run to run, free of receive-time jitter and sim-time lag.
 
 Stopping: SIGINT/SIGTERM end recording; the node keeps taking messages until none has arrived for
-``drain_quiet`` seconds and the stamped topics' latest stamps lie within one ``dt`` (equal without ``dt``),
-at most ``drain_timeout`` seconds. (DDS repairs a dropped sample only at the writer's next heartbeat,
-seconds later, so a quiet moment alone does not prove a topic's tail has arrived.) Then it finalises the
-bag (MCAP summary + footer, metadata.yaml) and logs the per-topic counts; a second signal skips the drain.
+``drain_quiet`` seconds and the latest stamps of the stamped topics that still have a publisher lie within
+one ``dt`` (equal without ``dt``), at most ``drain_timeout`` seconds. (DDS repairs a dropped sample only
+at the writer's next heartbeat, seconds later, so a quiet moment alone does not prove a topic's tail has
+arrived.) Then it finalises the bag (MCAP summary + footer, metadata.yaml) and logs the per-topic counts;
+a second signal skips the drain.
 With ``expected_samples`` > 0 the node stops by itself once every stamped topic has delivered sample N-1
 (stamp (N-1)*dt): reliable DDS delivers each writer's samples in order, so nothing earlier is missing.
 After SIGKILL there is no metadata.yaml and no MCAP footer, but a streaming MCAP reader reads the .mcap up
@@ -85,7 +86,7 @@ class RecorderNode(Node):
         chunk_messages = declare("chunk_messages", DEFAULT_CHUNK_MESSAGES, "messages per MCAP chunk, at most")
         chunk_period = declare("chunk_period", DEFAULT_CHUNK_PERIOD_S, "seconds before a chunk is flushed")
         self.drain_quiet = declare("drain_quiet", 0.25, "on stop, drain until no message for this many s")
-        self.drain_timeout = declare("drain_timeout", 1.0, "on stop, drain for at most this many s")
+        self.drain_timeout = declare("drain_timeout", 4.0, "on stop, drain for at most this many s")
         expected_samples = declare(
             "expected_samples", 0, "stop after sample N-1 on all stamped topics; 0: off"
         )
@@ -195,17 +196,19 @@ class RecorderNode(Node):
 
     @property
     def level(self) -> bool:
-        """Whether the stamped topics' latest stamps are within one sample ``dt`` of each other.
+        """Whether the latest stamps of the stamped topics that still have a publisher are within one ``dt``.
 
-        A stamped topic that has a publisher must have delivered a message; one with neither has nothing
-        in flight (a recorder started on its own stops at once).
+        A topic whose writer is gone (a stopped graph or player) sends nothing more, so it holds nothing.
+        A stamped topic that has a publisher must have delivered a message (a recorder started on its own
+        stops at once).
         """
         stamps = self.latest_stamp_ns
         subscriptions = self.subscriptions_by_topic
         publishing = {topic for topic in self.stamped_topics if subscriptions[topic].get_publisher_count()}
         if not publishing <= stamps.keys():
             return False
-        return max(stamps.values(), default=0) - min(stamps.values(), default=0) <= self.level_tolerance_ns
+        live = [stamps[topic] for topic in publishing]  # a topic whose writer is gone sends no more
+        return max(live, default=0) - min(live, default=0) <= self.level_tolerance_ns
 
     @property
     def finished(self) -> bool:

@@ -163,7 +163,9 @@ def wait_until(condition: Callable[[], bool], timeout_s: float) -> bool:
     return condition()
 
 
-@pytest.mark.parametrize("name", [*LOOP_NODES, "recorder_node", "replay_node", "surge-sil run",
+# replay_node before recorder_node: the recorder, like a run's, is stopped after what it records has ended
+# (with a live stream it drains the reliable tail up to drain_timeout, 4 s; a second Ctrl-C skips that).
+@pytest.mark.parametrize("name", [*LOOP_NODES, "replay_node", "recorder_node", "surge-sil run",
                                   "surge-sil replay", "surge-sil campaign", "surge-sil tune",
                                   "surge-sil reproduce", "surge-sil simulate"])
 def test_sigint_ends_it_cleanly_within_two_seconds(name: str, started: dict[str, Started],
