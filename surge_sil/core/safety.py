@@ -289,13 +289,19 @@ class SignalCheck:
         return sum(self.dropped.values())
 
 
+#: Longest watchdog timeout [s] (about 11.6 days): its nanoseconds stay an exact integer of the clock.
+MAX_TIMEOUT_S = 1e6
+
+
 class Watchdog:
     """Trip when no valid measurement came for ``timeout_s`` (0 = off); latched until fresh data."""
 
     def __init__(self, timeout_s: float) -> None:
         timeout = real_number(timeout_s, "measurement_timeout")
-        if not math.isfinite(timeout) or timeout < 0.0:
-            raise ConfigError(f"must be finite and >= 0 (0 = off), got {timeout}", key="measurement_timeout")
+        if not 0.0 <= timeout <= MAX_TIMEOUT_S:  # also refuses NaN
+            raise ConfigError(
+                f"must be >= 0 (0 = off) and <= {MAX_TIMEOUT_S:g} s, got {timeout}", key="measurement_timeout"
+            )
         self.timeout_ns = round(timeout * 1e9)
         self.last_valid_ns: int | None = None
         self._since_ns: int | None = None

@@ -272,6 +272,14 @@ def test_watchdog_trips_at_the_timeout_and_latches_until_fresh_data() -> None:
         Watchdog(-1.0)
 
 
+@pytest.mark.parametrize("timeout", [1e308, math.inf, math.nan, 1e6 + 1.0])
+def test_watchdog_refuses_a_timeout_its_nanosecond_clock_cannot_hold(timeout: float) -> None:
+    with pytest.raises(ConfigError, match="measurement_timeout"):  # 1e308 s once overflowed to a traceback
+        Watchdog(timeout)
+    with pytest.raises(ConfigError, match="measurement_timeout"):
+        SafetySettings.from_parameters({"measurement_timeout": timeout})
+
+
 def supervisor(preset: str = "mrc", timeout: float = 0.05, **limits: float) -> SafetySupervisor:
     return SafetySupervisor(SafeController(law(preset), DT, ActuatorLimits(**limits)),
                             SignalCheck("measurement", -10.0, 10.0), SignalCheck("reference", -5.0, 5.0),
