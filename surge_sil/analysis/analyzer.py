@@ -30,6 +30,7 @@ from surge_sil.interface import (
     TOPIC_TRUE_SPEED,
     RunMetadata,
 )
+from surge_sil.interface.metadata import parse_number
 
 __all__ = [
     "AnalysisError",
@@ -98,17 +99,6 @@ class Run:
         return RunMetadata.from_custom_data(self.custom_data)
 
 
-def _parse_float(text: str | None) -> float | None:
-    """A finite number given as text, else None (``--reference`` is a level or a topic name)."""
-    if text is None:
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        return None
-    return value if math.isfinite(value) else None
-
-
 def _hold(stamps_ns: np.ndarray, values: np.ndarray, grid_ns: np.ndarray, before: float = 0.0) -> np.ndarray:
     """Values at ``grid_ns``: exact where stamps match, else the last value at or before (zero-order hold)."""
     if stamps_ns.shape == grid_ns.shape and np.array_equal(stamps_ns, grid_ns):
@@ -128,7 +118,7 @@ def _speed_topic(bag: Bag, options: AnalysisOptions) -> str:
 def _reference_plan(bag: Bag, options: AnalysisOptions) -> tuple[float | None, str | None, str]:
     """(constant level or None, reference topic or None, description for the report)."""
     if options.reference is not None:
-        level = _parse_float(options.reference)
+        level = parse_number(options.reference)
         if level is not None:
             return level, None, f"{level:g} (--reference)"
         return None, options.reference, f"topic {options.reference}"
@@ -186,7 +176,7 @@ def _window(bag: Bag, options: AnalysisOptions, t_end: float, dt: float, notes: 
             raise AnalysisError(f"--window must be positive, got {window:g}")
     else:
         text = RunMetadata.from_custom_data(bag.custom_data).window
-        window = _parse_float(text)
+        window = parse_number(text)
         if text is not None and (window is None or window <= 0):
             raise AnalysisError(
                 f"{bag.path}: the recorded {RunMetadata.key('window')} '{text[:40]}' is not a positive "

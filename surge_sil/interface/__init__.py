@@ -13,6 +13,7 @@ from surge_sil.interface.codecs import (
 from surge_sil.interface.metadata import METADATA_PREFIX, RunMetadata
 from surge_sil.interface.topics import (
     CLOCK,
+    CONTROLLER_INPUTS,
     DEFAULT_FIELDS,
     FLOAT64,
     FRAME_ID,
@@ -35,6 +36,7 @@ from surge_sil.interface.topics import (
 
 __all__ = [
     "CLOCK",
+    "CONTROLLER_INPUTS",
     "DEFAULT_FIELDS",
     "FIXED_LAYOUTS",
     "FLOAT64",

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-__all__ = ["METADATA_PREFIX", "RunMetadata"]
+__all__ = ["METADATA_PREFIX", "RunMetadata", "parse_number"]
 
 #: Prefix of every key this package writes into a bag's custom_data.
 METADATA_PREFIX = "surge_sil."
@@ -22,8 +22,8 @@ def _text(value: object) -> str:
     return value if isinstance(value, str) else repr(value)
 
 
-def _number(text: str | None) -> float | None:
-    """A recorded number, None when absent or not a finite number."""
+def parse_number(text: str | None) -> float | None:
+    """A finite number given as text, None when absent or not a finite number."""
     if text is None:
         return None
     try:
@@ -77,17 +77,17 @@ class RunMetadata:
     @property
     def window_s(self) -> float | None:
         """The recorded evaluation window [s], None when absent or not a number."""
-        return _number(self.window)
+        return parse_number(self.window)
 
     @property
     def reference_level(self) -> float | None:
         """The recorded reference step [m/s], None when absent or not a number."""
-        return _number(self.reference)
+        return parse_number(self.reference)
 
     @property
     def dt_s(self) -> float | None:
         """The recorded sample period [s], None when absent or not a number."""
-        return _number(self.dt)
+        return parse_number(self.dt)
 
     def parameters(self) -> dict[str, Any]:
         """The controller parameters as a dict ({} when absent or not a JSON object)."""

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 __all__ = [
     "CLOCK",
+    "CONTROLLER_INPUTS",
     "DEFAULT_FIELDS",
     "FLOAT64",
     "FRAME_ID",
@@ -77,6 +78,9 @@ TOPICS: tuple[Topic, ...] = (
     Topic(TOPIC_DISTURBANCE, WRENCH_STAMPED, "wave_node", ("plant_node",)),
     Topic(TOPIC_CLOCK, CLOCK, "plant_node", ("wave_node", "reference_node")),
 )
+
+#: What a controller reads, in table order (reference, measured speed): replay regression feeds these.
+CONTROLLER_INPUTS: tuple[str, ...] = tuple(t.name for t in TOPICS if "controller_node" in t.readers)
 
 #: Message type of every bench topic (the recorder's defaults).
 TOPIC_TYPES: dict[str, str] = {topic.name: topic.msgtype for topic in TOPICS}

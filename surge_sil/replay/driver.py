@@ -13,6 +13,7 @@ from typing import Any
 
 from surge_sil.bags.writer import BagWriter
 from surge_sil.interface import (
+    CONTROLLER_INPUTS,
     NS_PER_S,
     TOPIC_MEASURED_SPEED,
     TOPIC_REFERENCE,
@@ -23,9 +24,8 @@ from surge_sil.interface import (
 from surge_sil.nodes.base import BenchNode
 from surge_sil.nodes.wire import BENCH_QOS, message_class
 
-__all__ = ["INPUT_TOPICS", "RegressionDriver"]
+__all__ = ["RegressionDriver"]
 
-INPUT_TOPICS = (TOPIC_REFERENCE, TOPIC_MEASURED_SPEED)
 
 
 class RegressionDriver(BenchNode):
@@ -46,11 +46,12 @@ class RegressionDriver(BenchNode):
         self.timeout_ns = int(timeout_s * NS_PER_S)
         self.commands: dict[int, bytes] = {}
         self.connections = {
-            topic: out.add_topic(topic, TOPIC_TYPES[topic]) for topic in (*INPUT_TOPICS, TOPIC_THRUST_CMD)
+            topic: out.add_topic(topic, TOPIC_TYPES[topic])
+            for topic in (*CONTROLLER_INPUTS, TOPIC_THRUST_CMD)
         }
         self.publishers_by_topic = {
             topic: self.create_publisher(message_class(TOPIC_TYPES[topic]), topic, BENCH_QOS)
-            for topic in INPUT_TOPICS
+            for topic in CONTROLLER_INPUTS
         }
         command_class = message_class(TOPIC_TYPES[TOPIC_THRUST_CMD])
         self.create_subscription(command_class, TOPIC_THRUST_CMD, self._on_command, BENCH_QOS, raw=True)
@@ -64,7 +65,7 @@ class RegressionDriver(BenchNode):
             self.finished = True
             return
         stamp = self.stamps[self.index]
-        for topic in INPUT_TOPICS:
+        for topic in CONTROLLER_INPUTS:
             payload = self.inputs[topic][stamp]
             self.publishers_by_topic[topic].publish(payload)
             self.out.write(self.connections[topic], stamp, payload)

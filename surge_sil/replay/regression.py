@@ -25,9 +25,8 @@ from surge_sil.errors import OutputExistsError, SurgeSilError
 from surge_sil.formatting import render_results
 from surge_sil.graph.supervisor import Ending
 from surge_sil.interface import (
+    CONTROLLER_INPUTS,
     DEFAULT_FIELDS,
-    TOPIC_MEASURED_SPEED,
-    TOPIC_REFERENCE,
     TOPIC_THRUST_CMD,
     TOPIC_TYPES,
     RunMetadata,
@@ -36,7 +35,6 @@ from surge_sil.interface import (
 )
 
 STARTUP_TIMEOUT_S = 30.0
-INPUT_TOPICS = (TOPIC_REFERENCE, TOPIC_MEASURED_SPEED)
 COMMAND_TOPIC = TOPIC_THRUST_CMD
 
 
@@ -46,10 +44,10 @@ class RegressionError(SurgeSilError):
 
 def _inputs_by_stamp(bag: Bag) -> dict[str, dict[int, bytes]]:
     """Recorded input payloads per topic, keyed by header stamp."""
-    for topic in (*INPUT_TOPICS, COMMAND_TOPIC):
+    for topic in (*CONTROLLER_INPUTS, COMMAND_TOPIC):
         bag.require_topic(topic)
-    inputs: dict[str, dict[int, bytes]] = {topic: {} for topic in INPUT_TOPICS}
-    for topic, _, payload in bag.raw_messages(INPUT_TOPICS):
+    inputs: dict[str, dict[int, bytes]] = {topic: {} for topic in CONTROLLER_INPUTS}
+    for topic, _, payload in bag.raw_messages(CONTROLLER_INPUTS):
         inputs[topic][cdr_stamp_ns(payload)] = payload
     return inputs
 
