@@ -671,9 +671,11 @@ def test_surge_sil_run_fails_in_one_line_when_the_controller_dies_and_keeps_the_
         controller = next(p for p, c in _children(run.pid).items() if "controller_node" in c)
         assert wait_until(lambda: any(bag.glob("*.mcap")), 30)
         (mcap,) = bag.glob("*.mcap")
-        # The recorder's file stays empty until it flushes its first chunk (0.5 s after samples start to
-        # flow): then the run is past t = 0, however long the start-up took on a loaded machine.
+        # The file may already hold the MCAP header and schemas; it grows again only when the recorder
+        # flushes a chunk of samples: then the run is past t = 0, however long the start-up took.
         assert wait_until(lambda: mcap.stat().st_size > 0, 30)
+        opened = mcap.stat().st_size
+        assert wait_until(lambda: mcap.stat().st_size > opened, 30)
         time.sleep(1.0)  # mid-run: 50 s at 2x real time
         os.kill(controller, signal.SIGKILL)
         out, err = run.communicate(timeout=40)
