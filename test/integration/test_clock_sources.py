@@ -14,6 +14,7 @@ import pytest
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.context import Context
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -35,8 +36,15 @@ def spin_until(executor: rclpy.executors.Executor, done, timeout_s: float) -> bo
     return done()
 
 
-def disturbance_stamps(ros_env: dict[str, str], ticks: list[int], **parameters: object) -> list[int]:
-    """Start wave_node with ``parameters``, tick /clock at samples ``ticks``; the samples it published."""
+def disturbance_stamps(
+    ros_env: dict[str, str], ticks: list[int], answers: tuple[int, int], **parameters: object
+) -> list[int]:
+    """Start wave_node with ``parameters``, tick /clock at samples ``ticks``; the samples it published.
+
+    ``answers`` = (n1, n): the first tick is repeated (the node ignores repeats) until n1 samples have come,
+    so the node's /clock reader has surely matched before the other ticks; then up to 20 s (a loaded host)
+    for all n samples, and 0.5 s more for any extra.
+    """
     args = [sys.executable, "-m", "surge_sil.nodes.wave_node", "--ros-args"]
     for path in default_config_files():
         args += ["--params-file", str(path)]
@@ -54,12 +62,19 @@ def disturbance_stamps(ros_env: dict[str, str], ticks: list[int], **parameters: 
             WrenchStamped, TOPIC_DISTURBANCE, lambda raw: stamps.append(StampedCodec.decode(raw)[0] // DT_NS),
             BENCH_QOS, raw=True,
         )  # fmt: skip
-        clock = node.create_publisher(Clock, TOPIC_CLOCK, BENCH_QOS)
-        assert spin_until(executor, lambda: clock.get_subscription_count() >= 1, 30), "wave never listened"
-        time.sleep(0.3)  # the node's /clock reader has matched this writer too
-        for k in ticks:
+        matched: list[int] = []  # DDS-level matches of the /clock writer: graph discovery can come first
+        events = PublisherEventCallbacks(matched=lambda status: matched.append(status.current_count))
+        clock = node.create_publisher(Clock, TOPIC_CLOCK, BENCH_QOS, event_callbacks=events)
+        assert spin_until(executor, lambda: bool(matched) and matched[-1] >= 1, 30), "wave never listened"
+        first_answers, all_answers = answers
+        deadline = time.monotonic() + 20
+        while len(stamps) < first_answers and time.monotonic() < deadline:
+            clock.publish(encode_clock(ticks[0] * DT_NS))
+            spin_until(executor, lambda: len(stamps) >= first_answers, 0.05)
+        for k in ticks[1:]:
             clock.publish(encode_clock(k * DT_NS))
             spin_until(executor, lambda: False, 0.05)
+        spin_until(executor, lambda: len(stamps) >= all_answers, 20)
         spin_until(executor, lambda: False, 0.5)
         return stamps
     finally:
@@ -72,11 +87,11 @@ def disturbance_stamps(ros_env: dict[str, str], ticks: list[int], **parameters: 
 def test_without_lookahead_each_tick_gets_its_own_sample_only(ros_env: dict[str, str]) -> None:
     """A sparse clock (a bag player's) gets just its ticks answered; repeated and older ones are ignored."""
     ticks = [0, 5, 5, 10, 3]
-    assert disturbance_stamps(ros_env, ticks) == [0, 5, 10]
+    assert disturbance_stamps(ros_env, ticks, answers=(1, 3)) == [0, 5, 10]
 
 
 @pytest.mark.timeout(60)
 def test_lookahead_runs_ahead_of_the_ticks_and_stops_at_the_last_sample(ros_env: dict[str, str]) -> None:
     """Lookahead 3 in a 0.05 s run (samples 0..10): 0..3 at once, 3 ahead of each tick, never past 10."""
-    stamps = disturbance_stamps(ros_env, [0, 4, 9], lookahead=3, duration=0.05)
+    stamps = disturbance_stamps(ros_env, [1, 4, 9], answers=(5, 11), lookahead=3, duration=0.05)
     assert stamps == list(range(11))
