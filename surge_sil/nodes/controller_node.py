@@ -47,7 +47,15 @@ from surge_sil.core.safety import Command
 from surge_sil.interface import TOPIC_CLOCK, TOPIC_MEASURED_SPEED, TOPIC_REFERENCE, TOPIC_THRUST_CMD
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.controller_io import ControllerIO
-from surge_sil.nodes.parameters import NodeFailure, accept, check_finite, declare, declare_config, refuse
+from surge_sil.nodes.parameters import (
+    NodeFailure,
+    accept,
+    check_finite,
+    declare,
+    declare_config,
+    guarded_check,
+    refuse,
+)
 from surge_sil.nodes.wire import BENCH_QOS
 
 CUSTOM = "custom"
@@ -320,6 +328,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         self._check_names({"law": law, "discretization": method})
         return self.build_law(name, law, gains, method)
 
+    @guarded_check
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """The one check of a change: finite gains good for their laws, a law that designs, fitting limits."""
         gains = {}

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Iterable, Sequence
-from typing import Any
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -30,6 +30,7 @@ __all__ = [
     "declare",
     "declare_config",
     "float_range",
+    "guarded_check",
     "int_range",
     "package_defaults",
     "refuse",
@@ -240,6 +241,25 @@ def refuse(reason: str) -> SetParametersResult:
 def accept() -> SetParametersResult:
     """An accepted parameter change."""
     return SetParametersResult(successful=True)
+
+
+NodeT = TypeVar("NodeT", bound=Node)
+ParameterCheck = Callable[[NodeT, list[Parameter]], SetParametersResult]
+
+
+def guarded_check(check: ParameterCheck[NodeT]) -> ParameterCheck[NodeT]:
+    """``check`` refusing a change it fails on: an exception there would kill the node's parameter service."""
+
+    @functools.wraps(check)
+    def guarded(node: NodeT, parameters: list[Parameter]) -> SetParametersResult:
+        try:
+            return check(node, parameters)
+        except Exception as error:  # noqa: BLE001 - any bug in a check refuses the change, the node lives on
+            reason = f"cannot check {', '.join(p.name for p in parameters)} ({type(error).__name__}: {error})"
+            node.get_logger().error(reason)
+            return refuse(reason)
+
+    return guarded
 
 
 def check_choice(parameter: Parameter, choices: Iterable[str]) -> str | None:

@@ -48,7 +48,7 @@ from surge_sil.interface import (
 )
 from surge_sil.interface.report import PlantReport
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
-from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, refuse
+from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, guarded_check, refuse
 from surge_sil.nodes.wire import BENCH_QOS
 
 MODES = ("lockstep", "realtime")
@@ -177,6 +177,7 @@ class PlantNode(BenchNode):
         )
 
     # --- parameters ------------------------------------------------------------------------------
+    @guarded_check
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         for parameter in parameters:
             if parameter.name == "step_timeout":

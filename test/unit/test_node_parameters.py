@@ -14,6 +14,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
@@ -144,3 +145,27 @@ def test_without_the_package_config_the_error_says_where_it_looked(
     assert message.startswith("wave_node parameters, key 'plant.")
     assert "pass --params-file FILE" in message
     assert "the package config was not found (/nowhere: cannot find the configuration directory" in message
+
+
+def test_a_check_that_fails_refuses_the_change_and_the_node_lives_on(make_node) -> None:
+    """A bug in a parameter check (here an OverflowError) refuses that change; later changes still work."""
+
+    class Probe(Node):
+        @parameters.guarded_check
+        def check(self, changes: list[rclpy.parameter.Parameter]) -> SetParametersResult:
+            if any(change.value > 1e300 for change in changes):
+                raise OverflowError("cannot convert float to nanoseconds")
+            return parameters.accept()
+
+    node = make_node("probe")
+    probe = Probe("guarded_probe", context=node.context)
+    try:
+        probe.declare_parameter("timeout", 1.0)
+        probe.add_on_set_parameters_callback(probe.check)
+        [refused] = probe.set_parameters([rclpy.parameter.Parameter("timeout", value=1e308)])
+        assert not refused.successful
+        assert "timeout (OverflowError: cannot convert float to nanoseconds)" in refused.reason
+        [accepted] = probe.set_parameters([rclpy.parameter.Parameter("timeout", value=2.0)])
+        assert accepted.successful and probe.get_parameter("timeout").value == 2.0
+    finally:
+        probe.destroy_node()
