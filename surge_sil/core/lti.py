@@ -1,6 +1,9 @@
 """Linear time-invariant systems as values, in the spirit of python-control.
 
-A state-space realisation, its construction from a transfer function and its exact sampling.
+A state-space realisation, its construction from a transfer function and its exact sampling. Only numpy
+and ``scipy.linalg`` (matrix exponential, linear solves): scipy.signal costs ~0.6 s of CPU to import, and
+the plant and controller nodes sample a system at their start. The results are those of
+``scipy.signal.tf2ss`` and ``cont2discrete`` bit for bit (the same operations; checked by a unit test).
 """
 
 from __future__ import annotations
@@ -11,8 +14,10 @@ import numpy as np
 
 __all__ = ["SAMPLING_METHODS", "StateSpace", "sample_system", "tf2ss"]
 
-#: Sampling methods of ``sample_system`` -> scipy.signal.cont2discrete's name for them.
-SAMPLING_METHODS = {"zoh": "zoh", "tustin": "bilinear"}
+#: Sampling methods of ``sample_system``: exact zero-order hold, or Tustin (the bilinear transform).
+SAMPLING_METHODS = ("zoh", "tustin")
+#: Leading numerator coefficients at most this large are dropped (scipy.signal.normalize's rule).
+_NEGLIGIBLE = 1e-14
 
 
 @dataclass(frozen=True)
@@ -32,17 +37,46 @@ class StateSpace:
 
 
 def tf2ss(num: np.ndarray, den: np.ndarray) -> StateSpace:
-    """Continuous realisation of num/den (polynomials highest power first) in controllable canonical form."""
-    from scipy import signal  # lazy: node start-up time matters (see nodes that never step the plant)
+    """Continuous realisation of num/den (polynomials highest power first) in controllable canonical form.
 
-    return StateSpace(*signal.tf2ss(num, den))
+    Both polynomials are scaled to a monic denominator first; the numerator's negligible leading
+    coefficients are dropped; an improper num/den is refused with ValueError.
+    """
+    num = np.atleast_1d(np.asarray(num))
+    den = np.trim_zeros(np.atleast_1d(np.asarray(den)), "f")
+    if den.size == 0:
+        raise ValueError("tf2ss: the denominator is zero")
+    num, den = num / den[0], den / den[0]
+    leading = 0
+    while leading < num.size - 1 and abs(num[leading]) <= _NEGLIGIBLE:
+        leading += 1
+    num = num[leading:]
+    if num.size > den.size:
+        raise ValueError("tf2ss: improper transfer function (numerator of higher degree than denominator)")
+    num = np.concatenate([np.zeros(den.size - num.size, dtype=num.dtype), num])
+    order = den.size - 1
+    d = np.array([[num[0]]])
+    if order == 0:
+        return StateSpace(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), d)
+    a = np.vstack([-den[np.newaxis, 1:], np.eye(order - 1, order)])
+    c = (num[1:] - num[0] * den[1:])[np.newaxis, :]
+    return StateSpace(a, np.eye(order, 1), c, d)
 
 
 def sample_system(system: StateSpace, dt: float, method: str = "zoh") -> StateSpace:
     """``system`` sampled at period ``dt``: exact ZOH (exponential of the augmented matrix) or Tustin."""
-    from scipy import signal
+    from scipy import linalg  # lazy: only the nodes that sample a system pay for it
 
-    a, b, c, d, _ = signal.cont2discrete(
-        (system.a, system.b, system.c, system.d), dt, method=SAMPLING_METHODS[method]
-    )
-    return StateSpace(a, b, c, d, dt)
+    a, b, c, d = system.a, system.b, system.c, system.d
+    n, inputs = a.shape[0], b.shape[1]
+    if method == "zoh":
+        augmented = np.vstack([np.hstack([a, b]), np.zeros((inputs, n + inputs))])
+        exponential = linalg.expm(dt * augmented)[:n, :]
+        return StateSpace(exponential[:, :n], exponential[:, n:], c, d, dt)
+    if method != "tustin":
+        raise ValueError(f"unknown sampling method '{method}'; valid: {', '.join(SAMPLING_METHODS)}")
+    left = np.eye(n) - 0.5 * dt * a
+    ad = linalg.solve(left, np.eye(n) + (1.0 - 0.5) * dt * a)
+    bd = linalg.solve(left, dt * b)
+    cd = linalg.solve(left.transpose(), c.transpose()).transpose()
+    return StateSpace(ad, bd, cd, d + 0.5 * np.dot(c, bd), dt)
