@@ -10,11 +10,12 @@ from typing import Any
 from surge_sil.cli.arguments import add_config_arguments, add_format_argument, load_from_args
 from surge_sil.core.config import CONFIG_FILES, default_config_files
 from surge_sil.errors import ExitCode, SurgeSilError, exit_code_epilog
-from surge_sil.formatting import render_results
+from surge_sil.formatting import render_results, to_json
 from surge_sil.graph.launcher import (
     CPU_AFFINITIES,
     EXTERNAL_CONTROLLER,
     MODES,
+    NODE_STARTS,
     NODES,
     RunOutcome,
     RunSpec,
@@ -23,7 +24,11 @@ from surge_sil.graph.launcher import (
     presets_to_run,
     run,
 )
+from surge_sil.graph.processes import process_start_monotonic
 
+#: Top-level key of ``--format json``'s output that holds each run's timing (every other key is a scenario):
+#: ``{preset: {"samples", "wall_s", "startup_s", "t0_monotonic_s", "loop_s", "steps_per_s"}}``.
+TIMING_KEY = "timing"
 #: The codes ``surge-sil run`` can end with.
 EXIT_CODES = (
     ExitCode.OK,
@@ -109,6 +114,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "share one CPU and the other nodes use the rest (two or more CPUs; the loop ran 1.2-1.7x faster on "
         "a 2-core VM); off: leave it to the OS",
     )
+    parser.add_argument(
+        "--node-start",
+        choices=NODE_STARTS,
+        default="fork",
+        help="fork (default): fork each node from one process that has imported numpy, rclpy and the nodes "
+        "once (each node still its own process, log and exit code); exec: start each node's installed "
+        "executable, as ros2 run does",
+    )
     add_config_arguments(parser)
     add_format_argument(parser)
     parser.set_defaults(func=handle)
@@ -131,8 +144,9 @@ def _bags(args: argparse.Namespace, presets: list[str]) -> tuple[dict[str, Path]
 
 def _timing_line(outcome: RunOutcome) -> str:
     report = outcome.plant_report
+    startup = f", start-up {outcome.startup_s:.2f} s" if outcome.startup_s is not None else ""
     line = (
-        f"{outcome.spec.controller}: {report.published} samples, {outcome.wall_s:.2f} s wall "
+        f"{outcome.spec.controller}: {report.published} samples, {outcome.wall_s:.2f} s wall{startup} "
         f"({report.steps_per_s:.0f} steps/s in the loop), bag {outcome.spec.bag}"
     )
     if outcome.placement:
@@ -160,6 +174,10 @@ def handle(args: argparse.Namespace) -> int:
     for bag in bags.values():
         check_new_bag(bag)
     results: dict[str, dict[str, Any]] = {args.scenario: {}}
+    timing: dict[str, dict[str, Any]] = {}
+    # The first run counts from this process's start (interpreter and imports included), the others
+    # from the end of the run before.
+    started = process_start_monotonic()
     for preset in presets:
         spec = RunSpec(
             config=config,
@@ -177,9 +195,15 @@ def handle(args: argparse.Namespace) -> int:
             nodes=tuple(name for name in NODES if name not in args.no_node),
             log_dir=run_dir / "logs" / preset if run_dir is not None else None,
             cpu_affinity=args.cpu_affinity,
+            node_start=args.node_start,
         )
-        outcome = run(spec, compose=args.compose)
+        outcome = run(spec, compose=args.compose, started=started)
+        started = None
         results[args.scenario][preset] = outcome.metrics
+        timing[preset] = outcome.timing()
         print(_timing_line(outcome), file=sys.stderr)
-    print(render_results(results, args.format))
+    if args.format == "json":  # the timing of each run beside the metrics (a machine wants both)
+        print(to_json({**results, TIMING_KEY: timing}))
+    else:
+        print(render_results(results, args.format))
     return ExitCode.OK

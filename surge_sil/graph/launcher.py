@@ -40,6 +40,7 @@ from surge_sil.interface import (
     readers_of,
 )
 from surge_sil.interface.report import PlantReport
+from surge_sil.nodes.registry import node_entry
 
 MODES = ("lockstep", "realtime")
 #: The graph's nodes in start order: the two that import scipy (slowest to start) first. Order does not
@@ -58,6 +59,14 @@ LOCKSTEP_COUNTED = (TOPIC_TRUE_SPEED, TOPIC_THRUST_CMD)
 #: values depend on t_k only, and the plant and controller buffer by stamp, so the loop stops waiting on
 #: them; the controller is told, so that early references never look like time passing to its watchdog.
 LOCKSTEP_LOOKAHEAD = 40
+#: How multi-process runs start the package's nodes: ``fork`` (default) forks each from one fork server that
+#: has imported numpy, rclpy and the node modules once (graph/forkserver.py); ``exec`` starts each node's
+#: installed executable, importing everything anew. External executables (``RunSpec.executables``) are
+#: always started as they are. Either way every node is its own OS process in the run's process group.
+NODE_STARTS = ("fork", "exec")
+#: Modules the fork server imports besides the nodes' own: scipy.linalg (~0.2 s of CPU), which plant and
+#: controller use at their start to sample their systems (core.lti).
+FORK_SERVER_PRELOAD = ("scipy.linalg",)
 #: Fast DDS profile (in the package's config/) the node processes get: 50 ms writer heartbeats, see the file.
 FASTDDS_PROFILE = "fastdds_sil.xml"
 #: Environment variables through which Fast DDS 2.x (Jazzy) and 3.x read a profile file.
@@ -89,6 +98,7 @@ class RunSpec:
     nodes: tuple[str, ...] = NODES
     log_dir: Path | None = None
     cpu_affinity: str = "auto"
+    node_start: str = "fork"
     #: Node name -> command started in its place, with the same ``--ros-args`` (e.g. a user's own
     #: controller as ``controller_node``); multi-process runs only.
     executables: Mapping[str, Sequence[str]] = field(default_factory=dict)
@@ -109,7 +119,11 @@ class RunSpec:
 
 @dataclass
 class RunOutcome:
-    """Result of one run: metrics of the recorded bag, the plant's summary, timing and the process group."""
+    """Result of one run: metrics of the recorded bag, the plant's summary, timing and the process group.
+
+    ``wall_s`` and ``startup_s`` count from the run's start (``run``'s ``started``): the whole run, and
+    until t = 0 (None when the plant never reported it).
+    """
 
     spec: RunSpec
     metrics: dict[str, float]
@@ -118,6 +132,18 @@ class RunOutcome:
     pids: list[int] = field(default_factory=list)
     pgid: int | None = None
     placement: str = ""
+    startup_s: float | None = None
+
+    def timing(self) -> dict[str, Any]:
+        """The run's timing as plain numbers (what ``surge-sil run --format json`` prints under "timing")."""
+        return {
+            "samples": self.plant_report.published,
+            "wall_s": self.wall_s,
+            "startup_s": self.startup_s,
+            "t0_monotonic_s": self.plant_report.t0_monotonic_s,
+            "loop_s": self.plant_report.wall_s,
+            "steps_per_s": self.plant_report.steps_per_s,
+        }
 
 
 def expected_readers(spec: RunSpec) -> dict[str, int]:
@@ -299,12 +325,26 @@ def _place_loop(group: ProcessGroup) -> tuple[str, LoopClaim | None]:
     return f"loop on CPU {claim.loop}, other nodes on CPU {others}", claim
 
 
-def run_processes(spec: RunSpec) -> RunOutcome:
-    """Run the graph with one OS process per node; raise GraphError naming the node/topic that failed."""
+def _outcome(
+    spec: RunSpec, metrics: dict[str, float], report: PlantReport, started: float, **more: Any
+) -> RunOutcome:
+    """The outcome of a run that started at monotonic time ``started`` and is over now."""
+    t0 = report.t0_monotonic_s
+    startup = t0 - started if t0 is not None else None
+    return RunOutcome(spec, metrics, report, time.monotonic() - started, startup_s=startup, **more)
+
+
+def run_processes(spec: RunSpec, started: float | None = None) -> RunOutcome:
+    """Run the graph with one OS process per node; raise GraphError naming the node/topic that failed.
+
+    ``started``: the monotonic time the run's wall time and start-up count from (default: now).
+    """
     if spec.cpu_affinity not in CPU_AFFINITIES:
         raise GraphError(f"unknown CPU affinity '{spec.cpu_affinity}'; valid: {', '.join(CPU_AFFINITIES)}")
+    if spec.node_start not in NODE_STARTS:
+        raise GraphError(f"unknown node start '{spec.node_start}'; valid: {', '.join(NODE_STARTS)}")
     check_new_bag(spec.bag)
-    started = time.monotonic()
+    started = time.monotonic() if started is None else started
     log_dir, temporary = _logs(spec)
     ros_args, report_file = write_run_parameters(spec, log_dir)
     group = ProcessGroup(log_dir)
@@ -319,9 +359,7 @@ def run_processes(spec: RunSpec) -> RunOutcome:
             placement, claim = _place_loop(group)
 
     try:
-        for name in spec.nodes:
-            command = spec.executables.get(name) or node_command(name)
-            group.start(name, [*command, *ros_args], env=env)
+        _start_nodes(spec, group, ros_args, env)
         failure = supervise(
             ProcessNodes(group, report_file), _roles(spec), on_start, lambda e: _plant_failure(e, report_file)
         )
@@ -340,7 +378,26 @@ def run_processes(spec: RunSpec) -> RunOutcome:
     metrics = bag_metrics(spec) if "recorder_node" in spec.nodes else {}
     if temporary:
         shutil.rmtree(log_dir, ignore_errors=True)
-    return RunOutcome(spec, metrics, report, time.monotonic() - started, pids, group.pgid, placement)
+    return _outcome(spec, metrics, report, started, pids=pids, pgid=group.pgid, placement=placement)
+
+
+def _start_nodes(spec: RunSpec, group: ProcessGroup, ros_args: list[str], env: dict[str, str]) -> None:
+    """Start every node of ``spec``: forked from a fork server (``node_start`` fork) or from executables."""
+    forked = [name for name in spec.nodes if name not in spec.executables and spec.node_start == "fork"]
+    modules = {name: node_entry(name).module for name in forked}
+    commands = {name: [*node_command(name), *ros_args] for name in forked}
+    preload = [*modules.values(), *FORK_SERVER_PRELOAD]
+    if forked and not group.open_fork_server(preload, commands.values(), env):
+        forked = []
+    try:
+        for name in spec.nodes:
+            if name in forked:
+                group.fork(name, modules[name], commands[name])
+            else:
+                command = spec.executables.get(name) or node_command(name)
+                group.start(name, [*command, *ros_args], env=env)
+    finally:
+        group.close_fork_server()
 
 
 def _roles(spec: RunSpec) -> RunRoles:
@@ -382,7 +439,7 @@ def leftover_processes(outcome: RunOutcome) -> list[int]:
     return running
 
 
-def run_composed(spec: RunSpec) -> RunOutcome:
+def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
     """Run the same node classes in this process on one spin loop; the bag equals the multi-process one."""
     import importlib
 
@@ -395,8 +452,8 @@ def run_composed(spec: RunSpec) -> RunOutcome:
     if spec.executables:
         raise GraphError("a composed run cannot start external executables; run it multi-process")
     check_new_bag(spec.bag)
+    started = time.monotonic() if started is None else started
     validate_designs(spec.config)
-    started = time.monotonic()
     log_dir, temporary = _logs(spec)
     ros_args, report_file = write_run_parameters(spec, log_dir)
     context = Context()
@@ -422,14 +479,14 @@ def run_composed(spec: RunSpec) -> RunOutcome:
     if failure is not None:
         raise GraphError(failure)
     metrics = bag_metrics(spec) if "recorder_node" in spec.nodes else {}
-    return RunOutcome(spec, metrics, report, time.monotonic() - started, [os.getpid()], None)
+    return _outcome(spec, metrics, report, started, pids=[os.getpid()])
 
 
-def run(spec: RunSpec, *, compose: bool = False) -> RunOutcome:
-    """Run one scenario × preset, multi-process or composed."""
+def run(spec: RunSpec, *, compose: bool = False, started: float | None = None) -> RunOutcome:
+    """Run one scenario × preset, multi-process or composed (``started``: see ``run_processes``)."""
     if spec.mode not in MODES:
         raise GraphError(f"unknown mode '{spec.mode}'; valid: {', '.join(MODES)}")
-    return run_composed(spec) if compose else run_processes(spec)
+    return run_composed(spec, started) if compose else run_processes(spec, started)
 
 
 def presets_to_run(config: SilConfig, controller: str) -> Sequence[str]:

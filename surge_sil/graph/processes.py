@@ -1,12 +1,16 @@
 """Supervision of node processes: one process group, logs to files, staged stop, no orphans.
 
-Every node runs from its installed executable (what ``ros2 run`` executes) in one new process group,
-so nothing of the graph can outlive the launcher: stopping signals each node (SIGINT, then SIGTERM,
-then SIGKILL, each after a timeout) and finally sweeps the group with SIGKILL.
+Every node runs as its own process in one new process group, so nothing of the graph can outlive the
+launcher: stopping signals each node (SIGINT, then SIGTERM, then SIGKILL, each after a timeout) and
+finally sweeps the group with SIGKILL. A node is started from its installed executable (what ``ros2
+run`` executes) or forked by the run's fork server (graph/forkserver.py: the imports done once), which
+then leads the group; either way the node is this process's child, waited for and signalled alike.
 """
 
 from __future__ import annotations
 
+import ctypes
+import json
 import os
 import shutil
 import signal
@@ -18,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from surge_sil.graph import forkserver
 from surge_sil.graph.errors import GraphError
 
 #: Seconds a node gets to exit after SIGINT (it waits for acknowledgements first), then after SIGTERM.
@@ -47,6 +52,21 @@ def proc_stat(pid: int) -> tuple[str, int] | None:
     return fields[0], int(fields[2])
 
 
+def process_start_monotonic(pid: int | None = None) -> float | None:
+    """CLOCK_MONOTONIC [s] at which process ``pid`` (default: this one) started; None when unknown.
+
+    The kernel keeps a process's start in clock ticks (10 ms) of boot time; the difference between the
+    boot-time and monotonic clocks now converts it.
+    """
+    try:
+        stat = Path(f"/proc/{pid or 'self'}/stat").read_text()
+        ticks = int(stat[stat.rfind(")") + 2 :].split()[19])  # field 22: starttime
+        boot_now, monotonic_now = time.clock_gettime(time.CLOCK_BOOTTIME), time.monotonic()
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
+    return monotonic_now - (boot_now - ticks / os.sysconf("SC_CLK_TCK"))
+
+
 def alive(pid: int) -> bool:
     """Whether ``pid`` runs (exists and is not a zombie)."""
     stat = proc_stat(pid)
@@ -63,14 +83,53 @@ def group_members(pgid: int) -> list[int]:
     return members
 
 
+class ForkedProcess:
+    """A node forked by the fork server and adopted by this process: Popen's polling, waiting, signalling."""
+
+    def __init__(self, pid: int, args: Sequence[str]) -> None:
+        self.pid = pid
+        self.args = list(args)
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        """Exit code once it has exited (negative: killed by that signal), else None."""
+        if self.returncode is None:
+            try:
+                pid, status = os.waitpid(self.pid, os.WNOHANG)
+            except ChildProcessError:  # reaped by someone else: what Popen reports then
+                self.returncode = 0
+            else:
+                if pid:
+                    self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        """Wait until it exits; subprocess.TimeoutExpired after ``timeout`` seconds."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while (code := self.poll()) is None:
+            if deadline is not None and time.monotonic() >= deadline:
+                raise subprocess.TimeoutExpired(self.args, timeout or 0.0)
+            time.sleep(POLL_S)
+        return code
+
+    def send_signal(self, sig: int) -> None:
+        """Signal it unless it has been waited for (its pid may be another process's by then)."""
+        if self.poll() is None:
+            os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        """SIGKILL."""
+        self.send_signal(signal.SIGKILL)
+
+
 @dataclass
 class NodeProcess:
-    """One running node: its process, log file and name."""
+    """One running node: its process, log file and name (``log`` is None when the node opened it itself)."""
 
     name: str
-    process: subprocess.Popen[bytes]
+    process: subprocess.Popen[bytes] | ForkedProcess
     log_path: Path
-    log: IO[bytes] = field(repr=False)
+    log: IO[bytes] | None = field(repr=False)
 
     @property
     def returncode(self) -> int | None:
@@ -97,6 +156,98 @@ class ProcessGroup:
         self.log_dir = log_dir
         self.nodes: dict[str, NodeProcess] = {}
         self.pgid: int | None = None
+        self.server: subprocess.Popen[bytes] | None = None
+        self._subreaper: bool | None = None  # this process's flag before the server was started
+
+    def open_fork_server(
+        self, modules: Sequence[str], commands: Iterable[Sequence[str]], env: dict[str, str]
+    ) -> bool:
+        """Start the fork server (importing ``modules``) as the group's leader; False where it cannot work.
+
+        ``commands`` are the command lines the forked nodes will show (the server's has room for each).
+
+        Call it before any node starts. This process becomes a child subreaper (so forked nodes become its
+        children) until ``close_fork_server``; without that (not Linux) nodes are started from executables.
+        """
+        if self.nodes or self.server is not None:
+            raise GraphError("the fork server must be started before any node")
+        previous = ctypes.c_int(0)
+        if not forkserver.prctl(forkserver.PR_GET_CHILD_SUBREAPER, ctypes.addressof(previous)):
+            return False
+        if not forkserver.prctl(forkserver.PR_SET_CHILD_SUBREAPER, 1):
+            return False
+        self._subreaper = bool(previous.value)
+        with (self.log_dir / "fork_server.log").open("wb") as log:
+            try:
+                self.server = subprocess.Popen(  # noqa: S603 - this Python, our own module
+                    forkserver.command(sys.executable, modules, commands),
+                    stdin=subprocess.PIPE,
+                    stdout=subprocess.PIPE,
+                    stderr=log,
+                    env=env,
+                    close_fds=True,
+                    process_group=0,
+                )
+            except OSError:
+                self._restore_subreaper()
+                return False
+        self.pgid = self.server.pid
+        return True
+
+    def fork(self, name: str, module: str, argv: Sequence[str]) -> NodeProcess:
+        """Fork node ``name`` (``module.main()`` with ``sys.argv = argv``) from the fork server."""
+        server = self.server
+        if server is None or server.stdin is None or server.stdout is None:
+            raise GraphError(f"cannot start {name}: no fork server")
+        log_path = self.log_dir / f"{name}.log"
+        request = {"name": name, "module": module, "argv": list(argv), "log": str(log_path.resolve())}
+        try:
+            server.stdin.write((json.dumps(request) + "\n").encode())
+            server.stdin.flush()
+            reply = json.loads(server.stdout.readline() or b"{}")
+        except (OSError, ValueError):
+            reply = {}
+        if "pid" not in reply:
+            why = reply.get("error") or self._server_failure()
+            raise GraphError(f"cannot start {name} (fork server): {why}")
+        node = NodeProcess(name, ForkedProcess(int(reply["pid"]), argv), log_path, None)
+        self.nodes[name] = node
+        return node
+
+    def close_fork_server(self) -> None:
+        """End the fork server (its nodes run on as this process's children) and the subreaper role."""
+        server, self.server = self.server, None
+        if server is not None:
+            if server.stdin is not None:
+                try:
+                    server.stdin.close()
+                except OSError:
+                    pass
+            try:
+                server.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                server.kill()
+                server.wait()
+            if server.stdout is not None:
+                server.stdout.close()
+        self._restore_subreaper()
+
+    def _restore_subreaper(self) -> None:
+        if self._subreaper is not None:
+            forkserver.prctl(forkserver.PR_SET_CHILD_SUBREAPER, int(self._subreaper))
+            self._subreaper = None
+
+    def _server_failure(self) -> str:
+        """Why the fork server did not answer: its exit and last log line."""
+        server = self.server
+        code = server.poll() if server is not None else None
+        try:
+            lines = (self.log_dir / "fork_server.log").read_text(errors="replace").split("\n")
+        except OSError:
+            lines = []
+        last = next((line.strip() for line in reversed(lines) if line.strip()), "")
+        ended = f"exited with code {code}" if code is not None else "no answer"
+        return f"{ended}{': ' + last if last else ''}"
 
     def start(self, name: str, argv: Sequence[str], env: dict[str, str] | None = None) -> NodeProcess:
         """Start one node with stdout/stderr in ``<log_dir>/<name>.log``."""
@@ -175,6 +326,7 @@ class ProcessGroup:
 
     def close(self) -> None:
         """Stop everything still running, reap every child, sweep the group, close the logs."""
+        self.close_fork_server()
         self.stop(list(self.nodes))
         for node in self.nodes.values():
             try:
@@ -182,7 +334,8 @@ class ProcessGroup:
             except subprocess.TimeoutExpired:
                 node.process.kill()
                 node.process.wait()
-            node.log.close()
+            if node.log is not None:
+                node.log.close()
         if self.pgid is not None and group_members(self.pgid):
             try:
                 os.killpg(self.pgid, signal.SIGKILL)

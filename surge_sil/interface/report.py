@@ -35,16 +35,20 @@ class PlantReport:
     latency_us: dict[str, float] | None = None
     late_steps: int | None = None
     off_grid_commands: int | None = None  # real time: commands whose stamp is no sample of the run
+    #: CLOCK_MONOTONIC [s] at t = 0 (system-wide on Linux: other processes measure start-up against it).
+    t0_monotonic_s: float | None = None
 
     @classmethod
-    def running(cls, mode: str, samples: int) -> PlantReport:
+    def running(cls, mode: str, samples: int, t0_monotonic_s: float | None = None) -> PlantReport:
         """The report of a run that has just started (t = 0)."""
-        return cls(status="running", mode=mode, samples=samples)
+        return cls(status="running", mode=mode, samples=samples, t0_monotonic_s=t0_monotonic_s)
 
     def to_json(self) -> str:
         """JSON text with the fields that are set (real-time statistics left out when absent)."""
         if self.status == "running":
             data: dict[str, Any] = {"status": self.status, "mode": self.mode, "samples": self.samples}
+            if self.t0_monotonic_s is not None:
+                data["t0_monotonic_s"] = self.t0_monotonic_s
         else:
             data = {k: v for k, v in asdict(self).items() if v is not None}
         return json.dumps(data, indent=2)

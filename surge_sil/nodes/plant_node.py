@@ -286,7 +286,7 @@ class PlantNode(BenchNode):
         if not gaps:
             self.start_ns = time.monotonic_ns()
             self.get_logger().info("graph connected; starting at t = 0")
-            self._write_report(PlantReport.running(self.mode, self.samples))
+            self._write_report(PlantReport.running(self.mode, self.samples, self.start_ns / NS_PER_S))
             self.stepper.start(self.start_ns)
         elif now_ns >= self.connect_deadline:
             self.fail(f"graph not connected after {self.connect_timeout:g} s: {'; '.join(gaps)}")
@@ -328,6 +328,7 @@ class PlantNode(BenchNode):
             steps_per_s=steps_done / (wall / 1e9) if wall else 0.0,
             stale_messages=self.stale_messages,
             cpus=sorted(os.sched_getaffinity(0)),  # where this node's main thread may run
+            t0_monotonic_s=self.start_ns / NS_PER_S if self.start_ns else None,
         )
         return self.stepper.add_statistics(summary, steps_done)
 

@@ -123,7 +123,9 @@ def test_composed_and_multiprocess_runs_give_identical_payloads(runs: dict) -> N
     for topic in ("/surge/thrust_cmd", "/surge/true_speed"):
         assert len(multi[topic]) == SAMPLES
     assert multi == composed
-    assert json.loads(runs["multi"].stdout) == json.loads(runs["composed"].stdout)
+    multi_out, composed_out = json.loads(runs["multi"].stdout), json.loads(runs["composed"].stdout)
+    assert multi_out.pop("timing").keys() == composed_out.pop("timing").keys() == {PRESET}
+    assert multi_out == composed_out  # the metrics; the timing differs by nature
 
 
 @pytest.mark.timeout(200)

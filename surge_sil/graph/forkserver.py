@@ -1,0 +1,196 @@
+"""The fork server of a multi-process run: the nodes' imports done once, each node a fork of it.
+
+Six interpreters each importing numpy, rclpy and the node modules cost ~2.7 s of CPU, most of a short
+run's start-up on two cores. ``serve`` imports them once, before anything calls ``rclpy.init`` (no DDS
+participant and no DDS thread exist yet, so a fork starts as clean as an exec would), then forks one
+process per request. It runs as the leader of the run's process group (the nodes are in that group) and
+dies with the launcher (``PR_SET_PDEATHSIG``) or when the launcher closes its requests pipe.
+
+A node is forked twice (the middle process exits at once), so it is re-parented to the launcher, which
+made itself a child subreaper (``PR_SET_CHILD_SUBREAPER``): the launcher waits for it, reads its exit
+code and signals it as it would a process it started itself, and a crash of the server after the fork
+cannot touch it. Each node then is what its executable would be: its log file as stdout and stderr,
+``/dev/null`` as stdin, ``sys.argv`` and the process name (``/proc/<pid>/comm``, the command line as far
+as the server's own command line has room) of its executable, the server's environment (the launcher
+starts the server with the nodes' environment), and its module's ``main()`` for its exit code.
+
+Protocol on the server's stdin/stdout, one JSON object a line: ``{"name", "module", "argv", "log"}``
+-> ``{"pid": N}`` or ``{"error": "..."}``.
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import importlib
+import inspect
+import json
+import os
+import signal
+import sys
+import traceback
+from collections.abc import Iterable, Sequence
+from typing import Any, NoReturn
+
+__all__ = ["PR_GET_CHILD_SUBREAPER", "PR_SET_CHILD_SUBREAPER", "command", "prctl", "serve"]
+
+PR_SET_PDEATHSIG = 1
+PR_SET_NAME = 15
+PR_SET_CHILD_SUBREAPER = 36
+PR_GET_CHILD_SUBREAPER = 37
+#: The longest process name Linux keeps (``/proc/<pid>/comm``), without its terminating NUL.
+COMM_LENGTH = 15
+
+
+def prctl(option: int, value: int | bytes) -> bool:
+    """``prctl(option, value)`` through libc; False when the system refuses (or it is not Linux)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        argument = value if isinstance(value, bytes) else ctypes.c_ulong(value)
+        zero = ctypes.c_ulong(0)
+        return libc.prctl(ctypes.c_int(option), argument, zero, zero, zero) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def command(python: str, modules: Sequence[str], nodes: Iterable[Sequence[str]]) -> list[str]:
+    """The server's command line: ``python -c`` (cwd kept off sys.path) and room for the nodes' own.
+
+    A forked node shows its command line in the argument memory it inherits, so the server's is padded
+    (an argument of spaces, never read) to the longest of ``nodes``.
+    """
+    code = f"import sys; del sys.path[0]; from {__name__} import serve; serve({list(modules)!r})"
+    server = [python, "-c", code]
+    room = max((len(_cmdline(node)) for node in nodes), default=0) - len(_cmdline(server))
+    return [*server, " " * room] if room > 0 else server
+
+
+def _cmdline(argv: Sequence[str]) -> bytes:
+    """What /proc/<pid>/cmdline holds for ``argv``."""
+    return b"".join(arg.encode() + b"\0" for arg in argv)
+
+
+def serve(modules: Sequence[str]) -> None:
+    """Import ``modules``, then answer fork requests from stdin until it closes; exit 0."""
+    prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() == 1:  # the launcher died before the line above
+        os._exit(1)
+    for module in modules:
+        importlib.import_module(module)
+    _warm_caches()
+    requests = sys.stdin.buffer
+    while line := requests.readline():
+        try:
+            reply: dict[str, Any] = {"pid": _fork_node(json.loads(line))}
+        except (OSError, ValueError, KeyError) as error:
+            reply = {"error": str(error)}
+        os.write(sys.stdout.fileno(), (json.dumps(reply) + "\n").encode())
+    os._exit(0)
+
+
+def _warm_caches() -> None:
+    """Fill once, for every node, two lazy caches each node would otherwise fill anew after its fork.
+
+    - ``inspect``'s module-by-file map: rclpy's logger finds its caller with ``inspect.getframeinfo``,
+      whose first call resolves the path of every loaded module (~0.09 s of CPU in a node);
+    - the C type support of every ROS message and service type imported so far, which rclpy loads on the
+      first publisher, subscription or service of a type (~0.04 s).
+    """
+    inspect.getframeinfo(sys._getframe())
+    for name, module in list(sys.modules.items()):
+        if ".msg._" not in name and ".srv._" not in name:
+            continue
+        for value in vars(module).values():
+            importer = getattr(type(value), "__import_type_support__", None)
+            if isinstance(value, type) and importer is not None and value.__module__ == name:
+                importer()
+
+
+def _fork_node(request: dict[str, Any]) -> int:
+    """Fork the node through a middle process that exits at once; the node's pid."""
+    read_end, write_end = os.pipe()
+    middle = os.fork()
+    if middle == 0:
+        try:
+            os.close(read_end)
+            node = os.fork()
+            if node == 0:
+                os.close(write_end)
+                _become_node(request)
+            os.write(write_end, str(node).encode())
+        finally:
+            os._exit(0)
+    os.close(write_end)
+    with os.fdopen(read_end, "rb") as pipe:
+        answer = pipe.read()
+    os.waitpid(middle, 0)
+    if not answer:
+        raise OSError(f"could not fork {request['name']}")
+    return int(answer)
+
+
+def _become_node(request: dict[str, Any]) -> NoReturn:
+    """In the forked child: become the node executable ``request['name']``, run its ``main()``, exit."""
+    code: int = 1
+    try:
+        log = os.open(request["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        os.dup2(log, 1)
+        os.dup2(log, 2)
+        os.close(log)
+        null = os.open(os.devnull, os.O_RDONLY)
+        os.dup2(null, 0)
+        os.close(null)
+        argv = [str(arg) for arg in request["argv"]]
+        _set_title(request["name"], argv)
+        sys.argv = argv
+        code = _exit_code(importlib.import_module(request["module"]).main())
+    except SystemExit as end:
+        code = _exit_code(end.code)
+    except KeyboardInterrupt:  # as an interpreter does: end by SIGINT itself
+        _flush()
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGINT)
+    except BaseException:  # noqa: BLE001 - what an uncaught exception does to an interpreter
+        traceback.print_exc()
+        code = 1
+    atexit._run_exitfuncs()
+    _flush()
+    os._exit(code)
+
+
+def _exit_code(value: object) -> int:
+    """``sys.exit(value)``'s process exit code (a message is printed, and means 1)."""
+    if value is None:
+        return 0
+    if isinstance(value, int):
+        return value & 0xFF
+    print(value, file=sys.stderr)
+    return 1
+
+
+def _flush() -> None:
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+
+
+def _set_title(name: str, argv: Sequence[str]) -> None:
+    """Process name ``name`` and, as far as the inherited argument memory has room, command line ``argv``.
+
+    The kernel shows /proc/<pid>/cmdline from that memory, so ``ps``, ``pgrep -f`` and ``/proc`` scans
+    see the node's executable and arguments, not the server's (cut short, never overflowing, if longer).
+    """
+    prctl(PR_SET_NAME, name.encode()[:COMM_LENGTH])
+    try:
+        with open("/proc/self/stat", "rb") as stat:
+            fields = stat.read().rsplit(b")", 1)[1].split()
+        start, end = int(fields[45]), int(fields[46])  # arg_start, arg_end (stat fields 48 and 49)
+    except (OSError, IndexError, ValueError):
+        return
+    room = end - start
+    if room <= 0:
+        return
+    title = _cmdline(argv)[: room - 1]
+    ctypes.memmove(start, title.ljust(room, b"\0"), room)
