@@ -14,14 +14,16 @@ cannot touch it. Each node then is what its executable would be: its log file as
 as the server's own command line has room) of its executable, the server's environment (the launcher
 starts the server with the nodes' environment), and its module's ``main()`` for its exit code.
 
-Protocol on the server's stdin/stdout, one JSON object a line: ``{"name", "module", "argv", "log"}``
--> ``{"pid": N}`` or ``{"error": "..."}``.
+Protocol on the server's stdin/stdout, one JSON object a line: first ``{"preload": [module, ...]}`` (the
+modules to import; not on the command line, which ``ps`` and ``/proc`` scans would take for a node's),
+then per node ``{"name", "module", "argv", "log"}`` -> ``{"pid": N}`` or ``{"error": "..."}``.
 """
 
 from __future__ import annotations
 
 import atexit
 import ctypes
+import gc
 import importlib
 import inspect
 import json
@@ -53,13 +55,13 @@ def prctl(option: int, value: int | bytes) -> bool:
         return False
 
 
-def command(python: str, modules: Sequence[str], nodes: Iterable[Sequence[str]]) -> list[str]:
+def command(python: str, nodes: Iterable[Sequence[str]]) -> list[str]:
     """The server's command line: ``python -c`` (cwd kept off sys.path) and room for the nodes' own.
 
     A forked node shows its command line in the argument memory it inherits, so the server's is padded
     (an argument of spaces, never read) to the longest of ``nodes``.
     """
-    code = f"import sys; del sys.path[0]; from {__name__} import serve; serve({list(modules)!r})"
+    code = f"import sys; del sys.path[0]; from {__name__} import serve; serve()"
     server = [python, "-c", code]
     room = max((len(_cmdline(node)) for node in nodes), default=0) - len(_cmdline(server))
     return [*server, " " * room] if room > 0 else server
@@ -70,15 +72,16 @@ def _cmdline(argv: Sequence[str]) -> bytes:
     return b"".join(arg.encode() + b"\0" for arg in argv)
 
 
-def serve(modules: Sequence[str]) -> None:
-    """Import ``modules``, then answer fork requests from stdin until it closes; exit 0."""
+def serve() -> None:
+    """Import the modules of the first request, then answer fork requests until stdin closes; exit 0."""
     prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     if os.getppid() == 1:  # the launcher died before the line above
         os._exit(1)
-    for module in modules:
+    requests = sys.stdin.buffer
+    for module in json.loads(requests.readline() or b'{"preload": []}')["preload"]:
         importlib.import_module(module)
     _warm_caches()
-    requests = sys.stdin.buffer
+    gc.freeze()  # the imported objects stay out of the nodes' collections: their pages stay shared
     while line := requests.readline():
         try:
             reply: dict[str, Any] = {"pid": _fork_node(json.loads(line))}

@@ -180,7 +180,7 @@ class ProcessGroup:
         with (self.log_dir / "fork_server.log").open("wb") as log:
             try:
                 self.server = subprocess.Popen(  # noqa: S603 - this Python, our own module
-                    forkserver.command(sys.executable, modules, commands),
+                    forkserver.command(sys.executable, commands),
                     stdin=subprocess.PIPE,
                     stdout=subprocess.PIPE,
                     stderr=log,
@@ -192,18 +192,28 @@ class ProcessGroup:
                 self._restore_subreaper()
                 return False
         self.pgid = self.server.pid
+        try:
+            self._request({"preload": list(modules)})
+        except OSError:
+            pass  # the first fork request says why
         return True
+
+    def _request(self, request: dict[str, object]) -> None:
+        server = self.server
+        if server is None or server.stdin is None:
+            raise OSError("no fork server")
+        server.stdin.write((json.dumps(request) + "\n").encode())
+        server.stdin.flush()
 
     def fork(self, name: str, module: str, argv: Sequence[str]) -> NodeProcess:
         """Fork node ``name`` (``module.main()`` with ``sys.argv = argv``) from the fork server."""
         server = self.server
-        if server is None or server.stdin is None or server.stdout is None:
+        if server is None or server.stdout is None:
             raise GraphError(f"cannot start {name}: no fork server")
         log_path = self.log_dir / f"{name}.log"
         request = {"name": name, "module": module, "argv": list(argv), "log": str(log_path.resolve())}
         try:
-            server.stdin.write((json.dumps(request) + "\n").encode())
-            server.stdin.flush()
+            self._request(request)
             reply = json.loads(server.stdout.readline() or b"{}")
         except (OSError, ValueError):
             reply = {}

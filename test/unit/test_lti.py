@@ -1,4 +1,4 @@
-"""core.lti without scipy.signal: the same bits as scipy.signal.tf2ss and cont2discrete (the bags depend on them)."""
+"""core.lti needs no scipy.signal, yet gives the bits of its tf2ss and cont2discrete (the bags rely on them)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from surge_sil.core.plant import plant_state_space
 def _identical(ours: StateSpace, theirs: tuple) -> bool:
     return all(
         np.asarray(mine).shape == np.asarray(ref).shape and np.array_equal(mine, ref)
-        for mine, ref in zip((ours.a, ours.b, ours.c, ours.d), theirs)
+        for mine, ref in zip((ours.a, ours.b, ours.c, ours.d), theirs, strict=True)
     )
 
 
@@ -24,7 +24,8 @@ def _random_systems(count: int) -> list[tuple[np.ndarray, np.ndarray]]:
     systems = []
     for _ in range(count):
         order = int(rng.integers(1, 6))
-        den = np.concatenate([[rng.uniform(0.1, 3)], rng.normal(size=order) * 10 ** rng.uniform(-2, 5, order)])
+        scales = 10 ** rng.uniform(-2, 5, order)
+        den = np.concatenate([[rng.uniform(0.1, 3)], rng.normal(size=order) * scales])
         num = rng.normal(size=int(rng.integers(1, order + 2))) * 10 ** rng.uniform(-2, 4)
         systems.append((num, den))
     return systems
