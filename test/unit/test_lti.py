@@ -1,4 +1,4 @@
-"""core.lti needs no scipy.signal, yet gives the bits of its tf2ss and cont2discrete (the bags rely on them)."""
+"""core.lti needs no scipy.signal yet gives its tf2ss and cont2discrete bit for bit (the bags rely on it)."""
 
 from __future__ import annotations
 
