@@ -23,8 +23,9 @@ from surge_sil.graph.launcher import (
     default_run_dir,
     presets_to_run,
     run,
+    start_fork_server,
 )
-from surge_sil.graph.processes import process_start_monotonic
+from surge_sil.graph.processes import ForkServer, process_start_monotonic
 
 #: Top-level key of ``--format json``'s output that holds each run's timing (every other key is a scenario):
 #: ``{preset: {"samples", "wall_s", "startup_s", "t0_monotonic_s", "loop_s", "steps_per_s"}}``.
@@ -162,6 +163,17 @@ def _timing_line(outcome: RunOutcome) -> str:
 
 def handle(args: argparse.Namespace) -> int:
     """Run every requested preset on the graph and print the metrics of each bag."""
+    # The fork server imports the nodes' modules while this process loads the configuration; it serves
+    # every run of the command.
+    server = start_fork_server() if args.node_start == "fork" and not args.compose else None
+    try:
+        return _run_all(args, server)
+    finally:
+        if server is not None:
+            server.close()
+
+
+def _run_all(args: argparse.Namespace, server: ForkServer | None) -> int:
     # The presets are designed by the controller node, or by the launcher after a run that failed early
     # (launcher._raise_design_error), not before every run.
     config = load_from_args(args, validate_controllers=False)
@@ -197,7 +209,7 @@ def handle(args: argparse.Namespace) -> int:
             cpu_affinity=args.cpu_affinity,
             node_start=args.node_start,
         )
-        outcome = run(spec, compose=args.compose, started=started)
+        outcome = run(spec, compose=args.compose, started=started, fork_server=server)
         started = None
         results[args.scenario][preset] = outcome.metrics
         timing[preset] = outcome.timing()

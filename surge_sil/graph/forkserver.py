@@ -4,7 +4,9 @@ Six interpreters each importing numpy, rclpy and the node modules cost ~2.7 s of
 run's start-up on two cores. ``serve`` imports them once, before anything calls ``rclpy.init`` (no DDS
 participant and no DDS thread exist yet, so a fork starts as clean as an exec would), then forks one
 process per request. It runs as the leader of the run's process group (the nodes are in that group) and
-dies with the launcher (``PR_SET_PDEATHSIG``) or when the launcher closes its requests pipe.
+dies with the launcher (``PR_SET_PDEATHSIG``) or when the launcher closes its requests pipe. It serves
+every run of a command (``surge-sil run --controller all``: six graphs, one set of imports); each run's
+nodes get a new process group of their own (its first node leads it), never the server's.
 
 A node is forked twice (the middle process exits at once), so it is re-parented to the launcher, which
 made itself a child subreaper (``PR_SET_CHILD_SUBREAPER``): the launcher waits for it, reads its exit
@@ -16,7 +18,8 @@ starts the server with the nodes' environment), and its module's ``main()`` for 
 
 Protocol on the server's stdin/stdout, one JSON object a line: first ``{"preload": [module, ...]}`` (the
 modules to import; not on the command line, which ``ps`` and ``/proc`` scans would take for a node's),
-then per node ``{"name", "module", "argv", "log"}`` -> ``{"pid": N}`` or ``{"error": "..."}``.
+then per node ``{"name", "module", "argv", "log", "pgid"}`` (``pgid`` null: the node leads a new group)
+-> ``{"pid": N}`` or ``{"error": "..."}``.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import os
 import signal
 import sys
 import traceback
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any, NoReturn
 
 __all__ = ["PR_GET_CHILD_SUBREAPER", "PR_SET_CHILD_SUBREAPER", "command", "prctl", "serve"]
@@ -55,16 +58,19 @@ def prctl(option: int, value: int | bytes) -> bool:
         return False
 
 
-def command(python: str, nodes: Iterable[Sequence[str]]) -> list[str]:
+#: Bytes of command line a forked node can show (the server's is padded to this length).
+TITLE_ROOM = 4096
+
+
+def command(python: str) -> list[str]:
     """The server's command line: ``python -c`` (cwd kept off sys.path) and room for the nodes' own.
 
     A forked node shows its command line in the argument memory it inherits, so the server's is padded
-    (an argument of spaces, never read) to the longest of ``nodes``.
+    with an argument of spaces (never read) to ``TITLE_ROOM`` bytes.
     """
     code = f"import sys; del sys.path[0]; from {__name__} import serve; serve()"
     server = [python, "-c", code]
-    room = max((len(_cmdline(node)) for node in nodes), default=0) - len(_cmdline(server))
-    return [*server, " " * room] if room > 0 else server
+    return [*server, " " * max(0, TITLE_ROOM - len(_cmdline(server)) - 1)]
 
 
 def _cmdline(argv: Sequence[str]) -> bytes:
@@ -119,7 +125,9 @@ def _fork_node(request: dict[str, Any]) -> int:
             node = os.fork()
             if node == 0:
                 os.close(write_end)
+                _join_group(0, request.get("pgid"))
                 _become_node(request)
+            _join_group(node, request.get("pgid"))  # here too: the group exists once the pid is answered
             os.write(write_end, str(node).encode())
         finally:
             os._exit(0)
@@ -130,6 +138,14 @@ def _fork_node(request: dict[str, Any]) -> int:
     if not answer:
         raise OSError(f"could not fork {request['name']}")
     return int(answer)
+
+
+def _join_group(pid: int, pgid: int | None) -> None:
+    """Put ``pid`` (0: this process) into process group ``pgid`` (None: a new group it leads)."""
+    try:
+        os.setpgid(pid, pgid or 0)
+    except OSError:
+        pass  # the node has exited, or (from the middle process) already joined by itself
 
 
 def _become_node(request: dict[str, Any]) -> NoReturn:

@@ -23,11 +23,10 @@ import yaml
 
 import surge_sil
 from surge_sil.core.config import SilConfig, default_config_dir
-from surge_sil.core.controllers import validate_designs
 from surge_sil.core.errors import ConfigError
 from surge_sil.graph.errors import BagExistsError, GraphError
 from surge_sil.graph.placement import LoopClaim, claim_loop_cpu
-from surge_sil.graph.processes import ProcessGroup, alive, group_members, node_command
+from surge_sil.graph.processes import ForkServer, ProcessGroup, alive, group_members, node_command
 from surge_sil.graph.supervisor import OWNER_EXIT_S, Ending, LocalNodes, ProcessNodes, RunRoles, supervise
 from surge_sil.interface import (
     TOPIC_CLOCK,
@@ -334,10 +333,22 @@ def _outcome(
     return RunOutcome(spec, metrics, report, time.monotonic() - started, startup_s=startup, **more)
 
 
-def run_processes(spec: RunSpec, started: float | None = None) -> RunOutcome:
+def start_fork_server(nodes: Sequence[str] = NODES) -> ForkServer | None:
+    """A fork server for ``nodes`` with the nodes' environment (None where fork servers cannot work).
+
+    Start it early (it imports while the caller loads its configuration) and hand it to every run.
+    """
+    modules = [node_entry(name).module for name in nodes]
+    return ForkServer.start([*modules, *FORK_SERVER_PRELOAD], node_environment(os.environ, fastdds_profile()))
+
+
+def run_processes(
+    spec: RunSpec, started: float | None = None, fork_server: ForkServer | None = None
+) -> RunOutcome:
     """Run the graph with one OS process per node; raise GraphError naming the node/topic that failed.
 
     ``started``: the monotonic time the run's wall time and start-up count from (default: now).
+    ``fork_server``: the server to fork the nodes from (``node_start`` fork; default: one for this run).
     """
     if spec.cpu_affinity not in CPU_AFFINITIES:
         raise GraphError(f"unknown CPU affinity '{spec.cpu_affinity}'; valid: {', '.join(CPU_AFFINITIES)}")
@@ -359,7 +370,7 @@ def run_processes(spec: RunSpec, started: float | None = None) -> RunOutcome:
             placement, claim = _place_loop(group)
 
     try:
-        _start_nodes(spec, group, ros_args, env)
+        _start_nodes(spec, group, ros_args, env, fork_server)
         failure = supervise(
             ProcessNodes(group, report_file), _roles(spec), on_start, lambda e: _plant_failure(e, report_file)
         )
@@ -381,23 +392,24 @@ def run_processes(spec: RunSpec, started: float | None = None) -> RunOutcome:
     return _outcome(spec, metrics, report, started, pids=pids, pgid=group.pgid, placement=placement)
 
 
-def _start_nodes(spec: RunSpec, group: ProcessGroup, ros_args: list[str], env: dict[str, str]) -> None:
+def _start_nodes(
+    spec: RunSpec, group: ProcessGroup, ros_args: list[str], env: dict[str, str], server: ForkServer | None
+) -> None:
     """Start every node of ``spec``: forked from a fork server (``node_start`` fork) or from executables."""
     forked = [name for name in spec.nodes if name not in spec.executables and spec.node_start == "fork"]
-    modules = {name: node_entry(name).module for name in forked}
-    commands = {name: [*node_command(name), *ros_args] for name in forked}
-    preload = [*modules.values(), *FORK_SERVER_PRELOAD]
-    if forked and not group.open_fork_server(preload, commands.values(), env):
-        forked = []
+    own = None
+    if forked and (server is None or server.env != env):
+        server = own = start_fork_server(forked)
     try:
         for name in spec.nodes:
-            if name in forked:
-                group.fork(name, modules[name], commands[name])
+            command = spec.executables.get(name) or node_command(name)
+            if name in forked and server is not None:
+                group.fork(name, node_entry(name).module, [*command, *ros_args], server)
             else:
-                command = spec.executables.get(name) or node_command(name)
                 group.start(name, [*command, *ros_args], env=env)
     finally:
-        group.close_fork_server()
+        if own is not None:
+            own.close()
 
 
 def _roles(spec: RunSpec) -> RunRoles:
@@ -414,6 +426,8 @@ def _raise_design_error(spec: RunSpec, log_dir: Path | None) -> None:
     in front of the nodes' start. The run's bag (created by this run; without a controller it holds at
     most sample 0 and the sources' lookahead) and its temporary logs are removed then.
     """
+    from surge_sil.core.controllers import validate_designs  # scipy: only after a failure
+
     try:
         validate_designs(spec.config)
     except ConfigError:
@@ -446,6 +460,7 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
     import rclpy
     from rclpy.context import Context
 
+    from surge_sil.core.controllers import validate_designs
     from surge_sil.nodes.registry import node_entry
     from surge_sil.nodes.spinning import Spinner
 
@@ -482,11 +497,17 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
     return _outcome(spec, metrics, report, started, pids=[os.getpid()])
 
 
-def run(spec: RunSpec, *, compose: bool = False, started: float | None = None) -> RunOutcome:
-    """Run one scenario × preset, multi-process or composed (``started``: see ``run_processes``)."""
+def run(
+    spec: RunSpec,
+    *,
+    compose: bool = False,
+    started: float | None = None,
+    fork_server: ForkServer | None = None,
+) -> RunOutcome:
+    """Run one scenario × preset, multi-process or composed (``started``, ``fork_server``: run_processes)."""
     if spec.mode not in MODES:
         raise GraphError(f"unknown mode '{spec.mode}'; valid: {', '.join(MODES)}")
-    return run_composed(spec, started) if compose else run_processes(spec, started)
+    return run_composed(spec, started) if compose else run_processes(spec, started, fork_server)
 
 
 def presets_to_run(config: SilConfig, controller: str) -> Sequence[str]:

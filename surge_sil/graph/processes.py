@@ -1,10 +1,10 @@
 """Supervision of node processes: one process group, logs to files, staged stop, no orphans.
 
-Every node runs as its own process in one new process group, so nothing of the graph can outlive the
-launcher: stopping signals each node (SIGINT, then SIGTERM, then SIGKILL, each after a timeout) and
-finally sweeps the group with SIGKILL. A node is started from its installed executable (what ``ros2
-run`` executes) or forked by the run's fork server (graph/forkserver.py: the imports done once), which
-then leads the group; either way the node is this process's child, waited for and signalled alike.
+Every node runs as its own process in one new process group (its first node leads it), so nothing of
+the graph can outlive the launcher: stopping signals each node (SIGINT, then SIGTERM, then SIGKILL, each
+after a timeout) and finally sweeps the group with SIGKILL. A node is started from its installed
+executable (what ``ros2 run`` executes) or forked by a fork server (graph/forkserver.py: the imports done
+once); either way it is this process's child, waited for and signalled alike.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -149,6 +150,101 @@ class NodeProcess:
         return lines[-1] if lines else ""
 
 
+class ForkServer:
+    """A running fork server (graph/forkserver.py), and this process's role of child subreaper meanwhile.
+
+    Forked nodes are re-parented to this process only while it is a subreaper, so the role lasts until
+    ``close``; the server serves any number of runs (each ``ProcessGroup`` forks its nodes from it).
+    """
+
+    def __init__(self, process: subprocess.Popen[bytes], env: dict[str, str], errors: IO[bytes], was: bool):
+        self.process = process
+        self.env = env
+        self._errors = errors
+        self._was_subreaper = was
+
+    @classmethod
+    def start(cls, modules: Sequence[str], env: dict[str, str]) -> ForkServer | None:
+        """Start a server that imports ``modules``, with the nodes' ``env``; None where it cannot work."""
+        previous = ctypes.c_int(0)
+        if not forkserver.prctl(forkserver.PR_GET_CHILD_SUBREAPER, ctypes.addressof(previous)):
+            return None
+        if not forkserver.prctl(forkserver.PR_SET_CHILD_SUBREAPER, 1):
+            return None
+        errors = tempfile.TemporaryFile()
+        try:
+            process = subprocess.Popen(  # noqa: S603 - this Python, our own module
+                forkserver.command(sys.executable),
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=errors,
+                env=env,
+                close_fds=True,
+                process_group=0,  # its own group: a terminal's Ctrl-C goes to the launcher only
+            )
+        except OSError:
+            errors.close()
+            forkserver.prctl(forkserver.PR_SET_CHILD_SUBREAPER, int(bool(previous.value)))
+            return None
+        server = cls(process, env, errors, bool(previous.value))
+        try:
+            server._send({"preload": list(modules)})
+        except OSError:
+            pass  # the first fork says why
+        return server
+
+    def _send(self, request: dict[str, object]) -> None:
+        if self.process.stdin is None:
+            raise OSError("the fork server is closed")
+        self.process.stdin.write((json.dumps(request) + "\n").encode())
+        self.process.stdin.flush()
+
+    def fork(self, name: str, module: str, argv: Sequence[str], log_path: Path, pgid: int | None) -> int:
+        """The pid of node ``name`` forked into process group ``pgid`` (None: a new one it leads)."""
+        request = {"name": name, "module": module, "argv": list(argv), "log": str(log_path.resolve())}
+        try:
+            self._send({**request, "pgid": pgid})
+            assert self.process.stdout is not None
+            reply = json.loads(self.process.stdout.readline() or b"{}")
+        except (OSError, ValueError, AssertionError):
+            reply = {}
+        if "pid" not in reply:
+            raise GraphError(f"cannot start {name} (fork server): {reply.get('error') or self._failure()}")
+        return int(reply["pid"])
+
+    def _failure(self) -> str:
+        """Why the server did not answer: its exit and last line of error output."""
+        code = self.process.poll()
+        self._errors.seek(0)
+        lines = self._errors.read().decode(errors="replace").split("\n")
+        last = next((line.strip() for line in reversed(lines) if line.strip()), "")
+        ended = f"exited with code {code}" if code is not None else "no answer"
+        return f"{ended}{': ' + last if last else ''}"
+
+    def close(self) -> None:
+        """End the server (the nodes it forked run on, this process's children) and the subreaper role."""
+        if self.process.stdin is not None and not self.process.stdin.closed:
+            try:
+                self.process.stdin.close()
+            except OSError:
+                pass
+        try:
+            self.process.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+        if self.process.stdout is not None:
+            self.process.stdout.close()
+        self._errors.close()
+        forkserver.prctl(forkserver.PR_SET_CHILD_SUBREAPER, int(self._was_subreaper))
+
+    def __enter__(self) -> ForkServer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 class ProcessGroup:
     """Starts nodes in one new process group and stops them in order, escalating signals."""
 
@@ -156,129 +252,14 @@ class ProcessGroup:
         self.log_dir = log_dir
         self.nodes: dict[str, NodeProcess] = {}
         self.pgid: int | None = None
-        self.server: subprocess.Popen[bytes] | None = None
-        self._subreaper: bool | None = None  # this process's flag before the server was started
 
-    def open_fork_server(
-        self, modules: Sequence[str], commands: Iterable[Sequence[str]], env: dict[str, str]
-    ) -> bool:
-        """Start the fork server (importing ``modules``) as the group's leader; False where it cannot work.
-
-        ``commands`` are the command lines the forked nodes will show (the server's has room for each).
-
-        Call it before any node starts. This process becomes a child subreaper (so forked nodes become its
-        children) until ``close_fork_server``; without that (not Linux) nodes are started from executables.
-        """
-        if self.nodes or self.server is not None:
-            raise GraphError("the fork server must be started before any node")
-        previous = ctypes.c_int(0)
-        if not forkserver.prctl(forkserver.PR_GET_CHILD_SUBREAPER, ctypes.addressof(previous)):
-            return False
-        if not forkserver.prctl(forkserver.PR_SET_CHILD_SUBREAPER, 1):
-            return False
-        self._subreaper = bool(previous.value)
-        with (self.log_dir / "fork_server.log").open("wb") as log:
-            try:
-                self.server = subprocess.Popen(  # noqa: S603 - this Python, our own module
-                    forkserver.command(sys.executable, commands),
-                    stdin=subprocess.PIPE,
-                    stdout=subprocess.PIPE,
-                    stderr=log,
-                    env=env,
-                    close_fds=True,
-                    process_group=0,
-                )
-            except OSError:
-                self._restore_subreaper()
-                return False
-        self.pgid = self.server.pid
-        try:
-            self._request({"preload": list(modules)})
-        except OSError:
-            pass  # the first fork request says why
-        return True
-
-    def _request(self, request: dict[str, object]) -> None:
-        server = self.server
-        if server is None or server.stdin is None:
-            raise OSError("no fork server")
-        server.stdin.write((json.dumps(request) + "\n").encode())
-        server.stdin.flush()
-
-    def fork(self, name: str, module: str, argv: Sequence[str]) -> NodeProcess:
-        """Fork node ``name`` (``module.main()`` with ``sys.argv = argv``) from the fork server."""
-        server = self.server
-        if server is None or server.stdout is None:
-            raise GraphError(f"cannot start {name}: no fork server")
+    def fork(self, name: str, module: str, argv: Sequence[str], server: ForkServer) -> NodeProcess:
+        """Fork node ``name`` (``module.main()`` with ``sys.argv = argv``) from ``server`` into the group."""
         log_path = self.log_dir / f"{name}.log"
-        request = {"name": name, "module": module, "argv": list(argv), "log": str(log_path.resolve())}
-        try:
-            self._request(request)
-            reply = json.loads(server.stdout.readline() or b"{}")
-        except (OSError, ValueError):
-            reply = {}
-        if "pid" not in reply:
-            why = reply.get("error") or self._server_failure()
-            raise GraphError(f"cannot start {name} (fork server): {why}")
-        node = NodeProcess(name, ForkedProcess(int(reply["pid"]), argv), log_path, None)
-        self.nodes[name] = node
-        return node
-
-    def close_fork_server(self) -> None:
-        """End the fork server (its nodes run on as this process's children) and the subreaper role."""
-        server, self.server = self.server, None
-        if server is not None:
-            if server.stdin is not None:
-                try:
-                    server.stdin.close()
-                except OSError:
-                    pass
-            try:
-                server.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                server.kill()
-                server.wait()
-            if server.stdout is not None:
-                server.stdout.close()
-        self._restore_subreaper()
-
-    def _restore_subreaper(self) -> None:
-        if self._subreaper is not None:
-            forkserver.prctl(forkserver.PR_SET_CHILD_SUBREAPER, int(self._subreaper))
-            self._subreaper = None
-
-    def _server_failure(self) -> str:
-        """Why the fork server did not answer: its exit and last log line."""
-        server = self.server
-        code = server.poll() if server is not None else None
-        try:
-            lines = (self.log_dir / "fork_server.log").read_text(errors="replace").split("\n")
-        except OSError:
-            lines = []
-        last = next((line.strip() for line in reversed(lines) if line.strip()), "")
-        ended = f"exited with code {code}" if code is not None else "no answer"
-        return f"{ended}{': ' + last if last else ''}"
-
-    def start(self, name: str, argv: Sequence[str], env: dict[str, str] | None = None) -> NodeProcess:
-        """Start one node with stdout/stderr in ``<log_dir>/<name>.log``."""
-        log_path = self.log_dir / f"{name}.log"
-        log = log_path.open("wb")
-        try:
-            process = subprocess.Popen(  # noqa: S603 - our own executables, no shell
-                list(argv),
-                stdin=subprocess.DEVNULL,
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                env=env,
-                close_fds=True,
-                process_group=0 if self.pgid is None else self.pgid,
-            )
-        except OSError as error:
-            log.close()
-            raise GraphError(f"cannot start {name} ({argv[0]}): {error}") from None
+        pid = server.fork(name, module, argv, log_path, self.pgid)
         if self.pgid is None:
-            self.pgid = process.pid
-        node = NodeProcess(name, process, log_path, log)
+            self.pgid = pid
+        node = NodeProcess(name, ForkedProcess(pid, argv), log_path, None)
         self.nodes[name] = node
         return node
 
@@ -336,7 +317,6 @@ class ProcessGroup:
 
     def close(self) -> None:
         """Stop everything still running, reap every child, sweep the group, close the logs."""
-        self.close_fork_server()
         self.stop(list(self.nodes))
         for node in self.nodes.values():
             try:

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from surge_sil.core.config import default_config_files
-from surge_sil.graph.launcher import FORK_SERVER_PRELOAD, fastdds_profile, node_environment
+from surge_sil.graph.launcher import fastdds_profile, node_environment, start_fork_server
 from surge_sil.graph.processes import node_command, proc_stat
 from surge_sil.nodes.registry import node_entry
 
@@ -29,24 +29,22 @@ def _parent(pid: int) -> int:
 
 
 @pytest.mark.timeout(60)
-def test_forked_nodes_are_children_with_their_executables_names_logs_and_exit_codes(
-    ros_env: dict[str, str], node_processes
-) -> None:
+def test_forked_nodes_are_children_with_their_executables_names_logs_and_exit_codes(node_processes) -> None:
     files = [item for path in default_config_files() for item in ("--params-file", str(path))]
     sensor = [*node_command("sensor_node"), "--ros-args", *files]
     bad_wave = [*node_command("wave_node"), "--ros-args", *files, "-p", "lookahead:=-1"]
     modules = [node_entry(name).module for name in ("sensor_node", "wave_node")]
-    env = node_environment(ros_env, fastdds_profile())
-    assert node_processes.open_fork_server([*modules, *FORK_SERVER_PRELOAD], [sensor, bad_wave], env)
-    server = node_processes.server.pid
-    running = node_processes.fork("sensor_node", modules[0], sensor)
-    failing = node_processes.fork("wave_node", modules[1], bad_wave)
-    node_processes.close_fork_server()
-    assert not Path(f"/proc/{server}").exists()  # gone once the nodes are forked
+    server = start_fork_server(["sensor_node", "wave_node"])
+    assert server is not None and server.env == node_environment(os.environ, fastdds_profile())
+    with server:
+        running = node_processes.fork("sensor_node", modules[0], sensor, server)
+        failing = node_processes.fork("wave_node", modules[1], bad_wave, server)
+    assert not Path(f"/proc/{server.process.pid}").exists()  # closed: gone, the nodes run on
 
     pid = running.process.pid
     assert _parent(pid) == os.getpid()
-    assert proc_stat(pid)[1] == node_processes.pgid == server != os.getpgid(0)
+    assert proc_stat(pid)[1] == proc_stat(failing.process.pid)[1] == node_processes.pgid == pid
+    assert node_processes.pgid not in (os.getpgid(0), server.process.pid)
     deadline = time.monotonic() + 30
     while "noise" not in running.log_path.read_text() and time.monotonic() < deadline:
         time.sleep(0.05)  # built: it has logged
