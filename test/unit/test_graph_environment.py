@@ -40,13 +40,23 @@ def test_explicit_fastrtps_and_missing_profile() -> None:
     assert not any(name in node_environment({}, None) for name in FASTDDS_PROFILE_VARIABLES)
 
 
-def test_the_package_profile_sets_only_two_50_ms_reliable_writer_timings() -> None:
+def test_the_package_profile_sets_two_reliable_writer_timings_and_the_announcement_period() -> None:
     profile = fastdds_profile()
     assert profile is not None and profile.name == "fastdds_sil.xml"
     root = ElementTree.parse(profile).getroot()
     writers = root.findall("dds:data_writer", NAMESPACE)
     assert [w.get("is_default_profile") for w in writers] == ["true"]
-    assert [child.tag.split("}")[1] for child in root] == ["data_writer"]  # no participant/transport changes
+    assert [child.tag.split("}")[1] for child in root] == ["participant", "data_writer"]  # no transport
+    (participant,) = root.findall("dds:participant", NAMESPACE)
+    assert participant.get("is_default_profile") == "true"
+    settings = [element.tag.split("}")[1] for element in participant.iter()]
+    # one discovery timing: no discovery range, peers, domain or lease of ours (a robot needs the network)
+    assert settings == [
+        "participant", "rtps", "builtin", "discovery_config", "leaseAnnouncement", "sec", "nanosec"
+    ]
+    announcement = participant.find(".//dds:leaseAnnouncement", NAMESPACE)
+    assert int(announcement.findtext("dds:sec", namespaces=NAMESPACE)) == 0
+    assert int(announcement.findtext("dds:nanosec", namespaces=NAMESPACE)) == 250_000_000
     times = writers[0].find("dds:times", NAMESPACE)
     assert [child.tag.split("}")[1] for child in writers[0]] == ["times"]
     timings = {}
