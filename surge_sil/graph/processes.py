@@ -253,6 +253,29 @@ class ProcessGroup:
         self.nodes: dict[str, NodeProcess] = {}
         self.pgid: int | None = None
 
+    def start(self, name: str, argv: Sequence[str], env: dict[str, str] | None = None) -> NodeProcess:
+        """Start one node with stdout/stderr in ``<log_dir>/<name>.log``."""
+        log_path = self.log_dir / f"{name}.log"
+        log = log_path.open("wb")
+        try:
+            process = subprocess.Popen(  # noqa: S603 - our own executables, no shell
+                list(argv),
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
+                close_fds=True,
+                process_group=0 if self.pgid is None else self.pgid,
+            )
+        except OSError as error:
+            log.close()
+            raise GraphError(f"cannot start {name} ({argv[0]}): {error}") from None
+        if self.pgid is None:
+            self.pgid = process.pid
+        node = NodeProcess(name, process, log_path, log)
+        self.nodes[name] = node
+        return node
+
     def fork(self, name: str, module: str, argv: Sequence[str], server: ForkServer) -> NodeProcess:
         """Fork node ``name`` (``module.main()`` with ``sys.argv = argv``) from ``server`` into the group."""
         log_path = self.log_dir / f"{name}.log"
