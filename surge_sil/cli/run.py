@@ -158,6 +158,8 @@ def _timing_line(outcome: RunOutcome) -> str:
             f"; step-period jitter p50 {jitter['p50']:.0f} us p99 {jitter['p99']:.0f} us; "
             f"sensor-to-command latency p50 {latency['p50']:.0f} us p99 {latency['p99']:.0f} us"
         )
+        if report.scheduling:
+            line += f"; plant: {report.scheduling}"
     return line
 
 

@@ -37,6 +37,7 @@ class PlantReport:
     off_grid_commands: int | None = None  # real time: commands whose stamp is no sample of the run
     #: CLOCK_MONOTONIC [s] at t = 0 (system-wide on Linux: other processes measure start-up against it).
     t0_monotonic_s: float | None = None
+    scheduling: str | None = None  # real time: what the plant's process ran with (SCHED_FIFO or the OS's)
 
     @classmethod
     def running(cls, mode: str, samples: int, t0_monotonic_s: float | None = None) -> PlantReport:

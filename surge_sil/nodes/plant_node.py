@@ -49,6 +49,7 @@ from surge_sil.interface import (
 from surge_sil.interface.report import PlantReport
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, guarded_check, refuse
+from surge_sil.nodes.scheduling import FIFO_PRIORITY, SCHEDULING_CHOICES, take_realtime_scheduling
 from surge_sil.nodes.wire import BENCH_QOS
 
 MODES = ("lockstep", "realtime")
@@ -138,6 +139,17 @@ class PlantNode(BenchNode):
             read_only=True,
             integer=(0, 1000),
         )
+        self.realtime_scheduling = declare(
+            self,
+            "realtime_scheduling",
+            "auto",
+            f"real time only, in plant_node's own process: auto = SCHED_FIFO priority {FIFO_PRIORITY} for "
+            "its threads and locked memory where the OS permits (root or CAP_SYS_NICE), else the OS's "
+            "scheduling, said in one log line; off = always the OS's",
+            read_only=True,
+            choices=SCHEDULING_CHOICES,
+        )
+        self.scheduling: str | None = None  # what real time runs with, once the process has taken it
         self.report_file = declare(
             self,
             "report_file",
@@ -573,12 +585,22 @@ class RealTimeStepper:
             latency_us=percentiles_us(node.command_latency_ns[node.command_latency_ns >= 0]),
             late_steps=self.late_steps,
             off_grid_commands=self.off_grid_commands,
+            scheduling=node.scheduling,
         )
+
+
+def standalone_plant() -> PlantNode:
+    """The plant as its own process: in real time it takes the process's scheduling (realtime_scheduling)."""
+    node = PlantNode()
+    if node.mode == "realtime":
+        node.scheduling = take_realtime_scheduling(node.realtime_scheduling)
+        node.get_logger().info(f"real time: {node.scheduling}")
+    return node
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``plant_node``."""
-    return run_node(PlantNode, args)
+    return run_node(standalone_plant, args)
 
 
 if __name__ == "__main__":
