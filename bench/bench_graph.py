@@ -260,7 +260,7 @@ class RunFigures:
 
 
 class StartWatcher(threading.Thread):
-    """Notes when the plant's report file of the run writing ``bag`` appears (at t = 0), polling every 2 ms.
+    """Notes when the plant's report file of the run writing ``bag`` appears (at t = 0), to within 2 ms.
 
     The fallback start-up marker while `surge-sil run` does not report t0_monotonic_s: the launcher's
     temporary log directory is new, holds run.yaml naming the bag, and gets plant_report.json at t = 0.
@@ -278,10 +278,11 @@ class StartWatcher(threading.Thread):
         """Poll until the report appears or ``done`` is set."""
         mine: Path | None = None
         others: set[str] = set()
-        while not self.done.wait(0.002):
-            if mine is None:
-                mine = self._find(others)
-            elif (mine / "plant_report.json").exists():
+        while mine is None and not self.done.wait(0.02):  # the directory comes long before t = 0
+            mine = self._find(others)
+        report = None if mine is None else str(mine / "plant_report.json")
+        while report is not None and not self.done.wait(0.002):
+            if os.path.exists(report):
                 self.seen = time.monotonic()
                 return
 

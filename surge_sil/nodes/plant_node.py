@@ -13,7 +13,8 @@ its stamp (arrival order, as hardware does), and the newest disturbance stamped 
 sample (held); it measures the step-period jitter and, for commands stamped with a sample of the run,
 the sensor-to-command latency (time from publishing y_k to receiving u_k), logged and written to
 ``report_file`` at shutdown. The run ends on schedule: at the command that answers the last sample, or
-FINAL_COMMAND_WAIT_S after it was published.
+FINAL_COMMAND_WAIT_S after it was published. Sample k is due at t0 + k·dt (absolute deadlines, no drift);
+as its own process the real-time plant takes SCHED_FIFO where permitted (``realtime_scheduling``).
 
 ``report_file`` (both modes) says "running" from k = 0 (``surge-sil run`` places the loop's nodes on
 CPUs then) and holds the run's summary once the plant is done.
