@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import queue
 import re
 import signal
 import statistics
@@ -111,9 +112,8 @@ class RingHead:
         self.expected = stamp + 1
         self.publish(self.expected, 0.0)
 
-    def run(self, spin_until: Callable[[Callable[[], bool]], bool]) -> str | None:
-        """Prime, drain, time the round trips; None on success, else why it failed."""
-        deadline = time.monotonic() + RING_CONNECT_S
+    def run(self, spin_until: Callable[[Callable[[], bool]], bool], deadline: float) -> str | None:
+        """Prime (until ``deadline``, monotonic), drain, time the round trips; None, or why it failed."""
         attempt = 0
         while not self.primed:
             if time.monotonic() > deadline:
@@ -181,7 +181,7 @@ def relay(index: int, hops: int, steps: int, executor: str = "spinner") -> None:
     spinner = Spinner([node], stops) if executor == "spinner" else EventsSpinner(node, stops)
     failure = None
     if index == 0:
-        failure = head.run(spinner.spin_until)
+        failure = head.run(spinner.spin_until, deadline)
         if failure is None:
             print(f"{head.elapsed / steps * 1e6:.1f} {head.strays}", flush=True)
     else:
@@ -223,27 +223,37 @@ def ring_step_us(
         )
         for i in range(1, hops)
     ]
+    errors = tempfile.TemporaryFile("w+")
     head = subprocess.Popen(
         [sys.executable, script, "--relay", "0", *ring],
         env=env,
         preexec_fn=place,
         stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        stderr=errors,
         text=True,
     )
+    lines: queue.Queue[str] = queue.Queue()
+
+    def read_lines() -> None:
+        for line in head.stdout:
+            lines.put(line)
+        lines.put("")  # end of output: the head is gone
+
+    threading.Thread(target=read_lines, daemon=True).start()
     # The head gives up by itself (RING_CONNECT_S, RING_STALL_S); this only catches a head that hangs.
     timeout = 30 + RING_CONNECT_S + RING_STALL_S + steps * 0.05
     try:
-        out, err = head.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        _stop_all([head])
-        return None, f"the head did not end in {timeout:.0f} s"
+        result = lines.get(timeout=timeout).split()
+    except queue.Empty:
+        result = []  # no result line: the head failed (its reason is on stderr) or hangs
     finally:
+        _stop_all([head])  # it has printed all it will; a process stuck in DDS teardown is killed
         _stop_all(relays)
-    if head.returncode != 0:
-        lines = err.strip().splitlines()
-        return None, lines[-1] if lines else f"the head exited {head.returncode}"
-    per_step, strays = out.split()
+    if len(result) != 2:
+        errors.seek(0)
+        reason = errors.read().strip().splitlines()
+        return None, reason[-1] if reason else f"no result from the head in {timeout:.0f} s"
+    per_step, strays = result
     return float(per_step), (f"{strays} late priming messages during timing" if int(strays) else "")
 
 
