@@ -564,7 +564,7 @@ class Bench:
         figures = [f for key in ("noise_wave", "nominal") for f in self.runs[key] if f and f.startup_s]
         startup = self._median([f.startup_s for f in figures])
         sources = sorted({f.startup_source for f in figures})
-        text = f"{startup:.2f} s (from the {' and '.join(sources)})" if startup else "not measured"
+        text = f"{startup:.2f} s ({', '.join(sources)})" if startup else "not measured"
         return ["start-up: command start -> t = 0", text, "<= 0.8 s", self._met(startup, 0.8, at_most=True)]
 
     def _jitter_row(self) -> list[str]:
