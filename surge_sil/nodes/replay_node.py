@@ -24,7 +24,7 @@ from surge_sil.bags.reader import Bag, open_bag
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import CLOCK, TOPIC_CLOCK, encode_clock
 from surge_sil.nodes.playback import DEFAULT_DELAY_S, PlaybackOptions, playback
-from surge_sil.nodes.spinning import init_ros
+from surge_sil.nodes.spinning import exit_process, init_ros
 from surge_sil.nodes.wire import REPLAY_QOS, message_class
 
 ACK_TIMEOUT_S = 5.0
@@ -144,7 +144,6 @@ def main(args: list[str] | None = None) -> int:
         sent = node.play(lambda: stops.count > 0)
         verb = "stopped by a signal after" if stops.count else "replayed"
         node.get_logger().info(f"{verb} {sent} messages from {node.bag.path}")
-        return 0
     except KeyboardInterrupt:  # a signal while it was being built
         return 0
     except (SurgeSilError, ParameterException) as error:  # rclpy's: a start-up value of the wrong type
@@ -154,6 +153,7 @@ def main(args: list[str] | None = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    exit_process(0)  # delivered (or given up on after a stop) and shut down: skip the interpreter's teardown
 
 
 if __name__ == "__main__":

@@ -53,6 +53,12 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)  # a shell's `cmd &` would start it ignored
 
 
+def _default_sigint_niced() -> None:
+    """For the CPU burners (tune, reproduce, simulate): they run beside the nodes whose stop is timed."""
+    _default_sigint()
+    os.nice(10)
+
+
 class Graph:
     """A node of our own per domain that lists the node names there."""
 
@@ -74,7 +80,11 @@ class Graph:
 
 @pytest.fixture(scope="module")
 def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Started]]:
-    """Every executable of the table, started at once, each in the ROS domain it needs."""
+    """Every executable of the table, started at once, each in the ROS domain it needs.
+
+    The graphs are paced at real time and the CPU burners niced: each stop is timed for its own sake, not
+    against two lockstep graphs and three Monte Carlo pools saturating both cores (a CI run saw 2.1 s).
+    """
     work = tmp_path_factory.mktemp("signals")
     loop, playback, run, replay, campaign = (next_domain_id() for _ in range(5))
     python = [sys.executable, "-m"]
@@ -88,12 +98,13 @@ def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Star
                          "-p", "rate:=0.2", "-p", "delay:=0.0"], playback,
          {"node": "replay_node", "settle_s": 1.0}),
         ("surge-sil run", [*python, "surge_sil.cli", "run", "--scenario", "nominal", "--controller", "mrc",
-                           "--bag", str(work / "run")], run, {"bag": work / "run", "settle_s": 1.0}),
+                           "--real-time-factor", "1", "--bag", str(work / "run")],
+         run, {"bag": work / "run", "settle_s": 1.0}),
         ("surge-sil replay", [*python, "surge_sil.cli", "replay", str(BAG), "--rate", "0.2", "--delay", "0"],
          replay, {"node": "replay_node", "settle_s": 1.0}),
         ("surge-sil campaign", [*python, "surge_sil.cli", "campaign", "--controller", "mrc", "--scenario",
-                                "nominal", "--seeds", "0:10", "--jobs", "1", "--domains",
-                                f"{campaign}-{campaign}", "--out", str(work / "campaign"),
+                                "nominal", "--seeds", "0:10", "--jobs", "1", "--real-time-factor", "1",
+                                "--domains", f"{campaign}-{campaign}", "--out", str(work / "campaign"),
                                 "--progress", "lines"],
          None, {"bag": work / "campaign" / "nominal" / "mrc" / "seed0"}),
         ("surge-sil tune", [*python, "surge_sil.cli", "tune", "--method", "pso", "--budget", "100000"],
@@ -108,9 +119,10 @@ def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Star
         env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
                "ROS_DOMAIN_ID": str(domain if domain is not None else next_domain_id())}
         log = work / f"{name.replace(' ', '_')}.log"
+        preexec = _default_sigint_niced if options.get("cpu_s") else _default_sigint
         with log.open("w") as out:
             process = subprocess.Popen(command, env=env, stdout=out, stderr=subprocess.STDOUT, cwd=work,
-                                       start_new_session=True, preexec_fn=_default_sigint)
+                                       start_new_session=True, preexec_fn=preexec)
         code = 130 if name.startswith("surge-sil") else 0
         domain = domain if options.get("node") else None
         processes[name] = Started(name, process, log, code, domain, **options)
