@@ -11,7 +11,8 @@ nodes get a new process group of their own (its first node leads it), never the 
 A node is forked twice (the middle process exits at once), so it is re-parented to the launcher, which
 made itself a child subreaper (``PR_SET_CHILD_SUBREAPER``): the launcher waits for it, reads its exit
 code and signals it as it would a process it started itself, and a crash of the server after the fork
-cannot touch it. Each node then is what its executable would be: its log file as stdout and stderr,
+cannot touch it; a launcher that dies, even by SIGKILL, stops its nodes (SIGINT, their clean stop) with
+it (``PR_SET_PDEATHSIG``). Each node then is what its executable would be: its log file as stdout and stderr,
 ``/dev/null`` as stdin, ``sys.argv`` and the process name (``/proc/<pid>/comm``, the command line as far
 as the server's own command line has room) of its executable, the server's environment (the launcher
 starts the server with the nodes' environment), and its module's ``main()`` for its exit code.
@@ -33,6 +34,7 @@ import json
 import os
 import signal
 import sys
+import time
 import traceback
 from collections.abc import Sequence
 from typing import Any, NoReturn
@@ -43,6 +45,8 @@ PR_SET_PDEATHSIG = 1
 PR_SET_NAME = 15
 PR_SET_CHILD_SUBREAPER = 36
 PR_GET_CHILD_SUBREAPER = 37
+#: How long a node waits for the launcher to adopt it (its middle process exits at once) [s].
+ADOPTION_TIMEOUT_S = 5.0
 #: The longest process name Linux keeps (``/proc/<pid>/comm``), without its terminating NUL.
 COMM_LENGTH = 15
 
@@ -83,6 +87,7 @@ def serve() -> None:
     prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     if os.getppid() == 1:  # the launcher died before the line above
         os._exit(1)
+    launcher = os.getppid()
     requests = sys.stdin.buffer
     for module in json.loads(requests.readline() or b'{"preload": []}')["preload"]:
         importlib.import_module(module)
@@ -90,7 +95,7 @@ def serve() -> None:
     gc.freeze()  # the imported objects stay out of the nodes' collections: their pages stay shared
     while line := requests.readline():
         try:
-            reply: dict[str, Any] = {"pid": _fork_node(json.loads(line))}
+            reply: dict[str, Any] = {"pid": _fork_node(json.loads(line), launcher)}
         except (OSError, ValueError, KeyError) as error:
             reply = {"error": str(error)}
         os.write(sys.stdout.fileno(), (json.dumps(reply) + "\n").encode())
@@ -115,17 +120,19 @@ def _warm_caches() -> None:
                 importer()
 
 
-def _fork_node(request: dict[str, Any]) -> int:
+def _fork_node(request: dict[str, Any], launcher: int) -> int:
     """Fork the node through a middle process that exits at once; the node's pid."""
     read_end, write_end = os.pipe()
     middle = os.fork()
     if middle == 0:
         try:
             os.close(read_end)
+            middle_pid = os.getpid()
             node = os.fork()
             if node == 0:
                 os.close(write_end)
                 _join_group(0, request.get("pgid"))
+                _stop_with(launcher, middle_pid)
                 _become_node(request)
             _join_group(node, request.get("pgid"))  # here too: the group exists once the pid is answered
             os.write(write_end, str(node).encode())
@@ -138,6 +145,20 @@ def _fork_node(request: dict[str, Any]) -> int:
     if not answer:
         raise OSError(f"could not fork {request['name']}")
     return int(answer)
+
+
+def _stop_with(launcher: int, middle: int) -> None:
+    """Get SIGINT (a clean stop: the recorder closes its bag) when ``launcher`` dies, even by SIGKILL.
+
+    The death signal follows the parent, so it is set once the middle process is gone and the launcher
+    (a subreaper) has adopted this process; a launcher already gone by then ends this node at once.
+    """
+    deadline = time.monotonic() + ADOPTION_TIMEOUT_S
+    while os.getppid() == middle and time.monotonic() < deadline:
+        time.sleep(0.001)
+    prctl(PR_SET_PDEATHSIG, signal.SIGINT)
+    if os.getppid() != launcher:
+        os._exit(1)
 
 
 def _join_group(pid: int, pgid: int | None) -> None:

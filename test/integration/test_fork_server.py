@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -17,7 +19,7 @@ import pytest
 
 from surge_sil.core.config import default_config_files
 from surge_sil.graph.launcher import fastdds_profile, node_environment, start_fork_server
-from surge_sil.graph.processes import node_command, proc_stat
+from surge_sil.graph.processes import alive, node_command, proc_stat
 from surge_sil.nodes.registry import node_entry
 
 pytestmark = pytest.mark.integration
@@ -59,3 +61,42 @@ def test_forked_nodes_are_children_with_their_executables_names_logs_and_exit_co
     running.process.send_signal(signal.SIGINT)
     assert running.process.wait(timeout=10) == 0
     assert "Traceback" not in running.log_path.read_text()
+
+
+def _children(pid: int) -> list[int]:
+    """Live children of ``pid``, from /proc."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and (stat := proc_stat(int(entry.name))) is not None and stat[0] != "Z":
+            try:
+                if _parent(int(entry.name)) == pid:
+                    found.append(int(entry.name))
+            except OSError:
+                continue
+    return found
+
+
+@pytest.mark.timeout(90)
+def test_a_sigkilled_surge_sil_run_takes_its_nodes_with_it_and_the_bag_is_closed(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """SIGKILL of the launcher: its forked nodes get SIGINT (their death signal), stop, close the bag."""
+    bag = tmp_path / "bag"
+    command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "nominal", "--controller", "mrc",
+               "--real-time-factor", "1", "--bag", str(bag)]  # fmt: skip
+    launcher = subprocess.Popen(command, env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not any(path.stat().st_size for path in bag.glob("*.mcap")) and time.monotonic() < deadline:
+            time.sleep(0.05)  # the recorder has written: every node runs
+        nodes = _children(launcher.pid)
+        assert len(nodes) >= 6, nodes  # six nodes (and the fork server, until it is closed)
+    finally:
+        launcher.kill()
+        launcher.wait(timeout=10)
+    deadline = time.monotonic() + 15
+    while [pid for pid in nodes if alive(pid)] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [pid for pid in nodes if alive(pid)], "nodes outlived their SIGKILLed launcher"
+    assert (bag / "metadata.yaml").is_file()  # the recorder stopped cleanly and closed the bag
