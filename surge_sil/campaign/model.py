@@ -10,6 +10,7 @@ from typing import Any
 
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.errors import ExitCode
+from surge_sil.graph.launcher import CONNECT_TIMEOUT_S, STEP_TIMEOUT_S
 
 __all__ = ["CampaignError", "Entry", "Plan", "RunJob", "RunKey", "RunResult"]
 
@@ -81,8 +82,8 @@ class Plan:
     duration: float | None = None
     discretization: str = "tustin"
     real_time_factor: float = 0.0
-    step_timeout: float = 5.0
-    connect_timeout: float = 20.0
+    step_timeout: float = STEP_TIMEOUT_S
+    connect_timeout: float = CONNECT_TIMEOUT_S
     cpu_affinity: str = "auto"
     config_dir: Path | None = None
     params_files: tuple[Path, ...] = ()
@@ -119,8 +120,8 @@ class RunJob:
     duration: float | None = None
     discretization: str = "tustin"
     real_time_factor: float = 0.0
-    step_timeout: float = 5.0
-    connect_timeout: float = 20.0
+    step_timeout: float = STEP_TIMEOUT_S
+    connect_timeout: float = CONNECT_TIMEOUT_S
     cpu_affinity: str = "auto"
     command: tuple[str, ...] = ()
     determinism: bool = True

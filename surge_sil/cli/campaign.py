@@ -12,6 +12,7 @@ from surge_sil.cli.arguments import add_format_argument
 from surge_sil.core.controllers import METHODS
 from surge_sil.errors import ExitCode
 from surge_sil.formatting import render_results
+from surge_sil.graph.launcher import CPU_AFFINITIES, MODES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -64,7 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="allowed relative worsening vs --baseline, per metric; a bare REL sets the default (0.02)",
     )
     parser.add_argument("--retries", type=int, default=None, help="retries of a run that failed (default 1)")
-    parser.add_argument("--mode", choices=("lockstep", "realtime"), default=None, help="default: lockstep")
+    parser.add_argument("--mode", choices=MODES, default=None, help="default: lockstep")
     parser.add_argument("--compose", action="store_true", default=None, help="each run in one process")
     parser.add_argument(
         "--duration", type=float, default=None, help="simulated time [s] (default: the scenario's)"
@@ -74,7 +75,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--run-timeout", type=float, default=None, help="wall seconds before a run counts as hung"
     )
     parser.add_argument(
-        "--cpu-affinity", choices=("auto", "off"), default=None, help="as for `surge-sil run`"
+        "--cpu-affinity", choices=CPU_AFFINITIES, default=None, help="as for `surge-sil run`"
     )
     parser.add_argument("--config-dir", type=Path, default=None, help="plant/scenarios/controllers directory")
     parser.add_argument(

@@ -12,11 +12,13 @@ from surge_sil.core.config import CONFIG_FILES, default_config_files
 from surge_sil.errors import ExitCode, SurgeSilError, exit_code_epilog
 from surge_sil.formatting import render_results, to_json
 from surge_sil.graph.launcher import (
+    CONNECT_TIMEOUT_S,
     CPU_AFFINITIES,
     EXTERNAL_CONTROLLER,
     MODES,
     NODE_STARTS,
     NODES,
+    STEP_TIMEOUT_S,
     RunOutcome,
     RunSpec,
     check_new_bag,
@@ -83,13 +85,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--step-timeout",
         type=float,
-        default=5.0,
+        default=STEP_TIMEOUT_S,
         help="wall seconds the plant waits for a command/disturbance before failing",
     )
     parser.add_argument(
         "--connect-timeout",
         type=float,
-        default=20.0,
+        default=CONNECT_TIMEOUT_S,
         help="wall seconds to wait for every node to connect before t = 0",
     )
     parser.add_argument(

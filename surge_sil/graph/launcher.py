@@ -42,6 +42,9 @@ from surge_sil.interface.report import PlantReport
 from surge_sil.nodes.registry import node_entry
 
 MODES = ("lockstep", "realtime")
+#: Wall seconds the plant waits for a step's command/disturbance, and every node for the graph to connect.
+STEP_TIMEOUT_S = 5.0
+CONNECT_TIMEOUT_S = 20.0
 #: The graph's nodes in start order: the two that import scipy (slowest to start) first. Order does not
 #: matter otherwise: the plant waits until every reader, the recorder's included, is matched.
 NODES = ("plant_node", "controller_node", "recorder_node", "sensor_node", "reference_node", "wave_node")
@@ -92,8 +95,8 @@ class RunSpec:
     duration: float | None = None
     discretization: str = "tustin"
     real_time_factor: float = 0.0
-    step_timeout: float = 5.0
-    connect_timeout: float = 20.0
+    step_timeout: float = STEP_TIMEOUT_S
+    connect_timeout: float = CONNECT_TIMEOUT_S
     nodes: tuple[str, ...] = NODES
     log_dir: Path | None = None
     cpu_affinity: str = "auto"
