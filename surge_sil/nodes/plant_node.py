@@ -146,7 +146,7 @@ class PlantNode(BenchNode):
             "auto",
             f"real time only, in plant_node's own process: auto = SCHED_FIFO priority {FIFO_PRIORITY} for "
             "its threads and locked memory where the OS permits (root or CAP_SYS_NICE), else the OS's "
-            "scheduling, said in one log line; off = always the OS's",
+            "scheduling, said in one log line; os = always the OS's",
             read_only=True,
             choices=SCHEDULING_CHOICES,
         )

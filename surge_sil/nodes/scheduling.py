@@ -5,7 +5,7 @@ the kernel's threaded interrupts and any real-time task a vehicle's own software
 1 ns timer slack, and its memory is locked (``mlockall``, pages locked as they are touched, never
 prefaulted) when no RLIMIT_MEMLOCK can make a later allocation fail. Where the OS refuses SCHED_FIFO (no
 root or CAP_SYS_NICE, RLIMIT_RTPRIO 0, a container without a real-time budget) the process keeps the
-OS's scheduling and the phrase returned says why. ``off``: nothing changes. Children started with
+OS's scheduling and the phrase returned says why. ``os``: nothing changes. Children started with
 fork/exec get normal scheduling back (SCHED_RESET_ON_FORK). Only an executable's ``main`` calls this,
 never a composed process, whose other nodes and supervisor would be changed too.
 """
@@ -19,7 +19,8 @@ import threading
 
 __all__ = ["FIFO_PRIORITY", "SCHEDULING_CHOICES", "take_realtime_scheduling"]
 
-SCHEDULING_CHOICES = ("auto", "off")
+#: ``os`` rather than ``off``: YAML (a parameter file, ``-p name:=off``) reads a bare off as false.
+SCHEDULING_CHOICES = ("auto", "os")
 #: SCHED_FIFO priority (1-99): any is above every SCHED_OTHER process; 10 stays below threaded IRQs (50).
 FIFO_PRIORITY = 10
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
@@ -27,9 +28,9 @@ _PR_SET_TIMERSLACK = 29
 
 
 def take_realtime_scheduling(choice: str) -> str:
-    """Apply ``choice`` ("auto" or "off") to this process; a short phrase saying what it now runs with."""
-    if choice == "off":
-        return "OS scheduling (realtime_scheduling off)"
+    """Apply ``choice`` ("auto" or "os") to this process; a short phrase saying what it now runs with."""
+    if choice == "os":
+        return "OS scheduling (realtime_scheduling os)"
     if not hasattr(os, "sched_setscheduler"):
         return "OS scheduling (SCHED_FIFO not available on this system)"
     libc = ctypes.CDLL(None, use_errno=True)

@@ -59,9 +59,9 @@ def fifo_permitted() -> bool:
     return os.geteuid() == 0 or resource.getrlimit(resource.RLIMIT_RTPRIO)[0] >= FIFO_PRIORITY
 
 
-def test_off_leaves_the_os_scheduling_and_says_so() -> None:
-    report = take_in_child("off")
-    assert report["phrase"] == "OS scheduling (realtime_scheduling off)"
+def test_os_leaves_the_os_scheduling_and_says_so() -> None:
+    report = take_in_child("os")
+    assert report["phrase"] == "OS scheduling (realtime_scheduling os)"
     assert report["policies"] == [os.SCHED_OTHER, os.SCHED_OTHER]
 
 
