@@ -138,12 +138,7 @@ def parse_entries(items: Sequence[Any], base: Path | None = None) -> tuple[Entry
             continue
         if not isinstance(item, Mapping):
             raise CampaignError(f"a controller entry must be a preset name or a mapping, got {item!r}")
-        unknown = set(item) - ENTRY_KEYS
-        if unknown:
-            raise CampaignError(
-                f"controller entry {dict(item)!r}: unknown key(s) {', '.join(sorted(unknown))}; "
-                f"valid: {', '.join(sorted(ENTRY_KEYS))}"
-            )
+        _refuse_unknown_keys(item, ENTRY_KEYS, f"controller entry {dict(item)!r}")
         preset = item.get("preset") or item.get("name")
         if not preset:
             raise CampaignError(f"controller entry {dict(item)!r} names no preset")
@@ -175,6 +170,15 @@ def parse_entries(items: Sequence[Any], base: Path | None = None) -> tuple[Entry
     return tuple(entries)
 
 
+def _refuse_unknown_keys(mapping: Mapping[str, Any], valid: set[str], where: str) -> None:
+    """Raise naming every key of ``mapping`` not in ``valid`` (``where``: what the mapping is)."""
+    unknown = set(mapping) - valid
+    if unknown:
+        raise CampaignError(
+            f"{where}: unknown key(s) {', '.join(sorted(unknown))}; valid: {', '.join(sorted(valid))}"
+        )
+
+
 def _resolve(path: Path, base: Path | None) -> Path:
     return path if path.is_absolute() or base is None else base / path
 
@@ -189,11 +193,7 @@ def load_campaign_file(path: Path) -> dict[str, Any]:
         raise CampaignError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
     if not isinstance(data, Mapping):
         raise CampaignError(f"{path}: a campaign file is a mapping (scenarios:, controllers:, seeds:, …)")
-    unknown = set(data) - FILE_KEYS
-    if unknown:
-        raise CampaignError(
-            f"{path}: unknown key(s) {', '.join(sorted(unknown))}; valid: {', '.join(sorted(FILE_KEYS))}"
-        )
+    _refuse_unknown_keys(data, FILE_KEYS, str(path))
     base = path.resolve().parent
     fields: dict[str, Any] = {}
     for key, value in data.items():

@@ -149,18 +149,19 @@ def _wait(process: subprocess.Popen[bytes], timeout_s: float, active: ActiveRuns
     while process.poll() is None:
         if time.monotonic() > deadline:
             _signal(process, signal.SIGINT)
-            try:
-                process.wait(INTERRUPT_GRACE_S)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+            _wait_or_kill(process)
             return True
         if active.stop.is_set():
-            try:
-                process.wait(INTERRUPT_GRACE_S)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+            _wait_or_kill(process)
             return False
         time.sleep(0.05)
     return False
+
+
+def _wait_or_kill(process: subprocess.Popen[bytes]) -> None:
+    """Give a stopping attempt INTERRUPT_GRACE_S to finish (its bag, its report), then kill it."""
+    try:
+        process.wait(INTERRUPT_GRACE_S)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
