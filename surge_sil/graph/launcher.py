@@ -49,11 +49,8 @@ CONNECT_TIMEOUT_S = 20.0
 #: matter otherwise: the plant waits until every reader, the recorder's included, is matched.
 NODES = ("plant_node", "controller_node", "recorder_node", "sensor_node", "reference_node", "wave_node")
 SOURCES = ("controller_node", "sensor_node", "reference_node", "wave_node")
-#: The nodes every step passes through (plant -> sensor -> controller -> plant), in both modes.
-LOOP_NODES = ("plant_node", "sensor_node", "controller_node")
-#: ``auto``: once a lockstep run starts, the loop's nodes share one CPU and the other nodes get the rest
-#: (graph/placement.py; real time keeps the OS's placement: its step-period jitter p50 was ~50 % higher
-#: pinned); ``off``.
+#: ``auto``: once a lockstep run starts, all its nodes share one CPU claimed for the run (graph/placement.py;
+#: real time keeps the OS's placement: its step-period jitter p50 was ~50 % higher pinned); ``off``.
 CPU_AFFINITIES = ("auto", "off")
 #: Topics a lockstep bag must hold exactly N samples of (what the metrics are computed from).
 LOCKSTEP_COUNTED = (TOPIC_TRUE_SPEED, TOPIC_THRUST_CMD)
@@ -307,7 +304,7 @@ def fastdds_profile() -> Path | None:
 
 
 def _place_loop(group: ProcessGroup) -> tuple[str, LoopClaim | None]:
-    """Claim a loop CPU and move the running nodes there; a line saying where the loop runs (or why not)."""
+    """Claim a CPU and move the running nodes there; a line saying where the graph runs (or why not)."""
     allowed = os.sched_getaffinity(0)
     if len(allowed) < 2:
         return "one CPU: no placement", None
@@ -316,15 +313,13 @@ def _place_loop(group: ProcessGroup) -> tuple[str, LoopClaim | None]:
     except OSError as error:
         return f"CPU placement skipped ({error.filename}: {error.strerror})", None
     if claim is None:
-        return "every CPU holds another run's loop: placement left to the OS", None
+        return "every CPU holds another run's graph: placement left to the OS", None
     try:
-        group.set_affinity(LOOP_NODES, {claim.loop})
-        group.set_affinity([name for name in group.nodes if name not in LOOP_NODES], claim.others)
+        group.set_affinity(list(group.nodes), {claim.loop})
     except OSError as error:
         claim.release()
         return f"CPU placement refused ({error.strerror}): left to the OS", None
-    others = ",".join(str(cpu) for cpu in sorted(claim.others))
-    return f"loop on CPU {claim.loop}, other nodes on CPU {others}", claim
+    return f"graph on CPU {claim.loop}", claim
 
 
 def _outcome(

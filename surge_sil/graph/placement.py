@@ -1,10 +1,11 @@
-"""CPU placement of a lockstep run: the loop's nodes get one CPU of their own, the other nodes the rest.
+"""CPU placement of a lockstep run: every node of the graph on one CPU of its own, claimed from t = 0.
 
-A lockstep step is a chain of wake-ups (plant -> sensor -> controller -> plant), one at a time: on one
-CPU each is a local context switch instead of a cross-CPU interrupt (on a 2-core VM the loop ran 1.2-1.7x
-faster). Runs side by side on one machine must not stack their loops on the same CPU, so each run
-claims its loop CPU with an advisory lock (``flock``: released by the kernel when the run's process
-ends, however it ends) and the others' loop CPUs are left out of its placement.
+A lockstep step is a chain of wake-ups (plant -> sensor -> controller -> plant, the recorder, wave and
+reference beside it), one at a time: on one CPU each is a local context switch instead of a cross-CPU
+interrupt. On the 2-core VM a graph on one CPU loops as fast as with its recorder, wave and reference on
+the other CPU, on ~35 % less CPU, so two runs side by side each keep their whole speed. Runs on one
+machine must not stack on the same CPU, so each run claims its CPU with an advisory lock (``flock``:
+released by the kernel when the run's process ends, however it ends).
 """
 
 from __future__ import annotations
@@ -17,17 +18,16 @@ from pathlib import Path
 from typing import IO
 
 
-def plan_placement(allowed: set[int], taken: set[int]) -> tuple[int, set[int]] | None:
-    """(loop CPU, CPUs of the other nodes) among ``allowed`` CPUs, given those ``taken`` by other runs' loops.
+def plan_placement(allowed: set[int], taken: set[int]) -> int | None:
+    """The graph's CPU among ``allowed`` CPUs, given those ``taken`` by other runs' graphs.
 
-    The loop takes the highest-numbered free CPU (CPU 0 usually serves the most interrupts); the other
-    nodes avoid every loop CPU unless nothing else is left. None with fewer than two CPUs or none free.
+    The highest-numbered free CPU (CPU 0 usually serves the most interrupts); None with fewer than two
+    CPUs (the launcher and the system need one too) or none free.
     """
     free = allowed - taken
     if len(allowed) < 2 or not free:
         return None
-    loop = max(free)
-    return loop, (allowed - taken - {loop}) or (allowed - {loop})
+    return max(free)
 
 
 def lock_directory() -> Path:
@@ -37,10 +37,9 @@ def lock_directory() -> Path:
 
 @dataclass
 class LoopClaim:
-    """A claimed placement: the loop's CPU (locked until ``release``) and the other nodes' CPUs."""
+    """A claimed placement: the graph's CPU, locked until ``release``."""
 
     loop: int
-    others: set[int]
     lock: IO[bytes] = field(repr=False)
 
     def release(self) -> None:
@@ -49,7 +48,7 @@ class LoopClaim:
 
 
 def claim_loop_cpu(allowed: set[int], directory: Path | None = None) -> LoopClaim | None:
-    """Claim the loop CPU ``plan_placement`` chooses, seeing which CPUs other runs hold; None: no placement.
+    """Claim the CPU ``plan_placement`` chooses, seeing which CPUs other runs hold; None: no placement.
 
     Raises OSError when the lock directory cannot be used.
     """
@@ -68,9 +67,6 @@ def claim_loop_cpu(allowed: set[int], directory: Path | None = None) -> LoopClai
         held[cpu] = lock
     plan = plan_placement(allowed, taken)
     for cpu, lock in held.items():
-        if plan is None or cpu != plan[0]:
+        if cpu != plan:
             lock.close()
-    if plan is None:
-        return None
-    loop, others = plan
-    return LoopClaim(loop, others, held[loop])
+    return None if plan is None else LoopClaim(plan, held[plan])

@@ -1,4 +1,4 @@
-"""Where a lockstep run puts its loop: the highest free CPU, claimed so runs side by side never share it."""
+"""Where a lockstep run puts its graph: the highest free CPU, claimed so runs side by side never share it."""
 
 from __future__ import annotations
 
@@ -14,17 +14,15 @@ from surge_sil.graph.placement import claim_loop_cpu, plan_placement
 @pytest.mark.parametrize(
     ("allowed", "taken", "expected"),
     [
-        ({0, 1}, set(), (1, {0})),
-        ({2, 5, 7}, set(), (7, {2, 5})),
-        (set(range(16)), set(), (15, set(range(15)))),
-        (set(range(8)), {7, 6}, (5, {0, 1, 2, 3, 4})),  # two runs already loop on CPUs 7 and 6
-        ({0, 1}, {1}, (0, {1})),  # nothing but the other run's loop CPU is left for the other nodes
-        ({0, 1, 2}, {9}, (2, {0, 1})),  # a CPU this run may not use does not matter
+        ({0, 1}, set(), 1),
+        ({2, 5, 7}, set(), 7),
+        (set(range(16)), set(), 15),
+        (set(range(8)), {7, 6}, 5),  # two runs already hold CPUs 7 and 6
+        ({0, 1}, {1}, 0),
+        ({0, 1, 2}, {9}, 2),  # a CPU this run may not use does not matter
     ],
 )
-def test_the_loop_gets_the_highest_free_cpu_and_the_other_nodes_avoid_every_loop(
-    allowed: set[int], taken: set[int], expected: tuple[int, set[int]]
-) -> None:
+def test_the_graph_gets_the_highest_free_cpu(allowed: set[int], taken: set[int], expected: int) -> None:
     assert plan_placement(allowed, taken) == expected
 
 
@@ -37,8 +35,7 @@ def test_claims_of_runs_side_by_side_never_share_a_loop_cpu(tmp_path: Path) -> N
     first = claim_loop_cpu({0, 1, 2, 3}, tmp_path)
     second = claim_loop_cpu({0, 1, 2, 3}, tmp_path)
     assert first is not None and second is not None
-    assert (first.loop, first.others) == (3, {0, 1, 2})
-    assert (second.loop, second.others) == (2, {0, 1})
+    assert (first.loop, second.loop) == (3, 2)
     second.release()
     third = claim_loop_cpu({0, 1, 2, 3}, tmp_path)
     assert third is not None and third.loop == 2  # released: free again
@@ -62,7 +59,7 @@ def test_a_claim_held_by_another_process_counts_and_ends_with_that_process(tmp_p
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "1"
         claim = claim_loop_cpu({0, 1}, tmp_path)
-        assert claim is not None and (claim.loop, claim.others) == (0, {1})
+        assert claim is not None and claim.loop == 0
         claim.release()
     finally:
         holder.kill()  # no release: the kernel drops the lock with the process
