@@ -113,9 +113,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--cpu-affinity",
         choices=CPU_AFFINITIES,
         default="auto",
-        help="auto (default): from t = 0 of a multi-process lockstep run, plant, sensor and controller "
-        "share one CPU and the other nodes use the rest (two or more CPUs; the loop ran 1.2-1.7x faster on "
-        "a 2-core VM); off: leave it to the OS",
+        help="auto (default): from t = 0 of a multi-process lockstep run, all its nodes share one CPU "
+        "claimed for the run (two or more CPUs; runs side by side never share one; on a 2-core VM the "
+        "nodes took 40%% less CPU at the same speed); off: leave it to the OS",
     )
     parser.add_argument(
         "--node-start",

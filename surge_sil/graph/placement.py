@@ -31,7 +31,7 @@ def plan_placement(allowed: set[int], taken: set[int]) -> int | None:
 
 
 def lock_directory() -> Path:
-    """Where this user's runs claim their loop CPUs (one lock file per CPU)."""
+    """Where this user's runs claim their CPUs (one lock file per CPU)."""
     return Path(tempfile.gettempdir()) / f"surge_sil-{os.getuid()}-cpus"
 
 
@@ -43,7 +43,7 @@ class LoopClaim:
     lock: IO[bytes] = field(repr=False)
 
     def release(self) -> None:
-        """Give the loop CPU back (also done by the kernel when this process ends)."""
+        """Give the CPU back (also done by the kernel when this process ends)."""
         self.lock.close()
 
 
