@@ -10,12 +10,15 @@ import pytest
 
 from surge_sil._blas import BLAS_THREADS_VARIABLE
 
+#: Every variable OpenBLAS takes its thread count from (a Dask nanny in this process may have set some).
+OPENBLAS_READS = (BLAS_THREADS_VARIABLE, "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
 pytestmark = pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="workers only with 2+ CPUs")
 
 
 def _threads_after(first_import: str, env_value: str | None = None) -> tuple[int, str]:
     """Threads of a fresh interpreter after ``first_import`` then numpy and scipy.linalg; its variable."""
-    env = {k: v for k, v in os.environ.items() if k != BLAS_THREADS_VARIABLE}
+    env = {k: v for k, v in os.environ.items() if k not in OPENBLAS_READS}
     if env_value is not None:
         env[BLAS_THREADS_VARIABLE] = env_value
     code = (
