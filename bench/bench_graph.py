@@ -4,7 +4,7 @@ Each of R rounds (--runs, default 3) measures back to back, so that a ratio comp
 the same load:
   - the bare 3-hop rclpy relay ring (one process per hop, raw TwistStamped, the nodes' wait-set loop and
     Fast DDS profile: the lockstep critical path plant -> sensor -> controller -> plant), left to the OS's
-    CPU placement, then pinned to the CPU `surge-sil run` gives the graph's nodes;
+    CPU placement, then pinned to the CPU `surge-sil run` gives the loop's nodes;
   - `surge-sil run` multi-process: 50 s noise+wave (mrc), its loop's per-step time and the whole command;
     10 s nominal (pid_pso), the whole command; the start-up (command start -> t = 0) of both;
   - the 50 s run with --compose, and with --cpu-affinity off;
@@ -397,7 +397,8 @@ class Bench:
         self.env = env
         self.ring_env = ring_env
         self.scratch = scratch
-        self.loop_cpu = plan_placement(os.sched_getaffinity(0), taken=set())
+        placement = plan_placement(os.sched_getaffinity(0), taken=set())
+        self.loop_cpu = placement[0] if placement is not None else None
         self.rings: dict[str, list[float | None]] = {"os": [], "pinned": []}
         self.runs: dict[str, list[RunFigures | None]] = {
             name: [] for name in ("noise_wave", "nominal", "compose", "affinity_off", "realtime")

@@ -25,7 +25,7 @@ import surge_sil
 from surge_sil.core.config import SilConfig, default_config_dir
 from surge_sil.core.errors import ConfigError
 from surge_sil.graph.errors import BagExistsError, GraphError
-from surge_sil.graph.placement import LoopClaim, claim_loop_cpu
+from surge_sil.graph.placement import LoopClaim, claim_loop_cpu, held_cpus, side_cpus
 from surge_sil.graph.processes import ForkServer, ProcessGroup, alive, group_members, node_command
 from surge_sil.graph.supervisor import OWNER_EXIT_S, Ending, LocalNodes, ProcessNodes, RunRoles, supervise
 from surge_sil.interface import (
@@ -49,9 +49,14 @@ CONNECT_TIMEOUT_S = 20.0
 #: matter otherwise: the plant waits until every reader, the recorder's included, is matched.
 NODES = ("plant_node", "controller_node", "recorder_node", "sensor_node", "reference_node", "wave_node")
 SOURCES = ("controller_node", "sensor_node", "reference_node", "wave_node")
-#: ``auto``: once a lockstep run starts, all its nodes share one CPU claimed for the run (graph/placement.py;
-#: real time keeps the OS's placement: its step-period jitter p50 was ~50 % higher pinned); ``off``.
+#: The nodes every step passes through (plant -> sensor -> controller -> plant), in both modes.
+LOOP_NODES = ("plant_node", "sensor_node", "controller_node")
+#: ``auto``: once a lockstep run starts, the loop's nodes share one CPU claimed for the run and the other
+#: nodes get the CPUs no run holds, else the loop's (graph/placement.py; real time keeps the OS's placement:
+#: its step-period jitter p50 was ~50 % higher pinned); ``off``.
 CPU_AFFINITIES = ("auto", "off")
+#: How often a placed run looks whether other runs took or left CPUs, to move its other nodes [s].
+FOLLOW_S = 0.2
 #: Topics a lockstep bag must hold exactly N samples of (what the metrics are computed from).
 LOCKSTEP_COUNTED = (TOPIC_TRUE_SPEED, TOPIC_THRUST_CMD)
 #: Samples the wave and reference nodes publish ahead of /clock in lockstep (200 ms at 200 Hz): their
@@ -303,23 +308,78 @@ def fastdds_profile() -> Path | None:
     return profile if profile.is_file() else None
 
 
-def _place_loop(group: ProcessGroup) -> tuple[str, LoopClaim | None]:
-    """Claim a CPU and move the running nodes there; a line saying where the graph runs (or why not)."""
-    allowed = os.sched_getaffinity(0)
-    if len(allowed) < 2:
-        return "one CPU: no placement", None
-    try:
-        claim = claim_loop_cpu(allowed)
-    except OSError as error:
-        return f"CPU placement skipped ({error.filename}: {error.strerror})", None
-    if claim is None:
-        return "every CPU holds another run's graph: placement left to the OS", None
-    try:
-        group.set_affinity(list(group.nodes), {claim.loop})
-    except OSError as error:
-        claim.release()
-        return f"CPU placement refused ({error.strerror}): left to the OS", None
-    return f"graph on CPU {claim.loop}", claim
+class _LoopPlacement:
+    """A lockstep run's CPU placement from t = 0: its loop CPU claimed, its other nodes where no run is.
+
+    ``follow`` (at every supervisor poll, acting every ``FOLLOW_S``) moves the other nodes when another
+    run claims their CPU (onto the loop's CPU when none is left) and back when it is free again.
+    """
+
+    def __init__(self, group: ProcessGroup) -> None:
+        self.group = group
+        self.claim: LoopClaim | None = None
+        self.line = "CPU placement pending"
+        self.moves = 0
+        self._allowed = os.sched_getaffinity(0)
+        self._next_follow = 0.0
+
+    def start(self) -> None:
+        """Claim a loop CPU and move the running nodes; ``line`` says where they went (or why not)."""
+        if len(self._allowed) < 2:
+            self.line = "one CPU: no placement"
+            return
+        try:
+            claim = claim_loop_cpu(self._allowed)
+        except OSError as error:
+            self.line = f"CPU placement skipped ({error.filename}: {error.strerror})"
+            return
+        if claim is None:
+            self.line = "every CPU holds another run's loop: placement left to the OS"
+            return
+        try:
+            self.group.set_affinity(LOOP_NODES, {claim.loop})
+            self.group.set_affinity(self._side_nodes(), claim.side)
+        except OSError as error:
+            claim.release()
+            self.line = f"CPU placement refused ({error.strerror}): left to the OS"
+            return
+        self.claim = claim
+        self.line = f"loop on CPU {claim.loop}, other nodes on CPU {_cpus(claim.side)}"
+        self._next_follow = time.monotonic() + FOLLOW_S
+
+    def follow(self) -> None:
+        """Move the other nodes if other runs' claims changed which CPUs are free (every ``FOLLOW_S``)."""
+        if self.claim is None or time.monotonic() < self._next_follow:
+            return
+        self._next_follow = time.monotonic() + FOLLOW_S
+        side = side_cpus(self._allowed, held_cpus(self._allowed), self.claim.loop)
+        if side == self.claim.side:
+            return
+        try:
+            self.group.set_affinity(self._side_nodes(), side)
+        except OSError:
+            return  # a node that just exited; the next look tries again
+        self.claim.side = side
+        self.moves += 1
+
+    def summary(self) -> str:
+        """``line``, with how often the other nodes moved and where they ended."""
+        if not self.moves or self.claim is None:
+            return self.line
+        moved = f"moved {self.moves}x as other runs came and went; at the end CPU {_cpus(self.claim.side)}"
+        return f"{self.line} ({moved})"
+
+    def release(self) -> None:
+        """Give the loop CPU back."""
+        if self.claim is not None:
+            self.claim.release()
+
+    def _side_nodes(self) -> list[str]:
+        return [name for name in self.group.nodes if name not in LOOP_NODES]
+
+
+def _cpus(cpus: set[int]) -> str:
+    return ",".join(str(cpu) for cpu in sorted(cpus))
 
 
 def _outcome(
@@ -359,24 +419,25 @@ def run_processes(
     group = ProcessGroup(log_dir)
     env = node_environment(os.environ, fastdds_profile())
     failure: str | None = None
-    placement = "CPU placement off" if spec.cpu_affinity == "off" else "real time: CPUs left to the OS"
-    claim: LoopClaim | None = None
-
-    def on_start() -> None:
-        nonlocal placement, claim
-        if spec.cpu_affinity == "auto" and spec.mode == "lockstep":
-            placement, claim = _place_loop(group)
-
+    placed = _LoopPlacement(group) if spec.cpu_affinity == "auto" and spec.mode == "lockstep" else None
     try:
         _start_nodes(spec, group, ros_args, env, fork_server)
         failure = supervise(
-            ProcessNodes(group, report_file), _roles(spec), on_start, lambda e: _plant_failure(e, report_file)
+            ProcessNodes(group, report_file),
+            _roles(spec),
+            placed.start if placed else lambda: None,
+            lambda e: _plant_failure(e, report_file),
+            placed.follow if placed else lambda: None,
         )
     finally:
         pids = [node.process.pid for node in group.nodes.values()]
         group.close()
-        if claim is not None:
-            claim.release()
+        if placed is not None:
+            placed.release()
+    if placed is not None:
+        placement = placed.summary()
+    else:
+        placement = "CPU placement off" if spec.cpu_affinity == "off" else "real time: CPUs left to the OS"
     report = _read_report(report_file)
     if failure is not None:
         if not report.published:

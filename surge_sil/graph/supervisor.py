@@ -239,11 +239,13 @@ def supervise(
     roles: RunRoles,
     on_start: Callable[[], None] = lambda: None,
     owner_failure: Callable[[Ending | None], str] | None = None,
+    while_running: Callable[[], None] = lambda: None,
 ) -> str | None:
     """Run the state machine to the end; the reason the run failed, None when it ended cleanly.
 
-    ``on_start`` is called once the owner reports "running" (t = 0). The owner is done when it reports
-    "ok" (before it waits for its readers' last acknowledgements and exits) or has ended with code 0.
+    ``on_start`` is called once the owner reports "running" (t = 0), ``while_running`` at every poll
+    after that until the owner is done (it must be quick: it delays the poll). The owner is done when it
+    reports "ok" (before it waits for its readers' last acknowledgements and exits) or has ended with code 0.
     ``owner_failure`` words an owner that ended badly (default: its exit code and reason).
     """
 
@@ -274,6 +276,8 @@ def supervise(
             break
         if roles.owner not in participants.names():
             return f"no {roles.owner} in the graph"
+        if started:
+            while_running()
         participants.advance(POLL_S)
     # finishing: the recorder never shuts down while a writer does
     recorder = roles.recorder if roles.recorder in participants.names() else None

@@ -1,8 +1,8 @@
-"""CPU placement of a multi-process lockstep run: from t = 0 all its nodes share one CPU, claimed for the run.
+"""CPU placement of a multi-process lockstep run: from t = 0 the loop's nodes share one CPU.
 
-The plant reports the CPUs its main thread may run on at the end
-of the run, so the placement is seen from inside a real node process; with ``off``, and in real time,
-the nodes keep every CPU the launcher has.
+The other nodes get the CPUs no run holds, and the run's own once another run takes theirs. The plant
+reports the CPUs its main thread may run on at the end of the run, so the placement is seen from inside
+a real node process; with ``off``, and in real time, the nodes keep every CPU the launcher has.
 """
 
 from __future__ import annotations
@@ -44,15 +44,15 @@ def _short_run(tmp_path: Path, cpu_affinity: str, mode: str = "lockstep") -> Run
 
 
 @pytest.mark.timeout(90)
-def test_auto_puts_the_plant_on_the_graphs_one_cpu_once_the_run_starts(tmp_path: Path) -> None:
+def test_auto_puts_the_plant_alone_on_its_loop_cpu_once_the_run_starts(tmp_path: Path) -> None:
     allowed = os.sched_getaffinity(0)
     outcome = _short_run(tmp_path, "auto")
     assert outcome.plant_report.status == "ok" and outcome.plant_report.published == 201
-    placed = re.fullmatch(r"graph on CPU (\d+)", outcome.placement)
+    placed = re.fullmatch(r"loop on CPU (\d+), other nodes on CPU ([\d,]+)", outcome.placement)
     assert placed, outcome.placement
-    cpu = int(placed.group(1))
-    assert cpu in allowed  # the highest free CPU: see test_graph_placement
-    assert outcome.plant_report.cpus == [cpu]
+    loop, others = int(placed.group(1)), {int(cpu) for cpu in placed.group(2).split(",")}
+    assert loop in allowed and others <= allowed - {loop}  # the highest free CPU: see test_graph_placement
+    assert outcome.plant_report.cpus == [loop]
 
 
 @pytest.mark.timeout(90)
@@ -96,7 +96,7 @@ def _start_run(bag: Path, env: Mapping[str, str], *extra: str) -> subprocess.Pop
 
 
 @pytest.mark.timeout(120)
-def test_two_runs_side_by_side_put_their_graphs_on_different_cpus(
+def test_two_runs_side_by_side_put_their_loops_on_different_cpus_and_move_their_other_nodes(
     tmp_path: Path, ros_env: dict[str, str], other_ros_env: dict[str, str], domain_processes
 ) -> None:
     before = _loop_cpus_held()
@@ -112,8 +112,12 @@ def test_two_runs_side_by_side_put_their_graphs_on_different_cpus(
     finally:
         first.kill()
     assert first.returncode == 0 and second.returncode == 0, first_err + second_err
-    loops = [re.search(r"graph on CPU (\d+)", err) for err in (first_err, second_err)]
+    placed = r"loop on CPU (\d+), other nodes on CPU ([\d,]+)"
+    loops = [re.search(placed, err) for err in (first_err, second_err)]
     assert all(loops), first_err + second_err
     assert loops[0].group(1) != loops[1].group(1)
+    if len(os.sched_getaffinity(0)) == 2:  # the second run found no CPU free of a loop for its other nodes,
+        assert loops[1].group(2) == loops[1].group(1)  # so they share its loop's, and the first run's moved
+        assert re.search(r"other nodes on CPU \d \(moved [2-9]\d*x as other runs came and went", first_err)
     for env in (ros_env, other_ros_env):
         assert domain_processes(int(env["ROS_DOMAIN_ID"])) == []

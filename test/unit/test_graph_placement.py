@@ -1,4 +1,4 @@
-"""Where a lockstep run puts its graph: the highest free CPU, claimed so runs side by side never share it."""
+"""Where a lockstep run puts its loop: the highest free CPU, claimed so runs side by side never share it."""
 
 from __future__ import annotations
 
@@ -8,21 +8,23 @@ from pathlib import Path
 
 import pytest
 
-from surge_sil.graph.placement import claim_loop_cpu, plan_placement
+from surge_sil.graph.placement import claim_loop_cpu, held_cpus, plan_placement, side_cpus
 
 
 @pytest.mark.parametrize(
     ("allowed", "taken", "expected"),
     [
-        ({0, 1}, set(), 1),
-        ({2, 5, 7}, set(), 7),
-        (set(range(16)), set(), 15),
-        (set(range(8)), {7, 6}, 5),  # two runs already hold CPUs 7 and 6
-        ({0, 1}, {1}, 0),
-        ({0, 1, 2}, {9}, 2),  # a CPU this run may not use does not matter
+        ({0, 1}, set(), (1, {0})),
+        ({2, 5, 7}, set(), (7, {2, 5})),
+        (set(range(16)), set(), (15, set(range(15)))),
+        (set(range(8)), {7, 6}, (5, {0, 1, 2, 3, 4})),  # two runs already loop on CPUs 7 and 6
+        ({0, 1}, {1}, (0, {0})),  # no CPU free of a loop is left: the other nodes share the run's own
+        ({0, 1, 2}, {9}, (2, {0, 1})),  # a CPU this run may not use does not matter
     ],
 )
-def test_the_graph_gets_the_highest_free_cpu(allowed: set[int], taken: set[int], expected: int) -> None:
+def test_the_loop_gets_the_highest_free_cpu_and_the_other_nodes_every_cpu_no_run_holds(
+    allowed: set[int], taken: set[int], expected: tuple[int, set[int]]
+) -> None:
     assert plan_placement(allowed, taken) == expected
 
 
@@ -35,7 +37,8 @@ def test_claims_of_runs_side_by_side_never_share_a_loop_cpu(tmp_path: Path) -> N
     first = claim_loop_cpu({0, 1, 2, 3}, tmp_path)
     second = claim_loop_cpu({0, 1, 2, 3}, tmp_path)
     assert first is not None and second is not None
-    assert (first.loop, second.loop) == (3, 2)
+    assert (first.loop, first.side) == (3, {0, 1, 2})
+    assert (second.loop, second.side) == (2, {0, 1})
     second.release()
     third = claim_loop_cpu({0, 1, 2, 3}, tmp_path)
     assert third is not None and third.loop == 2  # released: free again
@@ -59,7 +62,7 @@ def test_a_claim_held_by_another_process_counts_and_ends_with_that_process(tmp_p
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "1"
         claim = claim_loop_cpu({0, 1}, tmp_path)
-        assert claim is not None and claim.loop == 0
+        assert claim is not None and (claim.loop, claim.side) == (0, {0})  # CPU 1 holds the other loop
         claim.release()
     finally:
         holder.kill()  # no release: the kernel drops the lock with the process
@@ -67,3 +70,42 @@ def test_a_claim_held_by_another_process_counts_and_ends_with_that_process(tmp_p
     after = claim_loop_cpu({0, 1}, tmp_path)
     assert after is not None and after.loop == 1
     after.release()
+
+
+@pytest.mark.parametrize(
+    ("held", "expected"),
+    [(set(), {0, 2}), ({0}, {2}), ({0, 2}, {1}), ({1}, {0, 2})],  # the run's own loop is on CPU 1
+)
+def test_the_other_nodes_follow_the_cpus_other_runs_hold(held: set[int], expected: set[int]) -> None:
+    assert side_cpus({0, 1, 2}, held | {1}, 1) == expected
+
+
+def test_held_cpus_sees_every_claim_without_taking_a_lock(tmp_path: Path) -> None:
+    assert held_cpus({0, 1, 2}, tmp_path) == set()  # no lock files yet
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from pathlib import Path; from surge_sil.graph.placement import claim_loop_cpu; "
+            f"claim = claim_loop_cpu({{0, 1, 2}}, Path({str(tmp_path)!r})); print(claim.loop, flush=True); "
+            "sys.stdin.read()",
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "2"
+        mine = claim_loop_cpu({0, 1, 2}, tmp_path)
+        assert mine is not None and mine.loop == 1
+        for _ in range(3):  # looking again and again never takes the lock from a claim being made
+            assert held_cpus({0, 1, 2}, tmp_path) == {1, 2}
+        third = claim_loop_cpu({0, 1, 2}, tmp_path)
+        assert third is not None and third.loop == 0
+        assert held_cpus({0, 1, 2}, tmp_path) == {0, 1, 2}
+        third.release()
+        mine.release()
+    finally:
+        holder.kill()
+        holder.wait()
+    assert held_cpus({0, 1, 2}, tmp_path) == set()
