@@ -113,9 +113,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--cpu-affinity",
         choices=CPU_AFFINITIES,
         default="auto",
-        help="auto (default): from t = 0 of a multi-process lockstep run, all its nodes share one CPU "
-        "claimed for the run (two or more CPUs; runs side by side never share one; on a 2-core VM the "
-        "nodes took 40%% less CPU at the same speed); off: leave it to the OS",
+        help="auto (default): from t = 0 of a multi-process lockstep run, plant, sensor and controller "
+        "share one CPU claimed for the run, and the other nodes use the CPUs no other run holds, else the "
+        "loop's (two or more CPUs; runs side by side never share a loop CPU); off: leave it to the OS",
     )
     parser.add_argument(
         "--node-start",

@@ -16,8 +16,8 @@ the sensor-to-command latency (time from publishing y_k to receiving u_k), logge
 FINAL_COMMAND_WAIT_S after it was published. Sample k is due at t0 + k·dt (absolute deadlines, no drift);
 as its own process the real-time plant takes SCHED_FIFO where permitted (``realtime_scheduling``).
 
-``report_file`` (both modes) says "running" from k = 0 (``surge-sil run`` places the graph's nodes on
-a CPU then) and holds the run's summary once the plant is done.
+``report_file`` (both modes) says "running" from k = 0 (``surge-sil run`` places the loop's nodes on
+CPUs then) and holds the run's summary once the plant is done.
 """
 
 from __future__ import annotations
