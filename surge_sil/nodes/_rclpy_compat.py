@@ -1,8 +1,9 @@
 """Every use of rclpy internals in one place, each pinned by test/unit/test_rclpy_compat.py.
 
-The bench's spin loop takes raw messages straight from an rcl wait set (no executor per message), and a
-sim-time node drops the /clock reader of its TimeSource. rclpy offers no public API for either; these
-helpers are the only code that reaches past it, so an rclpy upgrade breaks here and in that test first.
+The bench's spin loop takes raw messages straight from an rcl wait set (no executor per message), a
+sim-time node drops the /clock reader of its TimeSource, and the lifecycle controller frees its state
+machine when it is destroyed. rclpy offers no public API for these; these helpers are the only code that
+reaches past it, so an rclpy upgrade breaks here and in that test first.
 """
 
 from __future__ import annotations
@@ -15,7 +16,14 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-__all__ = ["RawTake", "new_wait_set", "raw_take", "rcl_error", "remove_time_source_clock_reader"]
+__all__ = [
+    "RawTake",
+    "destroy_lifecycle_state_machine",
+    "new_wait_set",
+    "raw_take",
+    "rcl_error",
+    "remove_time_source_clock_reader",
+]
 
 #: What ``raw_take`` returns: (message or serialized bytes, message info dict), None when nothing is waiting.
 RawTake = tuple[Any, dict[str, Any]] | None
@@ -49,3 +57,13 @@ def remove_time_source_clock_reader(node: Node) -> bool:
     node.destroy_subscription(subscription)
     time_source._clock_sub = None
     return True
+
+
+def destroy_lifecycle_state_machine(node: Node) -> None:
+    """Free a lifecycle node's rcl state machine, which holds the node's handle and so its DDS participant.
+
+    rclpy 7.1's ``destroy_node`` leaves it to the garbage collector: a process that ends without the
+    interpreter's teardown (nodes.spinning.exit_process) kept its participant, whose /dev/shm segment
+    (~0.5 MB of RAM) then outlived it, one per controller_node run.
+    """
+    node._state_machine.destroy_when_not_in_use()

@@ -45,6 +45,7 @@ from surge_sil.core.controllers import (
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
 from surge_sil.core.safety import Command
 from surge_sil.interface import TOPIC_CLOCK, TOPIC_MEASURED_SPEED, TOPIC_REFERENCE, TOPIC_THRUST_CMD
+from surge_sil.nodes._rclpy_compat import destroy_lifecycle_state_machine
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.controller_io import ControllerIO
 from surge_sil.nodes.parameters import (
@@ -208,6 +209,11 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         self.io.release()
         self.law = None
         self.state_label = "unconfigured"
+
+    def destroy_node(self) -> None:
+        """Destroy the node and its lifecycle state machine, which holds the node and its DDS participant."""
+        super().destroy_node()
+        destroy_lifecycle_state_machine(self)
 
     def _publish_zero(self) -> None:
         """0 N once: stamped for the sample the plant waits for (sync 'stamp'), or now (sync 'latest')."""

@@ -47,10 +47,24 @@ def runs(
 ) -> dict:
     root = tmp_path_factory.mktemp("graph_run")
     common = ["run", "--scenario", SCENARIO, "--controller", PRESET, "--seed", str(SEED), "--format", "json"]
+    segments = shm_segments()
     multi = surge_sil(*common, "--bag", str(root / "multi"), env=module_ros_env)
     left = domain_processes(int(module_ros_env["ROS_DOMAIN_ID"]))
+    segments_left = shm_segments() - segments
     composed = surge_sil(*common, "--bag", str(root / "composed"), "--compose", env=module_ros_env)
-    return {"root": root, "multi": multi, "composed": composed, "left_after_multi": left}
+    return {
+        "root": root,
+        "multi": multi,
+        "composed": composed,
+        "left_after_multi": left,
+        "segments_left_after_multi": segments_left,
+    }
+
+
+def shm_segments() -> set[str]:
+    """Fast DDS shared-memory segments on this machine (one per live participant; port files aside)."""
+    shm = Path("/dev/shm")
+    return {p.name for p in shm.glob("fastrtps_*") if "port" not in p.name} if shm.is_dir() else set()
 
 
 @pytest.mark.timeout(200)
@@ -132,3 +146,11 @@ def test_composed_and_multiprocess_runs_give_identical_payloads(runs: dict) -> N
 def test_no_process_of_the_graph_is_left_after_run_returns(runs: dict) -> None:
     assert runs["multi"].returncode == 0, runs["multi"].stderr
     assert runs["left_after_multi"] == []
+
+
+@pytest.mark.timeout(200)
+def test_no_shared_memory_segment_of_the_graph_outlives_it(runs: dict) -> None:
+    # Each node destroys its DDS participant before its process ends (controller_node's lifecycle state
+    # machine included): a leaked segment is ~0.5 MB of RAM per run, for as long as the machine is up.
+    assert runs["multi"].returncode == 0, runs["multi"].stderr
+    assert runs["segments_left_after_multi"] == set()
