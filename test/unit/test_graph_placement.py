@@ -46,21 +46,24 @@ def test_claims_of_runs_side_by_side_never_share_a_loop_cpu(tmp_path: Path) -> N
     first.release()
 
 
-def test_a_claim_held_by_another_process_counts_and_ends_with_that_process(tmp_path: Path) -> None:
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            "import sys; from pathlib import Path; from surge_sil.graph.placement import claim_loop_cpu; "
-            f"claim = claim_loop_cpu({{0, 1}}, Path({str(tmp_path)!r})); print(claim.loop, flush=True); "
-            "sys.stdin.read()",
-        ],
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
+def _claim_in_another_process(allowed: set[int], directory: Path) -> tuple[subprocess.Popen[str], int]:
+    """A process that claims a loop CPU among ``allowed`` and holds it until killed; it and its CPU."""
+    code = (
+        "import sys; from pathlib import Path; from surge_sil.graph.placement import claim_loop_cpu; "
+        f"claim = claim_loop_cpu({allowed!r}, Path({str(directory)!r})); print(claim.loop, flush=True); "
+        "sys.stdin.read()"
     )
+    holder = subprocess.Popen(
+        [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    assert holder.stdout is not None
+    return holder, int(holder.stdout.readline())
+
+
+def test_a_claim_held_by_another_process_counts_and_ends_with_that_process(tmp_path: Path) -> None:
+    holder, loop = _claim_in_another_process({0, 1}, tmp_path)
     try:
-        assert holder.stdout is not None and holder.stdout.readline().strip() == "1"
+        assert loop == 1
         claim = claim_loop_cpu({0, 1}, tmp_path)
         assert claim is not None and (claim.loop, claim.side) == (0, {0})  # CPU 1 holds the other loop
         claim.release()
@@ -82,20 +85,9 @@ def test_the_other_nodes_follow_the_cpus_other_runs_hold(held: set[int], expecte
 
 def test_held_cpus_sees_every_claim_without_taking_a_lock(tmp_path: Path) -> None:
     assert held_cpus({0, 1, 2}, tmp_path) == set()  # no lock files yet
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            "import sys; from pathlib import Path; from surge_sil.graph.placement import claim_loop_cpu; "
-            f"claim = claim_loop_cpu({{0, 1, 2}}, Path({str(tmp_path)!r})); print(claim.loop, flush=True); "
-            "sys.stdin.read()",
-        ],
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
+    holder, loop = _claim_in_another_process({0, 1, 2}, tmp_path)
     try:
-        assert holder.stdout is not None and holder.stdout.readline().strip() == "2"
+        assert loop == 2
         mine = claim_loop_cpu({0, 1, 2}, tmp_path)
         assert mine is not None and mine.loop == 1
         for _ in range(3):  # looking again and again never takes the lock from a claim being made
