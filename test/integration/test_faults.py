@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -140,6 +141,7 @@ class Listener:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.received: dict[str, list[tuple[float, int, float]]] = {}
+        self._clients: dict[str, Any] = {}
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._running = True
@@ -166,16 +168,25 @@ class Listener:
             return list(self.received[topic])
 
     def call(self, service_type: type, name: str, request: object, timeout: float = 5.0) -> object:
-        """Call a service from the spinning node; the response (or fail the test)."""
-        client = self.node.create_client(service_type, name)
+        """Call a service from the spinning node; the response (or fail the test).
+
+        One client per service, kept for the test: a new client's first response can be lost (the server
+        may answer before its response writer has matched the client's reader: DDS discovery is per
+        endpoint), so an unanswered request is sent once more before the test fails.
+        """
+        client = self._clients.get(name)
+        if client is None:
+            client = self._clients[name] = self.node.create_client(service_type, name)
         assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
-        future = client.call_async(request)
-        end = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < end:
-            time.sleep(0.005)
-        self.node.destroy_client(client)
-        assert future.done(), f"service {name} did not answer in {timeout} s"
-        return future.result()
+        for _ in range(2):
+            future = client.call_async(request)
+            end = time.monotonic() + timeout
+            while not future.done() and time.monotonic() < end:
+                time.sleep(0.005)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+        raise AssertionError(f"service {name} did not answer in {timeout} s, twice")
 
     def close(self) -> None:
         """Stop spinning and shut the context down."""
