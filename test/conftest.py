@@ -113,6 +113,18 @@ def domain_processes() -> Callable[[int], list[int]]:
     return processes_in_domain
 
 
+def fastdds_segments() -> set[str]:
+    """Fast DDS shared-memory segments on this machine (one per live participant; port files aside)."""
+    shm = Path("/dev/shm")
+    return {p.name for p in shm.glob("fastrtps_*") if "port" not in p.name} if shm.is_dir() else set()
+
+
+@pytest.fixture(scope="session")
+def shm_segments() -> Callable[[], set[str]]:
+    """The ``fastdds_segments`` scan: what a participant that is not destroyed leaves in /dev/shm."""
+    return fastdds_segments
+
+
 def run_surge_sil(
     *argv: str, env: Mapping[str, str] | None = None, timeout: float = 300.0
 ) -> subprocess.CompletedProcess[str]:

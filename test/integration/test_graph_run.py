@@ -43,7 +43,11 @@ def messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
 
 @pytest.fixture(scope="module")
 def runs(
-    tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str], domain_processes, surge_sil
+    tmp_path_factory: pytest.TempPathFactory,
+    module_ros_env: dict[str, str],
+    domain_processes,
+    shm_segments,
+    surge_sil,
 ) -> dict:
     root = tmp_path_factory.mktemp("graph_run")
     common = ["run", "--scenario", SCENARIO, "--controller", PRESET, "--seed", str(SEED), "--format", "json"]
@@ -60,11 +64,6 @@ def runs(
         "segments_left_after_multi": segments_left,
     }
 
-
-def shm_segments() -> set[str]:
-    """Fast DDS shared-memory segments on this machine (one per live participant; port files aside)."""
-    shm = Path("/dev/shm")
-    return {p.name for p in shm.glob("fastrtps_*") if "port" not in p.name} if shm.is_dir() else set()
 
 
 @pytest.mark.timeout(200)

@@ -98,22 +98,19 @@ def test_rcl_error_is_what_rclpy_init_raises_for_an_unreadable_params_file(tmp_p
         rclpy.init(args=["--ros-args", "--params-file", str(tmp_path / "missing.yaml")], context=context)
 
 
-def _segments() -> set[str]:
-    """Fast DDS shared-memory segments on this machine (each participant has one while it lives)."""
-    return {name for name in os.listdir("/dev/shm") if name.startswith("fastrtps_") and "port" not in name}
-
-
 @pytest.mark.skipif(not os.path.isdir("/dev/shm"), reason="Fast DDS shared memory lives in /dev/shm")
-def test_a_lifecycle_node_keeps_its_participant_until_its_state_machine_is_destroyed(context) -> None:
+def test_a_lifecycle_node_keeps_its_participant_until_its_state_machine_is_destroyed(
+    context, shm_segments
+) -> None:
     from rclpy.lifecycle import LifecycleNode
 
     from surge_sil.nodes._rclpy_compat import destroy_lifecycle_state_machine
 
-    before = _segments()
+    before = shm_segments()
     node = LifecycleNode("compat_lifecycle", context=context)  # the context's only node: its participant
-    created = _segments() - before
+    created = shm_segments() - before
     assert created, "the participant should have made a shared-memory segment"
     node.destroy_node()
-    assert created <= _segments()  # rclpy 7.1: its state machine still holds the node: the participant lives
+    assert created <= shm_segments()  # rclpy 7.1: the state machine still holds the node and its participant
     destroy_lifecycle_state_machine(node)
-    assert not created & _segments()  # now the participant, and its segment, are gone
+    assert not created & shm_segments()  # now the participant, and its segment, are gone
