@@ -316,10 +316,15 @@ def test_controller_sigkill_in_lockstep_names_the_topic_and_the_bag_is_finalised
     assert graph.stop("recorder_node") == 0
     series = bag_series(bag)
     commands, speeds = series["/surge/thrust_cmd"], series["/surge/true_speed"]
-    # every command the controller published before it died is in the bag (up to the last one an
-    # independent reader saw), and every y_k, including the one of the sample whose u_k never came
-    assert commands[-1][0] == listener.messages("/surge/thrust_cmd")[-1][1]
-    assert len(speeds) == len(commands) + 1
+    # every command the recorder got before the controller died is in the bag, with no gap, and so is
+    # every y_k. A SIGKILL can land between a writer's sends to its three readers (plant, recorder, this
+    # listener), so each may lack the very last u_k that another got (CI once: bag 2.535 s, listener
+    # 2.530 s): the bag's last command is the listener's last or its neighbour, and the plant published
+    # y_{k+1} for every u_k it got, so speeds outnumber commands by 1, or by 0 or 2 when the plant or the
+    # recorder alone missed that last u_k.
+    last_seen = listener.messages("/surge/thrust_cmd")[-1][1]
+    assert abs(commands[-1][0] - last_seen) <= 5_000_000
+    assert len(speeds) - len(commands) in (0, 1, 2)
     assert [s for s, _ in commands] == [k * 5_000_000 for k in range(len(commands))]
     assert recorder.returncode == 0
 
