@@ -194,9 +194,13 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
     if spec.duration is not None:
         plant["duration"] = source["duration"] = float(spec.duration)
     window = min(scenario.window, (spec.samples - 1) * spec.config.plant.dt)
+    # A writer this package does not run (a node left out, or a user's command in its place) waits for no
+    # reader, so in lockstep the recorder holds t = 0 (through its /clock reader) until it hears them all.
+    foreign = any(t.publisher not in spec.nodes or t.publisher in spec.executables for t in TOPICS)
     recorder = {
         "bag_path": str(spec.bag.resolve()),
         "expected_samples": spec.samples if spec.mode == "lockstep" else 0,
+        "wait_for_publishers": spec.mode == "lockstep" and foreign,
         "scenario": spec.scenario,
         "controller": spec.controller,
         "controller_params": json.dumps(controller_params),

@@ -2,6 +2,9 @@
 
 Subscriptions are raw (the CDR bytes rclpy receives are written through, never deserialized), reliable
 and keep-all, and all exist from start-up, so a plant that waits for its subscribers to match loses none.
+With ``wait_for_publishers`` the /clock subscription comes last, once every other recorded topic has a
+matched publisher: a lockstep plant waits for its /clock readers, so t = 0 then also waits until the
+recorder hears writers it cannot otherwise vouch for (a user's own controller, which waits for no reader).
 
 Log time: a message whose first field is a Header or a Time (every bench topic, and /clock) is logged at
 that stamp, i.e. at its simulated sample time t_k; other types at the node clock's receive time. Bags
@@ -39,12 +42,15 @@ from surge_sil.bags.errors import BagError
 from surge_sil.bags.schemas import is_stamped
 from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S, BagWriter
 from surge_sil.core.errors import SurgeSilError
-from surge_sil.interface import METADATA_PREFIX, TOPIC_TYPES, RunMetadata, cdr_stamp_ns
+from surge_sil.interface import METADATA_PREFIX, TOPIC_CLOCK, TOPIC_TYPES, RunMetadata, cdr_stamp_ns
 from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process, init_ros
 from surge_sil.nodes.wire import RECORDER_QOS, message_class
 
 #: Seconds the recorder lets messages accumulate between wake-ups.
 RECORD_BATCH_S = 0.02
+#: How often the recorder looks for the publishers /clock waits for, and when it says which are missing [ns].
+PUBLISHER_POLL_NS = 5_000_000
+PUBLISHER_WAIT_LOG_NS = 2_000_000_000
 #: The bag directory (in the working directory) when no bag_path is given, as `ros2 bag record` names it.
 DEFAULT_BAG_NAME = "rosbag2_%Y_%m_%d-%H_%M_%S"
 
@@ -90,6 +96,11 @@ class RecorderNode(Node):
         expected_samples = declare(
             "expected_samples", 0, "stop after sample N-1 on all stamped topics; 0: off"
         )
+        wait_for_publishers = declare(
+            "wait_for_publishers",
+            False,
+            f"subscribe {TOPIC_CLOCK} only once every other recorded topic has a matched publisher",
+        )
         metadata = {
             name: declare(name, "", f"run metadata {METADATA_PREFIX}{name}", dynamic_typing=True)
             for name in RunMetadata.names()
@@ -113,8 +124,17 @@ class RecorderNode(Node):
         self.latest_stamp_ns: dict[str, int] = {}  # per stamped topic, once it has a message
         self.stamped_topics: set[str] = set()
         self.subscriptions_by_topic: dict[str, Subscription] = {}
-        for topic, msgtype in types.items():
-            self._subscribe(topic, msgtype, classes[topic], stamped[topic])
+        # (topic, message class, callback) of the /clock subscription while it waits for the other publishers
+        self._deferred: tuple[str, type, Callable[[bytes], None]] | None = None
+        self._next_publisher_check_ns = 0
+        self._waiting_since_ns = time.monotonic_ns()
+        self._waiting_logged = False
+        for topic, msgtype in types.items():  # channels in `topics` order, whenever each subscription comes
+            callback = self._channel(topic, msgtype, stamped[topic])
+            if wait_for_publishers and topic == TOPIC_CLOCK and len(types) > 1:
+                self._deferred = (topic, classes[topic], callback)
+            else:
+                self._subscribe(topic, classes[topic], callback)
         self.get_logger().info(f"recording {len(types)} topics to {bag_path}")
 
     def _declare(
@@ -163,7 +183,8 @@ class RecorderNode(Node):
             raise RecorderParameterError("'expected_samples' needs the sample period 'dt' (seconds, > 0)")
         return (expected_samples - 1) * dt_ns
 
-    def _subscribe(self, topic: str, msgtype: str, message_class: type, stamped: bool) -> None:
+    def _channel(self, topic: str, msgtype: str, stamped: bool) -> Callable[[bytes], None]:
+        """Add ``topic``'s channel to the bag; the callback that writes one of its raw messages."""
         resolved = self.resolve_topic_name(topic)  # after remapping: the name the bag records
         connection = self.writer.add_topic(resolved, msgtype)
         write = self.writer.write
@@ -182,9 +203,33 @@ class RecorderNode(Node):
             def callback(payload: bytes) -> None:
                 write(connection, clock.now().nanoseconds, payload)
 
-        self.subscriptions_by_topic[resolved] = self.create_subscription(
+        return callback
+
+    def _subscribe(self, topic: str, message_class: type, callback: Callable[[bytes], None]) -> None:
+        self.subscriptions_by_topic[self.resolve_topic_name(topic)] = self.create_subscription(
             message_class, topic, callback, RECORDER_QOS, raw=True
         )
+
+    def deadline_ns(self) -> int | None:
+        """Spinner: while /clock waits for the other topics' publishers, when to look again."""
+        return self._next_publisher_check_ns if self._deferred is not None else None
+
+    def on_deadline(self, now_ns: int) -> None:
+        """Spinner: subscribe /clock once every other recorded topic has a publisher; say what is missing."""
+        missing = [t for t, s in self.subscriptions_by_topic.items() if s.get_publisher_count() < 1]
+        if not missing:
+            topic, message_class, callback = self._deferred
+            self._deferred = None
+            self._subscribe(topic, message_class, callback)
+            self.get_logger().info(f"every recorded topic has a publisher; subscribed {topic}")
+            return
+        if not self._waiting_logged and now_ns - self._waiting_since_ns >= PUBLISHER_WAIT_LOG_NS:
+            self._waiting_logged = True
+            self.get_logger().info(
+                f"waiting for a publisher on {', '.join(missing)} before subscribing {TOPIC_CLOCK} "
+                "(a lockstep plant starts once the recorder reads every topic)"
+            )
+        self._next_publisher_check_ns = now_ns + PUBLISHER_POLL_NS
 
     def _topics_at(self, stamp_ns: int) -> set[str]:
         return {topic for topic, latest in self.latest_stamp_ns.items() if latest >= stamp_ns}
@@ -204,7 +249,11 @@ class RecorderNode(Node):
         """
         stamps = self.latest_stamp_ns
         subscriptions = self.subscriptions_by_topic
-        publishing = {topic for topic in self.stamped_topics if subscriptions[topic].get_publisher_count()}
+        publishing = {
+            topic
+            for topic in self.stamped_topics
+            if topic in subscriptions and subscriptions[topic].get_publisher_count()
+        }
         if not publishing <= stamps.keys():
             return False
         live = [stamps[topic] for topic in publishing]  # a topic whose writer is gone sends no more

@@ -389,3 +389,51 @@ def test_invalid_parameters_are_refused_in_one_line_before_any_bag_exists(
     output = recorder.stdout.read().strip()
     assert output.startswith(message) and "\n" not in output
     assert not (tmp_path / "bag").exists()
+
+
+@pytest.mark.timeout(90)
+def test_with_wait_for_publishers_the_clock_reader_comes_once_every_other_topic_has_a_writer(
+    tmp_path: Path, processes: Processes
+) -> None:
+    """A lockstep plant waits for its /clock readers, so this holds t = 0 until the recorder hears all.
+
+    The writers here are the test's own; /surge/thrust_cmd's comes 3 s late, like a user's controller that
+    starts after the graph (or that DDS discovery matches late).
+    """
+    import rclpy
+    from geometry_msgs.msg import TwistStamped, WrenchStamped
+    from rosgraph_msgs.msg import Clock
+
+    from surge_sil.nodes.wire import BENCH_QOS
+
+    recorder = processes.recorder(tmp_path / "bag", "wait_for_publishers:=true")
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(processes.env["ROS_DOMAIN_ID"]))
+    try:
+        node = rclpy.create_node("test_recorder_writers", context=context)
+        types = {"/clock": Clock, "/surge/thrust_cmd": WrenchStamped, "/surge/disturbance": WrenchStamped}
+        writers = {
+            topic: node.create_publisher(types.get(topic, TwistStamped), topic, BENCH_QOS)
+            for topic in BENCH_TOPICS
+            if topic != "/surge/thrust_cmd"
+        }
+        others = [writer for topic, writer in writers.items() if topic != "/clock"]
+        deadline = time.monotonic() + 20
+        while any(w.get_subscription_count() < 1 for w in others) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert all(w.get_subscription_count() == 1 for w in others), "the recorder never matched"
+        time.sleep(3.0)  # the recorder's topics but one have writers: still no /clock reader
+        assert writers["/clock"].get_subscription_count() == 0
+        late = node.create_publisher(WrenchStamped, "/surge/thrust_cmd", BENCH_QOS)
+        deadline = time.monotonic() + 20
+        while writers["/clock"].get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert writers["/clock"].get_subscription_count() == 1
+        assert late.get_subscription_count() == 1
+    finally:
+        rclpy.shutdown(context=context)
+    recorder.send_signal(signal.SIGINT)
+    assert recorder.wait(timeout=20) == 0
+    log = recorder.stdout.read()
+    assert "waiting for a publisher on /surge/thrust_cmd before subscribing /clock" in log
+    assert "every recorded topic has a publisher; subscribed /clock" in log

@@ -7,6 +7,7 @@ arguments give the RunSpec ``surge-sil run`` builds, and each node gets the para
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -118,3 +119,16 @@ def test_a_failing_nodes_reason_is_its_last_error_line_or_the_signal() -> None:
     assert exit_reason(7, line) == line
     assert exit_reason(-9, None) == "killed by SIGKILL"
     assert exit_reason(2, None) == "no error line on stderr"
+
+
+def test_the_recorder_waits_for_writers_this_package_does_not_run_in_lockstep_only(tmp_path: Path) -> None:
+    """A user's controller waits for no reader; the recorder then holds t = 0 through its /clock reader."""
+
+    def waits(spec: RunSpec) -> bool:
+        return node_parameters(spec, report_file=None)["recorder_node"]["wait_for_publishers"]
+
+    assert not waits(spec_of(tmp_path))  # every writer is ours and waits for the recorder itself
+    assert waits(spec_of(tmp_path, controller="external"))
+    assert not waits(spec_of(tmp_path, controller="external", mode="realtime"))  # no lockstep t = 0 to hold
+    own_command = replace(spec_of(tmp_path), executables={"controller_node": ["my_controller"]})
+    assert waits(own_command)
