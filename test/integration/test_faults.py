@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 import time
+import xml.etree.ElementTree as ElementTree
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -214,6 +215,22 @@ def wait_until(condition: object, timeout: float, step: float = 0.02) -> bool:
     return bool(condition())
 
 
+def unrepaired_tail(real_time_factor: float) -> int:
+    """How many of a SIGKILLed writer's last samples a reader may never get, at this lockstep pace.
+
+    The kill can land between the writer's sends to its readers (one gets u_k, another not), and a
+    sample a busy reader dropped in transit waits for a repair that only the writer could send: one
+    heartbeat period plus the NACK suppression of the package's Fast DDS profile (50 + 50 ms) of samples.
+    """
+    times = ElementTree.parse(ROOT / "config" / "fastdds_sil.xml").getroot()
+    horizon_s = sum(
+        int(element.findtext("{*}sec")) + int(element.findtext("{*}nanosec")) / 1e9
+        for element in times.iter()
+        if element.tag.split("}")[-1] in ("heartbeatPeriod", "nackSupressionDuration")
+    )
+    return 1 + math.ceil(horizon_s * real_time_factor / DT)
+
+
 def bag_series(path: Path) -> dict[str, list[tuple[int, float]]]:
     """(stamp ns, x) per topic, read back with rosbags' own deserializer (independent of our codec)."""
     series: dict[str, list[tuple[int, float]]] = {}
@@ -317,14 +334,13 @@ def test_controller_sigkill_in_lockstep_names_the_topic_and_the_bag_is_finalised
     series = bag_series(bag)
     commands, speeds = series["/surge/thrust_cmd"], series["/surge/true_speed"]
     # every command the recorder got before the controller died is in the bag, with no gap, and so is
-    # every y_k. A SIGKILL can land between a writer's sends to its three readers (plant, recorder, this
-    # listener), so each may lack the very last u_k that another got (CI once: bag 2.535 s, listener
-    # 2.530 s): the bag's last command is the listener's last or its neighbour, and the plant published
-    # y_{k+1} for every u_k it got, so speeds outnumber commands by 1, or by 0 or 2 when the plant or the
-    # recorder alone missed that last u_k.
+    # every y_k. The plant publishes y_(k+1) for every u_k it gets, so speeds outnumber commands by one,
+    # give or take the controller's last few samples that one of its readers never got (CI: bag 2.535 s
+    # and this listener 2.530 s; 729 speeds for 727 commands): see unrepaired_tail.
+    tail = unrepaired_tail(5.0)
     last_seen = listener.messages("/surge/thrust_cmd")[-1][1]
-    assert abs(commands[-1][0] - last_seen) <= 5_000_000
-    assert len(speeds) - len(commands) in (0, 1, 2)
+    assert abs(commands[-1][0] - last_seen) <= tail * 5_000_000
+    assert 0 <= len(speeds) - len(commands) <= tail + 1
     assert [s for s, _ in commands] == [k * 5_000_000 for k in range(len(commands))]
     assert recorder.returncode == 0
 
@@ -705,7 +721,7 @@ def test_surge_sil_run_fails_in_one_line_when_the_controller_dies_and_keeps_the_
     assert not _children(run.pid)
     series = bag_series(bag)
     commands, speeds = series["/surge/thrust_cmd"], series["/surge/true_speed"]
-    assert 0 < len(commands) < 10_001 and len(speeds) == len(commands) + 1
+    assert 0 < len(commands) < 10_001 and 0 <= len(speeds) - len(commands) <= unrepaired_tail(2.0) + 1
 
 
 # --- the real-robot preset ---------------------------------------------------------------------------
