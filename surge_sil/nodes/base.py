@@ -26,7 +26,7 @@ from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, StampedCodec, decode_clock
 from surge_sil.nodes._rclpy_compat import remove_time_source_clock_reader
 from surge_sil.nodes.parameters import NodeFailure, declare
-from surge_sil.nodes.spinning import Spinner, exit_process, init_ros
+from surge_sil.nodes.spinning import Spinner, arm_stop_watchdog, exit_process, init_ros
 from surge_sil.nodes.wire import BENCH_QOS
 
 __all__ = [
@@ -314,6 +314,7 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
     spinner = Spinner([node], stops, batch_s=node.spin_batch_s)
     try:
         spinner.spin_until(lambda: node.finished)
+        arm_stop_watchdog()
         if not node.finished:  # stopped by a signal: handle what already arrived, then send what is computed
             spinner.drain()
         node.complete_pending()

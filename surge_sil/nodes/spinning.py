@@ -8,6 +8,7 @@ on a slow path. ``init_ros`` turns rclpy's own signal handling off so a signal e
 from __future__ import annotations
 
 import atexit
+import faulthandler
 import os
 import signal
 import sys
@@ -28,9 +29,11 @@ from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take, rcl_error
 
 __all__ = [
     "SLOW_POLL_NS",
+    "STOP_WATCHDOG_S",
     "RosArgumentsError",
     "Spinner",
     "StopRequests",
+    "arm_stop_watchdog",
     "exit_process",
     "init_ros",
     "stop_requests",
@@ -38,6 +41,10 @@ __all__ = [
 
 #: Period of the slow path (parameter services, QoS events) and the longest single wait [ns].
 SLOW_POLL_NS = 50_000_000
+#: Longest a node may take from the end of its run (or a stop request) to its exit [s]; past it, every
+#: thread's stack goes to stderr and the process exits 1 instead of hanging (CI once: a node alive 30 s
+#: after SIGINT, with nothing in its log).
+STOP_WATCHDOG_S = 10.0
 
 
 class RosArgumentsError(SurgeSilError):
@@ -242,6 +249,14 @@ def init_ros(args: Sequence[str] | None = None) -> StopRequests:
     except rcl_error() as error:  # e.g. an unreadable --params-file: one line, not a traceback
         raise RosArgumentsError(f"ROS arguments: {str(error).split(', at ')[0]}") from None
     return stops
+
+
+def arm_stop_watchdog(timeout_s: float = STOP_WATCHDOG_S) -> None:
+    """From now on, a process still alive ``timeout_s`` later dumps every thread's stack and exits 1.
+
+    faulthandler's timer is a C thread: it fires even when the main thread is stuck in a DDS call.
+    """
+    faulthandler.dump_traceback_later(timeout_s, exit=True)
 
 
 def exit_process(code: int) -> NoReturn:
