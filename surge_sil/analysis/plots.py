@@ -21,6 +21,16 @@ MAX_POINTS = 20000  # full-run panels are decimated to at most this many points 
 ZOOM_SECONDS = 3.0
 LINE_STYLES = ("-", "--", "-.")
 FIGURE_NAMES = ("speed", "error", "command", "disturbance")
+#: Panel heights and margins (fractions of the figure). Fixed, not constrained layout, which measured every
+#: label of every figure again and cost ~0.15 s a figure: a third of a campaign report's figures.
+FIXED_LAYOUT = {
+    "height_ratios": [3, 2],
+    "left": 0.085,
+    "right": 0.985,
+    "top": 0.955,
+    "bottom": 0.065,
+    "hspace": 0.3,
+}
 
 
 def _decimate(t: np.ndarray, values: np.ndarray, limit: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -57,9 +67,7 @@ def _figure(runs: Sequence[Run], title: str, ylabel: str, signal, reference: boo
     import matplotlib.pyplot as plt
 
     zoom = _zoom_seconds(runs)
-    figure, (full, detail) = plt.subplots(
-        2, 1, figsize=(10, 7.5), gridspec_kw={"height_ratios": [3, 2]}, constrained_layout=True
-    )
+    figure, (full, detail) = plt.subplots(2, 1, figsize=(10, 7.5), gridspec_kw=FIXED_LAYOUT)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     # the smoothest command is drawn on top, so noisy runs do not hide it; styles tell identical runs apart
     roughness = sorted(range(len(runs)), key=lambda i: -runs[i].metrics["du2"])
