@@ -1,32 +1,40 @@
-"""One attempt of one run, in its own process: run the graph, score the bag, check it against ``sampled``.
+"""A campaign worker: attempts one after another, each run through the graph, scored, checked.
 
-``python -m surge_sil.campaign.child JOB.json RESULT.json BAG LOGDIR`` (started by runner.py with the
-run's ROS_DOMAIN_ID). ``_run_graph`` is the campaign's one use of the graph API; the bag is scored with
-the analyzer (surge_sil.analysis.analyzer) and compared with ``simulate --mode sampled`` for the seed.
-Exit 0 ok, 2 bad input (no retry), 7 the run failed, 130 interrupted; the result JSON says the same.
+``python -m surge_sil.campaign.child`` (started by runner.py with its slot's ROS_DOMAIN_ID) keeps its
+imports and one fork server for all its attempts, so a run after the first starts as a warm
+``surge-sil run --controller all`` run does. Each request on stdin is one JSON line ``{"job", "result",
+"bag", "logs"}`` (paths); while the attempt runs, the worker's stdout and stderr go to
+``LOGDIR/worker.log``; it answers with one line on its original stdout: the attempt's code (0 ok, 2 bad
+input: no retry, 7 the run failed, 130 interrupted), which the result JSON says too. It ends at EOF, or
+after an interrupted attempt. ``_run_graph`` is the campaign's one use of the graph API; the bag is scored
+with the analyzer (surge_sil.analysis.analyzer) and compared with ``simulate --mode sampled`` for the seed.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
 from surge_sil.campaign.model import RunJob
 from surge_sil.errors import ExitCode
 
-__all__ = ["DETERMINISM_RTOL", "determinism_check", "main", "run_attempt"]
+__all__ = ["DETERMINISM_RTOL", "attempt", "determinism_check", "main", "run_attempt", "serve"]
 
 #: The determinism gate: bag vs ``simulate --mode sampled``, relative to each signal's range (metrics:
 #: relative to max(|value|, 1 unit): a metric near 0, e.g. a 1e-5 % overshoot, is not held to 1e-9 of itself).
 DETERMINISM_RTOL = 1e-9
 
 
-def _run_graph(job: RunJob, config: Any, config_files: Sequence[Path], bag: Path, logs: Path) -> str:
+def _run_graph(
+    job: RunJob, config: Any, config_files: list[Path], bag: Path, logs: Path, fork_server: Any
+) -> str:
     """Run the job's graph once (the campaign's only use of the graph API); its CPU placement line.
 
     Raises the graph's GraphError when a node dies, times out or cannot start.
@@ -51,7 +59,7 @@ def _run_graph(job: RunJob, config: Any, config_files: Sequence[Path], bag: Path
         cpu_affinity=job.cpu_affinity,
         executables={"controller_node": job.command} if job.command else {},
     )
-    return run(spec, compose=job.compose).placement
+    return run(spec, compose=job.compose, fork_server=fork_server).placement
 
 
 def determinism_check(job: RunJob, config: Any, run: Any) -> dict[str, Any]:
@@ -94,8 +102,8 @@ def determinism_check(job: RunJob, config: Any, run: Any) -> dict[str, Any]:
     }
 
 
-def run_attempt(job: RunJob, bag: Path, logs: Path) -> dict[str, Any]:
-    """The child's work: write the parameter files, run the graph, score the bag, check determinism."""
+def run_attempt(job: RunJob, bag: Path, logs: Path, fork_server: Any = None) -> dict[str, Any]:
+    """One attempt's work: write the parameter files, run the graph, score the bag, check determinism."""
     from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
     from surge_sil.core.config import load_config
 
@@ -106,7 +114,7 @@ def run_attempt(job: RunJob, bag: Path, logs: Path) -> dict[str, Any]:
         (params / name).write_text(text)
         paths.append((params / name).resolve())
     config = load_config(paths[: job.base_files], extra=paths[job.base_files :])
-    placement = _run_graph(job, config, paths, bag, logs)
+    placement = _run_graph(job, config, paths, bag, logs, fork_server)
     run = analyze_bag(bag, AnalysisOptions())
     if job.mode == "lockstep" and run.y.size != job.samples:
         return {
@@ -121,15 +129,14 @@ def run_attempt(job: RunJob, bag: Path, logs: Path) -> dict[str, Any]:
     }
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry of one attempt: ``JOB.json RESULT.json BAG LOGDIR``; exit 0 ok, 2 bad input, 7 failed, 130."""
+def attempt(job_file: Path, result_file: Path, bag: Path, logs: Path, fork_server: Any = None) -> int:
+    """Run the attempt ``job_file`` describes and write ``result_file``; its code (0, 2, 7 or 130)."""
     from surge_sil.core.errors import ConfigError, SurgeSilError, UnknownNameError
 
-    job_file, result_file, bag, logs = (Path(a) for a in (argv if argv is not None else sys.argv[1:]))
     job = RunJob.from_json(json.loads(job_file.read_text()))
     code: int = ExitCode.OK
     try:
-        data = run_attempt(job, bag, logs)
+        data = run_attempt(job, bag, logs, fork_server)
         code = 0 if data["status"] == "ok" else ExitCode.GRAPH_FAILED
     except KeyboardInterrupt:
         data, code = {"status": "interrupted"}, ExitCode.INTERRUPTED
@@ -140,10 +147,70 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as error:  # noqa: BLE001 - a bug: say what it was in the run's failure line
         data = {"status": "failed", "reason": f"internal error: {type(error).__name__}: {error}"}
         code = ExitCode.GRAPH_FAILED
+    data["worker"] = os.getpid()  # which warm worker ran it (one per slot), and its fork server
+    data["fork_server"] = fork_server.process.pid if fork_server is not None else None
     result_file.write_text(json.dumps(data, default=float))
     if data.get("reason"):
         print(data["reason"], file=sys.stderr)
     return code
+
+
+@contextmanager
+def _output_to(log: Path) -> Iterator[None]:
+    """While the block runs, file descriptors 1 and 2 (this process's and its children's) write to ``log``."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with log.open("ab") as target:
+        os.dup2(target.fileno(), 1)
+        os.dup2(target.fileno(), 2)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        os.close(saved[0])
+        os.close(saved[1])
+
+
+def serve(requests: IO[str], replies: IO[str]) -> int:
+    """Answer attempt requests until EOF or an interrupted attempt (see the module docstring)."""
+    import surge_sil.analysis.analyzer
+    import surge_sil.core.simulate  # noqa: F401 - see below
+    from surge_sil.graph.launcher import start_fork_server
+
+    # What the attempts import is imported first: the server copies this process's environment, and a run
+    # forks from it only while the two match (threadpoolctl, which the simulator imports, sets
+    # KMP_DUPLICATE_LIB_OK; imported later, it made every run start a server of its own).
+    server = start_fork_server()  # it imports while the first request is on its way
+    try:
+        for line in requests:
+            request = json.loads(line)
+            if server is not None and server.process.poll() is not None:  # it died: the next run needs one
+                server.close()
+                server = start_fork_server()
+            paths = [Path(request[key]) for key in ("job", "result", "bag", "logs")]
+            with _output_to(paths[3] / "worker.log"):
+                code = attempt(*paths, fork_server=server)
+            replies.write(f"{code}\n")
+            replies.flush()
+            if code == ExitCode.INTERRUPTED:
+                return code
+    except KeyboardInterrupt:  # between attempts: nothing is running
+        return ExitCode.INTERRUPTED
+    finally:
+        if server is not None:
+            server.close()
+    return 0
+
+
+def main() -> int:
+    """Entry of a worker: requests on stdin, replies on the stdout it started with (its output elsewhere)."""
+    replies = os.fdopen(os.dup(1), "w")
+    os.dup2(2, 1)  # a stray print between attempts must not corrupt the replies
+    return serve(sys.stdin, replies)
 
 
 if __name__ == "__main__":

@@ -1,11 +1,13 @@
 """Where the runs execute: N at once on this machine, or on a Dask distributed cluster.
 
-Locally, a pool of ``jobs`` threads each drives one run at a time (the graph itself is child processes,
-so threads are enough). On Dask, each task runs the same ``execute`` on a worker, in a domain claimed on
-that worker's machine, into a scratch directory, and returns the run's result together with its bag and
-logs as bytes: the client writes them into --out exactly where a local run would have. Shipping the
-bag (0.1-2 MB per run) instead of a path means the cluster needs no shared file system, resuming and the
-report see one --out whatever ran the runs, and the metrics come from the same bag either way.
+Locally, a pool of ``jobs`` threads each drives one run at a time on its own warm worker process
+(runner.Workers; the graph itself is child processes, so threads are enough). On Dask, each task runs the
+same ``execute`` on a worker, with a worker process of its own in a domain claimed on that machine (cold:
+its imports and fork server are not kept from task to task), into a scratch directory, and returns the
+run's result together with its bag and logs as bytes: the client writes them into --out exactly where a
+local run would have. Shipping the bag (0.1-2 MB per run) instead of a path means the cluster needs no
+shared file system, resuming and the report see one --out whatever ran the runs, and the metrics come
+from the same bag either way.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pathlib import Path
 
 from surge_sil.campaign.domains import DomainRange, parse_domains
 from surge_sil.campaign.model import RunJob, RunResult
-from surge_sil.campaign.runner import ActiveRuns, execute
+from surge_sil.campaign.runner import ActiveRuns, Workers, execute
 from surge_sil.campaign.store import run_dir
 
 __all__ = ["RunsInterruptedError", "run_local", "run_on_dask"]
@@ -43,10 +45,12 @@ def run_local(
     """Run ``jobs``, ``parallel`` at a time, here; Ctrl-C interrupts every running attempt and raises."""
     active = ActiveRuns()
     results: list[RunResult] = []
-    with ThreadPoolExecutor(max_workers=max(1, parallel), thread_name_prefix="surge-sil-run") as pool:
+    with (
+        Workers(domains, active) as workers,
+        ThreadPoolExecutor(max_workers=max(1, parallel), thread_name_prefix="surge-sil-run") as pool,
+    ):
         pending: set[Future[RunResult]] = {
-            pool.submit(execute, job, job.key.bag(out), run_dir(out, job.key), domains, active)
-            for job in jobs
+            pool.submit(execute, job, job.key.bag(out), run_dir(out, job.key), workers) for job in jobs
         }
         try:
             while pending:
@@ -74,7 +78,8 @@ def remote_execute(job: RunJob, domains: str) -> tuple[RunResult, dict[str, byte
     """A Dask task: run the cell on this worker and return its result with the bag and logs as bytes."""
     with tempfile.TemporaryDirectory(prefix="surge_sil_campaign_") as scratch:
         bag, logs = Path(scratch) / "bag", Path(scratch) / "run"
-        result = execute(job, bag, logs, parse_domains(domains))
+        with Workers(parse_domains(domains), ActiveRuns()) as workers:
+            result = execute(job, bag, logs, workers)
         files = {f"bag/{p.relative_to(bag)}": p.read_bytes() for p in bag.rglob("*") if p.is_file()}
         files |= {f"run/{p.relative_to(logs)}": p.read_bytes() for p in logs.rglob("*") if p.is_file()}
     return result, files

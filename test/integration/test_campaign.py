@@ -138,6 +138,11 @@ def test_matrix_with_two_jobs_gives_a_bag_and_a_junit_case_per_run_in_parity_wit
     low, high = map(int, campaign_domains().split("-"))
     assert {run["domain"] for run in runs.values()} <= set(range(low, high + 1))
     assert domain_processes() == []
+    # one warm worker per slot (--jobs 2) ran all of its slot's runs, each slot in a domain of its own
+    attempts = [json.loads((out / "_runs" / name / "attempt1" / "result.json").read_text()) for name in names]
+    assert len({attempt["worker"] for attempt in attempts}) == 2
+    assert len({attempt["fork_server"] for attempt in attempts}) == 2  # and forked every run's nodes
+    assert len({run["domain"] for run in runs.values()}) == 2
 
 
 @pytest.mark.timeout(420)
@@ -282,6 +287,34 @@ def test_a_killed_node_is_retried_and_a_rerun_runs_nothing(tmp_path: Path, surge
     rerun = campaign(surge_sil, *argv)
     assert rerun.returncode == 0, rerun.stderr
     assert "2 of 2 runs already complete" in rerun.stderr and "(0 run now)" in rerun.stderr
+
+
+@pytest.mark.timeout(300)
+def test_a_killed_worker_fails_its_attempt_and_a_new_worker_runs_the_retry(tmp_path: Path) -> None:
+    """The slot's warm worker itself dies (SIGKILL, an OOM kill): its nodes stop, the run is retried."""
+    out = tmp_path / "worker"
+    command = [sys.executable, "-m", "surge_sil.cli", "campaign", "--controller", "mrc", "--seeds", "0:2"]
+    command += ["--scenario", "nominal", "--duration", "4", "--real-time-factor", "2", "--out", str(out)]
+    command += ["--domains", campaign_domains(), "--progress", "lines"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for_loop(out, "nominal/mrc/seed0")
+        killed = _node_pid("surge_sil.campaign.child")
+        os.kill(killed, signal.SIGKILL)
+        _, stderr = process.communicate(timeout=240)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == 0, stderr
+    runs = runs_of(out)
+    assert [run["status"] for run in runs.values()] == ["ok", "ok"]
+    (failure,) = runs["nominal/mrc/seed0"]["attempts"]
+    assert "the campaign worker process died" in failure
+    retry = json.loads((out / "_runs" / "nominal" / "mrc" / "seed0" / "attempt2" / "result.json").read_text())
+    assert retry["worker"] != killed
+    assert runs["nominal/mrc/seed0"]["metrics"] == runs["nominal/mrc/seed1"]["metrics"]
+    assert domain_processes() == []
 
 
 @pytest.mark.timeout(300)
