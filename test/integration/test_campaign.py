@@ -249,6 +249,26 @@ def _node_pid(name: str) -> int:
     raise AssertionError(f"no {name} running")
 
 
+def interrupted_campaign(
+    argv: list[str], cells: tuple[str, ...], act: Callable[[subprocess.Popen[str]], None], timeout: float
+) -> tuple[int, str]:
+    """A campaign command; ``act`` on it once every cell in ``cells`` is in its loop; (exit code, stderr)."""
+    command = [sys.executable, "-m", "surge_sil.cli", "campaign", *argv]
+    command += ["--domains", campaign_domains(), "--progress", "lines"]
+    out = Path(argv[argv.index("--out") + 1])
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for cell in cells:
+            _wait_for_loop(out, cell)
+        act(process)
+        _, stderr = process.communicate(timeout=timeout)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    return process.returncode, stderr
+
+
 @pytest.mark.timeout(300)
 def test_a_killed_node_is_retried_and_a_rerun_runs_nothing(tmp_path: Path, surge_sil) -> None:
     out = tmp_path / "fault"
@@ -265,18 +285,13 @@ def test_a_killed_node_is_retried_and_a_rerun_runs_nothing(tmp_path: Path, surge
         str(out),
     ]
     # Paced at 2x real time so that the loop runs for 2 s: long enough to kill a node inside it.
-    command = [sys.executable, "-m", "surge_sil.cli", "campaign", *argv, "--real-time-factor", "2"]
-    command += ["--domains", campaign_domains(), "--progress", "lines"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        _wait_for_loop(out, "nominal/mrc/seed0")
-        os.kill(_node_pid("sensor_node"), signal.SIGKILL)
-        stdout, stderr = process.communicate(timeout=240)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
-    assert process.returncode == 0, stderr
+    code, stderr = interrupted_campaign(
+        [*argv, "--real-time-factor", "2"],
+        ("nominal/mrc/seed0",),
+        lambda _: os.kill(_node_pid("sensor_node"), signal.SIGKILL),
+        timeout=240,
+    )
+    assert code == 0, stderr
     assert "nominal/mrc/seed0: ok after 1 failed attempt(s)" in stderr
     assert "sensor_node exited with code -9" in stderr
     runs = runs_of(out)
@@ -293,26 +308,22 @@ def test_a_killed_node_is_retried_and_a_rerun_runs_nothing(tmp_path: Path, surge
 def test_a_killed_worker_fails_its_attempt_and_a_new_worker_runs_the_retry(tmp_path: Path) -> None:
     """The slot's warm worker itself dies (SIGKILL, an OOM kill): its nodes stop, the run is retried."""
     out = tmp_path / "worker"
-    command = [sys.executable, "-m", "surge_sil.cli", "campaign", "--controller", "mrc", "--seeds", "0:2"]
-    command += ["--scenario", "nominal", "--duration", "4", "--real-time-factor", "2", "--out", str(out)]
-    command += ["--domains", campaign_domains(), "--progress", "lines"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        _wait_for_loop(out, "nominal/mrc/seed0")
-        killed = _node_pid("surge_sil.campaign.child")
-        os.kill(killed, signal.SIGKILL)
-        _, stderr = process.communicate(timeout=240)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
-    assert process.returncode == 0, stderr
+    argv = ["--controller", "mrc", "--seeds", "0:2", "--scenario", "nominal", "--duration", "4"]
+    killed: list[int] = []
+
+    def kill_the_worker(_: subprocess.Popen[str]) -> None:
+        killed.append(_node_pid("surge_sil.campaign.child"))
+        os.kill(killed[0], signal.SIGKILL)
+
+    argv += ["--real-time-factor", "2", "--out", str(out)]
+    code, stderr = interrupted_campaign(argv, ("nominal/mrc/seed0",), kill_the_worker, timeout=240)
+    assert code == 0, stderr
     runs = runs_of(out)
     assert [run["status"] for run in runs.values()] == ["ok", "ok"]
     (failure,) = runs["nominal/mrc/seed0"]["attempts"]
     assert "the campaign worker process died" in failure
     retry = json.loads((out / "_runs" / "nominal" / "mrc" / "seed0" / "attempt2" / "result.json").read_text())
-    assert retry["worker"] != killed
+    assert retry["worker"] != killed[0]
     assert runs["nominal/mrc/seed0"]["metrics"] == runs["nominal/mrc/seed1"]["metrics"]
     assert domain_processes() == []
 
@@ -320,20 +331,11 @@ def test_a_killed_worker_fails_its_attempt_and_a_new_worker_runs_the_retry(tmp_p
 @pytest.mark.timeout(300)
 def test_ctrl_c_stops_every_run_finalises_the_bags_and_exits_130(tmp_path: Path) -> None:
     out = tmp_path / "interrupted"
-    command = [sys.executable, "-m", "surge_sil.cli", "campaign", "--controller", "mrc,imc", "--seeds", "0"]
-    command += ["--duration", "8", "--real-time-factor", "1", "--jobs", "2", "--out", str(out)]
-    command += ["--domains", campaign_domains(), "--progress", "lines"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        _wait_for_loop(out, "nominal/mrc/seed0")
-        _wait_for_loop(out, "nominal/imc/seed0")
-        process.send_signal(signal.SIGINT)
-        _, stderr = process.communicate(timeout=120)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
-    assert process.returncode == 130, stderr
+    argv = ["--controller", "mrc,imc", "--seeds", "0", "--duration", "8", "--real-time-factor", "1"]
+    argv += ["--jobs", "2", "--out", str(out)]
+    cells = ("nominal/mrc/seed0", "nominal/imc/seed0")
+    code, stderr = interrupted_campaign(argv, cells, lambda p: p.send_signal(signal.SIGINT), timeout=120)
+    assert code == 130, stderr
     assert "interrupted" in stderr
     for cell in ("nominal/mrc/seed0", "nominal/imc/seed0"):
         assert (out / cell / "metadata.yaml").is_file(), cell  # the recorder finalised what it had
