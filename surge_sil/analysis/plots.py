@@ -6,6 +6,7 @@ report can embed them and ``--plots DIR`` can write them.
 
 from __future__ import annotations
 
+import contextlib
 import io
 from collections.abc import Sequence
 
@@ -15,7 +16,7 @@ from surge_sil.analysis.analyzer import Run
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import TOPIC_DISTURBANCE
 
-__all__ = ["FIGURE_NAMES", "make_figures"]
+__all__ = ["FIGURE_NAMES", "make_figures", "preload"]
 
 MAX_POINTS = 20000  # full-run panels are decimated to at most this many points per line
 ZOOM_SECONDS = 3.0
@@ -106,6 +107,18 @@ def _figure(runs: Sequence[Run], title: str, ylabel: str, signal, reference: boo
     figure.savefig(buffer, format="png", dpi=110)
     plt.close(figure)
     return buffer.getvalue()
+
+
+def preload() -> None:
+    """Import matplotlib (Agg) ahead of the figures, e.g. in a thread while runs go on (~0.5 s).
+
+    Any failure is left to ``make_figures``, which reports it in one line.
+    """
+    with contextlib.suppress(Exception):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
 
 
 def make_figures(runs: Sequence[Run]) -> dict[str, bytes]:

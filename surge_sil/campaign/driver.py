@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,6 +67,12 @@ class CampaignOutcome:
         raise KeyError(f"{scenario}/{controller}/seed{seed}")
 
 
+def _preload_plots() -> None:
+    from surge_sil.analysis.plots import preload
+
+    preload()
+
+
 def run_campaign(
     plan: Plan,
     *,
@@ -103,6 +110,9 @@ def run_campaign(
             on_result(result)
 
     interrupted = False
+    # the report's matplotlib import overlaps the runs instead of coming after the last one
+    preloading = threading.Thread(target=_preload_plots, name="surge-sil-plots", daemon=True)
+    preloading.start()
     try:
         if plan.scheduler:
             ran = run_on_dask(todo, plan.out, scheduler=plan.scheduler, domains=domains, on_result=finished)
@@ -126,5 +136,6 @@ def run_campaign(
     mean_cases = baseline is not None or any(t.on_mean for t in thresholds)
     write_campaign_json(plan.out / CAMPAIGN_FILE, plan, results, summary, failures)
     write_junit(plan.out / JUNIT_FILE, plan, results, failures, mean_cases=mean_cases)
+    preloading.join()
     write_report(plan.out / REPORT_FILE, plan, results, summary, failures)
     return CampaignOutcome(plan, results, summary, failures, notes, interrupted, ran=len(ran))
