@@ -138,8 +138,7 @@ def _read_line(process: subprocess.Popen[bytes], timeout_s: float, active: Activ
     while not line.endswith(b"\n"):
         if time.monotonic() > deadline:
             return "timed out"
-        if active.stop.is_set():
-            _wait_or_kill(process)
+        if active.stop.is_set():  # the campaign's interrupt has signalled it; Worker._lost waits for it
             return "interrupted"
         ready, _, _ = select.select([stream], [], [], 0.05)
         if ready:
