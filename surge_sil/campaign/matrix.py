@@ -26,7 +26,7 @@ from typing import Any
 import yaml
 
 from surge_sil.campaign.model import CampaignError, Entry, Plan, RunJob
-from surge_sil.core.config import CONFIG_FILES, SilConfig, default_config_files, load_config
+from surge_sil.core.config import CONFIG_FILES, SilConfig, default_config_files, load_config, load_yaml
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
 
 __all__ = ["build_jobs", "load_campaign_file", "parse_entries", "parse_seeds", "parse_tolerances"]
@@ -186,7 +186,7 @@ def _resolve(path: Path, base: Path | None) -> Path:
 def load_campaign_file(path: Path) -> dict[str, Any]:
     """The campaign file as Plan fields (paths resolved against its directory); refuses unknown keys."""
     try:
-        data = yaml.safe_load(path.read_text())
+        data = load_yaml(path.read_text())
     except OSError as error:
         raise CampaignError(f"{path}: cannot read the campaign file ({error.strerror})") from None
     except yaml.YAMLError as error:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable, Iterable
-from importlib.metadata import entry_points
 from typing import Any
 
 from surge_sil.core.errors import DesignError, UnknownNameError
@@ -48,6 +47,8 @@ BUILTIN_LAWS: dict[str, dict[str, str]] = {
 
 def plugin_designers() -> dict[str, Callable[..., Any]]:
     """Designers registered in the entry-point group by law name (built-in names left out, first one wins)."""
+    from importlib.metadata import entry_points  # lazy: ~25 ms of imports that built-in laws never need
+
     designers: dict[str, Callable[..., Any]] = {}
     for entry in entry_points(group=ENTRY_POINT_GROUP):
         if entry.name not in BUILTIN_LAWS and entry.name not in designers:

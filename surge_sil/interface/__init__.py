@@ -1,68 +1,46 @@
-"""The wire contract of the bench: topics, message types, CDR codecs and run metadata (no rclpy)."""
+"""The wire contract of the bench: topics, message types, CDR codecs and run metadata (no rclpy).
 
-from surge_sil.interface.codecs import (
-    FIXED_LAYOUTS,
-    NS_PER_S,
-    StampedCodec,
-    cdr_frame_id,
-    cdr_stamp_ns,
-    decode_clock,
-    decode_fixed,
-    encode_clock,
-)
-from surge_sil.interface.metadata import METADATA_PREFIX, RunMetadata
-from surge_sil.interface.topics import (
-    CLOCK,
-    CONTROLLER_INPUTS,
-    DEFAULT_FIELDS,
-    FLOAT64,
-    FRAME_ID,
-    HEADER,
-    ODOMETRY,
-    TIME,
-    TOPIC_CLOCK,
-    TOPIC_DISTURBANCE,
-    TOPIC_MEASURED_SPEED,
-    TOPIC_REFERENCE,
-    TOPIC_THRUST_CMD,
-    TOPIC_TRUE_SPEED,
-    TOPIC_TYPES,
-    TOPICS,
-    TWIST_STAMPED,
-    WRENCH_STAMPED,
-    Topic,
-    readers_of,
-)
+Submodules load on first use: the topic names must not pull numpy (the codecs' arrays) into the CLI
+before it has started its fork server.
+"""
 
-__all__ = [
-    "CLOCK",
-    "CONTROLLER_INPUTS",
-    "DEFAULT_FIELDS",
-    "FIXED_LAYOUTS",
-    "FLOAT64",
-    "FRAME_ID",
-    "HEADER",
-    "METADATA_PREFIX",
-    "NS_PER_S",
-    "ODOMETRY",
-    "TIME",
-    "TOPICS",
-    "TOPIC_CLOCK",
-    "TOPIC_DISTURBANCE",
-    "TOPIC_MEASURED_SPEED",
-    "TOPIC_REFERENCE",
-    "TOPIC_THRUST_CMD",
-    "TOPIC_TRUE_SPEED",
-    "TOPIC_TYPES",
-    "TWIST_STAMPED",
-    "WRENCH_STAMPED",
-    "RunMetadata",
-    "StampedCodec",
-    "Topic",
-    "cdr_frame_id",
-    "cdr_stamp_ns",
-    "decode_clock",
-    "decode_fixed",
-    "encode_clock",
-    "readers_of",
-]
+from surge_sil._lazy import lazy_face
+
+__all__, __getattr__, __dir__ = lazy_face(
+    __name__,
+    {
+        "codecs": (
+            "FIXED_LAYOUTS",
+            "NS_PER_S",
+            "StampedCodec",
+            "cdr_frame_id",
+            "cdr_stamp_ns",
+            "decode_clock",
+            "decode_fixed",
+            "encode_clock",
+        ),
+        "metadata": ("METADATA_PREFIX", "RunMetadata"),
+        "topics": (
+            "CLOCK",
+            "CONTROLLER_INPUTS",
+            "DEFAULT_FIELDS",
+            "FLOAT64",
+            "FRAME_ID",
+            "HEADER",
+            "ODOMETRY",
+            "TIME",
+            "TOPIC_CLOCK",
+            "TOPIC_DISTURBANCE",
+            "TOPIC_MEASURED_SPEED",
+            "TOPIC_REFERENCE",
+            "TOPIC_THRUST_CMD",
+            "TOPIC_TRUE_SPEED",
+            "TOPIC_TYPES",
+            "TOPICS",
+            "TWIST_STAMPED",
+            "WRENCH_STAMPED",
+            "Topic",
+            "readers_of",
+        ),
+    },
+)

@@ -480,8 +480,10 @@ FORBIDDEN_IMPORTS = {
     "surge_sil.nodes": ("surge_sil.replay", "surge_sil.graph", "surge_sil.cli"),
     "surge_sil.bags": ("surge_sil.nodes", "surge_sil.graph", "surge_sil.replay", "surge_sil.cli"),
 }
-#: Leaves that every layer may import: they import nothing of surge_sil but themselves.
+#: Leaves that every layer may import: they import nothing of surge_sil but themselves (and the lazy-face
+#: helper, itself a leaf).
 LEAVES = ("surge_sil.errors", "surge_sil.interface", "surge_sil.formatting", "surge_sil._lazy")
+LAZY_FACE = "surge_sil._lazy"
 
 
 def layer_violations(graph: dict[str, set[str]]) -> list[str]:
@@ -493,7 +495,9 @@ def layer_violations(graph: dict[str, set[str]]) -> list[str]:
                 found += [f"{module} imports {t}" for t in sorted(targets) if within(t, forbidden)]
         leaf = next((leaf for leaf in LEAVES if within(module, leaf)), None)
         if leaf is not None:
-            found += [f"{module} imports {t}" for t in sorted(targets) if not within(t, leaf)]
+            found += [
+                f"{module} imports {t}" for t in sorted(targets) if not within(t, leaf) and t != LAZY_FACE
+            ]
     return found
 
 
@@ -627,6 +631,16 @@ def test_faces_and_the_cli_load_no_heavy_library_until_used() -> None:
         + "".join(f"import {package}\n" for package in FACES)
         + "import surge_sil.bags.errors, surge_sil.core.errors, surge_sil.tuning.errors\n"
         "print(sorted(m for m in ('scipy', 'rosbags', 'matplotlib', 'rclpy', 'yaml') if m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
+
+
+def test_surge_sil_run_starts_its_fork_server_before_it_imports_numpy() -> None:
+    """``surge-sil run`` spawns the fork server first thing: its own imports up to then stay light."""
+    probe = (
+        "import sys\nimport surge_sil.cli.run, surge_sil.graph.launcher\n"
+        "print(sorted(m for m in ('numpy', 'scipy', 'rosbags', 'rclpy') if m in sys.modules))\n"
     )
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]"
