@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from surge_sil.core.errors import UnknownNameError
+from surge_sil.core.laws import DISCRETIZATION_METHODS
 from surge_sil.errors import OutputExistsError, SurgeSilError
 from surge_sil.formatting import FORMATS
 
@@ -25,8 +26,6 @@ __all__ = [
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     """``--config-dir`` / ``--params-file``: where the plant, scenarios and presets come from."""
-    from surge_sil.core.controllers import METHODS  # imported here: analyze and replay need no core
-
     parser.add_argument(
         "--config-dir",
         type=Path,
@@ -43,7 +42,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--discretization",
-        choices=METHODS,
+        choices=DISCRETIZATION_METHODS,
         default="tustin",
         help="controller discretisation in sampled mode (default: tustin)",
     )

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from surge_sil.cli.arguments import add_format_argument
-from surge_sil.core.controllers import METHODS
+from surge_sil.core.laws import DISCRETIZATION_METHODS
 from surge_sil.errors import ExitCode
 from surge_sil.formatting import render_results
 from surge_sil.graph.launcher import CPU_AFFINITIES, MODES
@@ -86,7 +86,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="extra ROS 2 parameter file for every run (e.g. a tuned preset); repeatable",
     )
-    parser.add_argument("--discretization", choices=METHODS, default=None, help="default: tustin")
+    parser.add_argument(
+        "--discretization", choices=DISCRETIZATION_METHODS, default=None, help="default: tustin"
+    )
     parser.add_argument(
         "--progress",
         choices=("auto", "bar", "lines"),

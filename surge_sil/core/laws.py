@@ -16,6 +16,7 @@ from surge_sil.core.errors import DesignError, UnknownNameError
 
 __all__ = [
     "BUILTIN_LAWS",
+    "DISCRETIZATION_METHODS",
     "ENTRY_POINT_GROUP",
     "check_parameter_names",
     "law_parameters",
@@ -24,6 +25,9 @@ __all__ = [
 ]
 
 ENTRY_POINT_GROUP = "surge_sil.controllers"
+#: Continuous -> discrete mappings of a controller (core.controllers.discretize); here, without numpy, for
+#: the command lines that offer them as choices.
+DISCRETIZATION_METHODS = ("tustin", "zoh", "matched")
 
 #: The built-in laws: name -> {parameter name: description}.
 BUILTIN_LAWS: dict[str, dict[str, str]] = {

@@ -17,10 +17,16 @@ it (``PR_SET_PDEATHSIG``). Each node then is what its executable would be: its l
 as the server's own command line has room) of its executable, the server's environment (the launcher
 starts the server with the nodes' environment), and its module's ``main()`` for its exit code.
 
-Protocol on the server's stdin/stdout, one JSON object a line: first ``{"preload": [module, ...]}`` (the
-modules to import; not on the command line, which ``ps`` and ``/proc`` scans would take for a node's),
-then per node ``{"name", "module", "argv", "log", "pgid"}`` (``pgid`` null: the node leads a new group)
--> ``{"pid": N}`` or ``{"error": "..."}``.
+Its imports are split in two so that both CPUs work on them: the server imports the ``shared`` modules
+(numpy, rclpy), forks a twin, and then the server imports ``preload`` while the twin imports ``twin``; a
+request for a node whose module is in ``twin`` is passed on to the twin, which forks that node the same
+way. The twin dies with the server and ends when the server does.
+
+Protocol on the server's stdin/stdout, one JSON object a line: first
+``{"shared": [module, ...], "preload": [module, ...], "twin": [module, ...]}`` (the modules to import; not
+on the command line, which ``ps`` and ``/proc`` scans would take for a node's; ``shared`` and ``twin`` may
+be left out), then per node ``{"name", "module", "argv", "log", "pgid"}`` (``pgid`` null: the node leads a
+new group) -> ``{"pid": N}`` or ``{"error": "..."}``.
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ import sys
 import time
 import traceback
 from collections.abc import Sequence
-from typing import Any, NoReturn
+from typing import IO, Any, NoReturn
 
 __all__ = ["PR_GET_CHILD_SUBREAPER", "PR_SET_CHILD_SUBREAPER", "command", "prctl", "serve"]
 
@@ -89,17 +95,89 @@ def serve() -> None:
         os._exit(1)
     launcher = os.getppid()
     requests = sys.stdin.buffer
-    for module in json.loads(requests.readline() or b'{"preload": []}')["preload"]:
+    plan = json.loads(requests.readline() or b'{"preload": []}')
+    _import(plan.get("shared", []))
+    twin = _Twin.start(plan["twin"], launcher) if plan.get("twin") else None
+    _import(plan["preload"])
+    _answer(requests, sys.stdout.fileno(), launcher, twin)
+    if twin is not None:
+        twin.close()
+    os._exit(0)
+
+
+def _import(modules: Sequence[str]) -> None:
+    for module in modules:
         importlib.import_module(module)
+
+
+def _answer(requests: IO[bytes], replies: int, launcher: int, twin: _Twin | None = None) -> None:
+    """Fork a node per request line (the twin's modules by the twin) and answer each with its pid."""
     _warm_caches()
     gc.freeze()  # the imported objects stay out of the nodes' collections: their pages stay shared
     while line := requests.readline():
         try:
-            reply: dict[str, Any] = {"pid": _fork_node(json.loads(line), launcher)}
+            request = json.loads(line)
+            if twin is not None and request.get("module") in twin.modules:
+                reply = twin.ask(line)
+            else:
+                reply = {"pid": _fork_node(request, launcher)}
         except (OSError, ValueError, KeyError) as error:
             reply = {"error": str(error)}
-        os.write(sys.stdout.fileno(), (json.dumps(reply) + "\n").encode())
-    os._exit(0)
+        os.write(replies, (json.dumps(reply) + "\n").encode())
+
+
+class _Twin:
+    """The server's twin: a fork that imports the ``twin`` modules while the server imports its own."""
+
+    def __init__(self, pid: int, modules: Sequence[str], requests: IO[bytes], replies: IO[bytes]) -> None:
+        self.pid = pid
+        self.modules = set(modules)
+        self.requests = requests
+        self.replies = replies
+
+    @classmethod
+    def start(cls, modules: Sequence[str], launcher: int) -> _Twin:
+        """Fork the twin; it reads requests on its stdin and answers on its stdout (pipes to the server)."""
+        twin_reads, server_writes = os.pipe()
+        server_reads, twin_writes = os.pipe()
+        pid = os.fork()
+        if pid == 0:
+            code = 0
+            try:
+                prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+                os.dup2(twin_reads, 0)  # the launcher's pipes are the server's alone
+                os.dup2(twin_writes, 1)
+                for fd in (twin_reads, server_writes, server_reads, twin_writes):
+                    os.close(fd)
+                _import(modules)
+                _answer(os.fdopen(0, "rb", closefd=False), 1, launcher)
+            except BaseException:  # noqa: BLE001 - e.g. an import that fails: said on the server's stderr
+                traceback.print_exc()
+                code = 1
+            finally:
+                os._exit(code)
+        os.close(twin_reads)
+        os.close(twin_writes)
+        _NODE_CLOSES.extend((server_writes, server_reads))  # a node forked by the server must not keep them
+        return cls(pid, modules, os.fdopen(server_writes, "wb"), os.fdopen(server_reads, "rb"))
+
+    def ask(self, line: bytes) -> dict[str, Any]:
+        """The twin's answer to one request line."""
+        self.requests.write(line)
+        self.requests.flush()
+        answer = self.replies.readline()
+        if not answer:
+            raise OSError("the fork server's twin has exited")
+        return json.loads(answer)
+
+    def close(self) -> None:
+        """End the twin (its requests pipe closes) and wait for it."""
+        self.requests.close()
+        os.waitpid(self.pid, 0)
+
+
+#: Descriptors a node forked by this process closes first (the server's pipes to its twin).
+_NODE_CLOSES: list[int] = []
 
 
 def _warm_caches() -> None:
@@ -131,6 +209,8 @@ def _fork_node(request: dict[str, Any], launcher: int) -> int:
             node = os.fork()
             if node == 0:
                 os.close(write_end)
+                for fd in _NODE_CLOSES:
+                    os.close(fd)
                 _join_group(0, request.get("pgid"))
                 _stop_with(launcher, middle_pid)
                 _become_node(request)

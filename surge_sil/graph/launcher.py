@@ -68,9 +68,16 @@ LOCKSTEP_LOOKAHEAD = 40
 #: installed executable, importing everything anew. External executables (``RunSpec.executables``) are
 #: always started as they are. Either way every node is its own OS process in the run's process group.
 NODE_STARTS = ("fork", "exec")
-#: Modules the fork server imports besides the nodes' own: scipy.linalg (~0.2 s of CPU), which plant and
-#: controller use at their start to sample their systems (core.lti).
+#: Modules the fork server imports before it forks its twin (what every node needs), and those it imports
+#: besides the nodes' own: scipy.linalg (~0.13 s of CPU), which plant and controller use at their start to
+#: sample their systems (core.lti).
+FORK_SERVER_SHARED = ("numpy", "rclpy", "surge_sil.nodes.base")
 FORK_SERVER_PRELOAD = ("scipy.linalg",)
+#: Nodes the fork server's twin imports and forks, in parallel with the server's own imports (each side
+#: ~0.2-0.3 s of CPU on top of the shared ~0.23 s), and what the twin imports besides: the Jazzy typestore
+#: the recorder takes its schemas from (~0.09 s that each recorder would spend after its fork).
+FORK_TWIN_NODES = ("recorder_node", "wave_node", "reference_node")
+FORK_TWIN_PRELOAD = ("rosbags.typesys.stores.ros2_jazzy",)
 #: Fast DDS profile (in the package's config/) the node processes get: 50 ms writer heartbeats, see the file.
 FASTDDS_PROFILE = "fastdds_sil.xml"
 #: Environment variables through which Fast DDS 2.x (Jazzy) and 3.x read a profile file.
@@ -400,8 +407,14 @@ def start_fork_server(nodes: Sequence[str] = NODES) -> ForkServer | None:
 
     Start it early (it imports while the caller loads its configuration) and hand it to every run.
     """
-    modules = [node_entry(name).module for name in nodes]
-    return ForkServer.start([*modules, *FORK_SERVER_PRELOAD], node_environment(os.environ, fastdds_profile()))
+    own = [node_entry(name).module for name in nodes if name not in FORK_TWIN_NODES]
+    twin = [node_entry(name).module for name in nodes if name in FORK_TWIN_NODES]
+    return ForkServer.start(
+        [*own, *FORK_SERVER_PRELOAD] if own else [],
+        node_environment(os.environ, fastdds_profile()),
+        shared=FORK_SERVER_SHARED,
+        twin=[*twin, *FORK_TWIN_PRELOAD] if twin else [],
+    )
 
 
 def run_processes(

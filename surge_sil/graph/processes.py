@@ -164,8 +164,19 @@ class ForkServer:
         self._was_subreaper = was
 
     @classmethod
-    def start(cls, modules: Sequence[str], env: dict[str, str]) -> ForkServer | None:
-        """Start a server that imports ``modules``, with the nodes' ``env``; None where it cannot work."""
+    def start(
+        cls,
+        modules: Sequence[str],
+        env: dict[str, str],
+        *,
+        shared: Sequence[str] = (),
+        twin: Sequence[str] = (),
+    ) -> ForkServer | None:
+        """Start a server that imports ``modules``, with the nodes' ``env``; None where it cannot work.
+
+        With ``twin``, the server imports ``shared`` and then forks a twin that imports ``twin`` (and forks
+        the nodes of those modules) while the server imports ``modules``.
+        """
         previous = ctypes.c_int(0)
         if not forkserver.prctl(forkserver.PR_GET_CHILD_SUBREAPER, ctypes.addressof(previous)):
             return None
@@ -188,7 +199,7 @@ class ForkServer:
             return None
         server = cls(process, env, errors, bool(previous.value))
         try:
-            server._send({"preload": list(modules)})
+            server._send({"shared": list(shared), "preload": list(modules), "twin": list(twin)})
         except OSError:
             pass  # the first fork says why
         return server

@@ -1,9 +1,10 @@
 """Nodes forked by the fork server are what their executables would be, from the outside.
 
-One fork server, two real nodes: each is this process's own child (waited for, signalled), in the process
-group the server led (not this one's), named and shown as its executable (``/proc/<pid>/comm`` and
-``cmdline``), with its own log file and exit code: a clean 0 after SIGINT, and a bad start-up parameter's
-one line and code. The whole graph forked this way is covered by every ``surge-sil run`` test.
+One fork server, two real nodes (one forked by the server, one by its twin): each is this process's own
+child (waited for, signalled), in the process group the server led (not this one's), named and shown as
+its executable (``/proc/<pid>/comm`` and ``cmdline``), with its own log file and exit code: a clean 0 after
+SIGINT, and a bad start-up parameter's one line and code. The whole graph forked this way is covered by
+every ``surge-sil run`` test.
 """
 
 from __future__ import annotations
@@ -40,11 +41,14 @@ def test_forked_nodes_are_children_with_their_executables_names_logs_and_exit_co
     assert server is not None and server.env == node_environment(os.environ, fastdds_profile())
     with server:
         running = node_processes.fork("sensor_node", modules[0], sensor, server)
-        failing = node_processes.fork("wave_node", modules[1], bad_wave, server)
+        failing = node_processes.fork("wave_node", modules[1], bad_wave, server)  # the twin forks it
+        twins = _children(server.process.pid)
+    assert len(twins) == 1  # the twin that imported wave_node while the server imported sensor_node
     assert not Path(f"/proc/{server.process.pid}").exists()  # closed: gone, the nodes run on
+    assert not alive(twins[0])  # and its twin with it
 
     pid = running.process.pid
-    assert _parent(pid) == os.getpid()
+    assert _parent(pid) == _parent(failing.process.pid) == os.getpid()
     assert proc_stat(pid)[1] == proc_stat(failing.process.pid)[1] == node_processes.pgid == pid
     assert node_processes.pgid not in (os.getpgid(0), server.process.pid)
     deadline = time.monotonic() + 30

@@ -8,9 +8,10 @@ import numpy as np
 
 from surge_sil.core.controllers.base import ContinuousController, DiscreteController
 from surge_sil.core.errors import DesignError, UnknownNameError
+from surge_sil.core.laws import DISCRETIZATION_METHODS
 from surge_sil.core.lti import StateSpace, sample_system, tf2ss
 
-METHODS = ("tustin", "zoh", "matched")
+METHODS = DISCRETIZATION_METHODS
 _ORIGIN = 1e-12
 
 
