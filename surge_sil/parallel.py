@@ -3,6 +3,7 @@
 ``parallel_map(fn, items, workers=N, scheduler=ADDRESS)`` returns ``[fn(item) for item in items]``
 whatever runs it: ``scheduler`` (a dask.distributed address such as ``tcp://host:8786``) sends the
 items to that cluster, ``workers`` > 1 to a local process pool, otherwise they run in this process.
+``forked_map`` does the same on forks of this process, for work that needs its imports.
 Results come back in item order, and since each item is computed by the same code on the same
 inputs, the results do not depend on the number of workers. ``chunked`` cuts a sequence into
 contiguous pieces so callers can hand each worker a batch. ``fn`` and the items must be picklable
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing
 import signal
+import threading
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
@@ -106,6 +108,30 @@ class ParallelMap:
                 self._pool = None
                 raise
         return [fn(item) for item in items]
+
+
+def forked_map(fn: Callable[[T], R], items: Iterable[T], workers: int) -> list[R]:
+    """``[fn(item) for item in items]`` on up to ``workers`` forks of this process, in item order.
+
+    For work that needs what this process has imported (a report's figures need matplotlib): a fork starts
+    with it, a spawned worker would import it anew. Runs here for one worker or item, and while any other
+    thread runs (a fork copies only the calling thread, and any lock another thread held).
+    """
+    items = list(items)
+    workers = min(workers, len(items))
+    if workers <= 1 or threading.active_count() > 1:
+        return [fn(item) for item in items]
+    with _sigint_blocked():  # the forks inherit the mask: Ctrl-C is this process's to handle
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"))
+        futures = [pool.submit(fn, item) for item in items]  # the first submit forks every worker
+    try:
+        return [future.result() for future in futures]
+    except KeyboardInterrupt:
+        for worker in multiprocessing.active_children():
+            worker.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 @contextmanager

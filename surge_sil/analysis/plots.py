@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import io
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 
@@ -121,10 +122,16 @@ def preload() -> None:
         import matplotlib.pyplot  # noqa: F401
 
 
-def make_figures(runs: Sequence[Run]) -> dict[str, bytes]:
-    """PNG bytes per figure: ``speed``, ``error``, ``command`` and, if recorded, ``disturbance``."""
+def make_figures(runs: Sequence[Run], workers: int = 1) -> dict[str, bytes]:
+    """PNG bytes per figure: ``speed``, ``error``, ``command`` and, if recorded, ``disturbance``.
+
+    With ``workers`` > 1 the figures are drawn side by side on forks of this process (``forked_map``).
+    """
+    from surge_sil.parallel import forked_map
+
+    names = [name for name in FIGURE_NAMES if name != "disturbance" or any(r.d is not None for r in runs)]
     try:
-        return _make_figures(runs)
+        return dict(zip(names, forked_map(partial(_draw, runs), names, workers), strict=True))
     except Exception as error:  # noqa: BLE001 - a font, backend or layout failure of matplotlib
         raise PlotError(f"cannot draw the figures: {type(error).__name__}: {str(error)[:200]}") from None
 
@@ -133,28 +140,30 @@ class PlotError(SurgeSilError):
     """Matplotlib could not draw a figure; no partial output is written."""
 
 
-def _make_figures(runs: Sequence[Run]) -> dict[str, bytes]:
-    speed_label = runs[0].speed_topic
-    figures = {
-        "speed": _figure(
-            runs,
-            f"Surge speed y(t) vs reference ({speed_label})",
-            "speed [m/s]",
-            lambda run: run.y,
-            reference=True,
-        ),
-        "error": _figure(
-            runs, "Absolute tracking error |e(t)| = |r − y|", "|e| [m/s]", lambda run: np.abs(run.r - run.y)
-        ),
-        "command": _figure(
-            runs,
-            f"Controller output u(t) ({runs[0].command_topic})",
-            "thrust command u [N]",
-            lambda run: run.u,
-        ),
-    }
-    if any(run.d is not None for run in runs):
-        figures["disturbance"] = _figure(
-            runs, f"Wave disturbance d(t) ({TOPIC_DISTURBANCE})", "force d [N]", lambda run: run.d
-        )
-    return figures
+def _speed(run: Run) -> np.ndarray:
+    return run.y
+
+
+def _error(run: Run) -> np.ndarray:
+    return np.abs(run.r - run.y)
+
+
+def _command(run: Run) -> np.ndarray:
+    return run.u
+
+
+def _disturbance(run: Run) -> np.ndarray | None:
+    return run.d
+
+
+def _draw(runs: Sequence[Run], name: str) -> bytes:
+    """Figure ``name`` of FIGURE_NAMES (a module-level function: forks get it by name)."""
+    if name == "speed":
+        title = f"Surge speed y(t) vs reference ({runs[0].speed_topic})"
+        return _figure(runs, title, "speed [m/s]", _speed, reference=True)
+    if name == "error":
+        return _figure(runs, "Absolute tracking error |e(t)| = |r − y|", "|e| [m/s]", _error)
+    if name == "command":
+        title = f"Controller output u(t) ({runs[0].command_topic})"
+        return _figure(runs, title, "thrust command u [N]", _command)
+    return _figure(runs, f"Wave disturbance d(t) ({TOPIC_DISTURBANCE})", "force d [N]", _disturbance)

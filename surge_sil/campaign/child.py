@@ -177,14 +177,17 @@ def _output_to(log: Path) -> Iterator[None]:
 
 def serve(requests: IO[str], replies: IO[str]) -> int:
     """Answer attempt requests until EOF or an interrupted attempt (see the module docstring)."""
-    import surge_sil.analysis.analyzer
-    import surge_sil.core.simulate  # noqa: F401 - see below
+    import threadpoolctl  # noqa: F401 - see below
+
     from surge_sil.graph.launcher import start_fork_server
 
-    # What the attempts import is imported first: the server copies this process's environment, and a run
-    # forks from it only while the two match (threadpoolctl, which the simulator imports, sets
-    # KMP_DUPLICATE_LIB_OK; imported later, it made every run start a server of its own).
-    server = start_fork_server()  # it imports while the first request is on its way
+    # The server copies this process's environment, and a run forks from it only while the two match:
+    # threadpoolctl, which the simulator imports, sets KMP_DUPLICATE_LIB_OK when imported (imported after
+    # the server started, it made every run start a server of its own). Nothing else the attempts import
+    # touches the environment, so the server starts now and imports while this process imports the rest.
+    server = start_fork_server()
+    import surge_sil.analysis.analyzer
+    import surge_sil.core.simulate  # noqa: F401
     try:
         for line in requests:
             request = json.loads(line)
@@ -214,4 +217,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)  # no interpreter teardown (~0.1 s of numpy/scipy/rclpy): the campaign waits for it

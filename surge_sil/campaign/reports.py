@@ -10,6 +10,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from surge_sil.campaign.gates import Failure
 from surge_sil.campaign.model import Plan, RunResult
 from surge_sil.core.metrics import METRIC_KEYS, METRIC_LABELS
 from surge_sil.formatting import format_number, to_json
+
+if TYPE_CHECKING:
+    from surge_sil.analysis.analyzer import Run
 
 __all__ = [
     "JUNIT_FILE",
@@ -189,22 +193,33 @@ img { max-width: 100%; border: 1px solid #ddd; margin: 0.5em 0; }
 
 
 def _figures(plan: Plan, results: Sequence[RunResult], scenario: str) -> dict[str, bytes]:
-    """Overlaid plots of the scenario's completed runs (up to PLOTTED_SEEDS seeds per controller)."""
-    from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
-    from surge_sil.analysis.plots import make_figures
+    """Overlaid plots of the scenario's completed runs (up to PLOTTED_SEEDS seeds per controller).
 
-    runs = []
+    The bags are read and the figures drawn ``--jobs`` at a time, as the runs were.
+    """
+    from surge_sil.analysis.plots import make_figures
+    from surge_sil.parallel import forked_map
+
+    plotted = []
     for entry in plan.entries:
         done = [
             r
             for r in results
             if r.status == "ok" and (r.key.scenario, r.key.label) == (scenario, entry.label)
         ]
-        for result in done[:PLOTTED_SEEDS]:
-            run = analyze_bag(result.key.bag(plan.out), AnalysisOptions())
-            run.label = f"{entry.label} seed{result.key.seed}"
-            runs.append(run)
-    return make_figures(runs) if runs else {}
+        plotted += [(r.key.bag(plan.out), f"{entry.label} seed{r.key.seed}") for r in done[:PLOTTED_SEEDS]]
+    runs = forked_map(_plotted_run, plotted, plan.jobs)
+    return make_figures(runs, plan.jobs) if runs else {}
+
+
+def _plotted_run(bag_and_label: tuple[Path, str]) -> Run:
+    """The analysed bag, labelled for the figures' legends."""
+    from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
+
+    bag, label = bag_and_label
+    run = analyze_bag(bag, AnalysisOptions())
+    run.label = label
+    return run
 
 
 def _summary_table(scenario: str, rows: Mapping[str, Mapping[str, Mapping[str, float]]]) -> str:

@@ -116,14 +116,18 @@ class Worker:
             self.process = None
         return why
 
+    def end(self) -> None:
+        """Tell the worker to exit (EOF on its requests); ``close`` waits for it."""
+        if self.process is not None and self.process.stdin is not None:
+            try:
+                self.process.stdin.close()
+            except OSError:
+                pass
+
     def close(self) -> None:
-        """End the worker (EOF on its requests) and release its domain."""
+        """End the worker, wait for it and release its domain."""
         if self.process is not None:
-            if self.process.stdin is not None:
-                try:
-                    self.process.stdin.close()
-                except OSError:
-                    pass
+            self.end()
             _wait_or_kill(self.process)
             self.process = None
         self.claim.release()
@@ -175,6 +179,8 @@ class Workers:
         """End every worker and release every domain."""
         with self._lock:
             workers, self._all = self._all, []
+        for worker in workers:  # all told first: they exit side by side
+            worker.end()
         for worker in workers:
             worker.close()
 

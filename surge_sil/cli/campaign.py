@@ -162,7 +162,10 @@ class _Progress:
         if self.bar_wanted:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, initial=complete, unit="run", file=sys.stderr, dynamic_ncols=True)
+            class Bar(tqdm):  # updated at every run's end: no monitor thread, so the report may fork
+                monitor_interval = 0
+
+            self.bar = Bar(total=total, initial=complete, unit="run", file=sys.stderr, dynamic_ncols=True)
             self.bar.set_postfix(failures=0)
 
     def result(self, result: Any) -> None:

@@ -8,10 +8,12 @@ builds the very same node classes in this process on one spin loop (what a compo
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import tempfile
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -285,6 +287,12 @@ def bag_metrics(spec: RunSpec) -> dict[str, float]:
     return analyze_bag(spec.bag, options).metrics
 
 
+def _import_analyzer() -> None:
+    """Import what ``bag_metrics`` needs (a failure is left to ``bag_metrics`` itself)."""
+    with contextlib.suppress(Exception):
+        import surge_sil.analysis.analyzer  # noqa: F401
+
+
 def _read_report(path: Path) -> PlantReport:
     return PlantReport.read(path) or PlantReport(status="failed", mode="", samples=0, reason="no report")
 
@@ -437,12 +445,18 @@ def run_processes(
     env = node_environment(os.environ, fastdds_profile())
     failure: str | None = None
     placed = _LoopPlacement(group) if spec.cpu_affinity == "auto" and spec.mode == "lockstep" else None
+    def at_t0() -> None:
+        if placed is not None:
+            placed.start()
+        if "recorder_node" in spec.nodes:  # the analyzer's imports (~0.08 s) while the nodes run, not after
+            threading.Thread(target=_import_analyzer, name="surge-sil-analyzer", daemon=True).start()
+
     try:
         _start_nodes(spec, group, ros_args, env, fork_server)
         failure = supervise(
             ProcessNodes(group, report_file),
             _roles(spec),
-            placed.start if placed else lambda: None,
+            at_t0,
             lambda e: _plant_failure(e, report_file),
             placed.follow if placed else lambda: None,
         )

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -213,3 +215,21 @@ def test_step_time_shifts_the_evaluation_window(tmp_path: Path) -> None:
     expected = result.metrics(window=8.0)
     for key in METRIC_KEYS:
         assert run.metrics[key] == pytest.approx(float(expected[key][0]), rel=1e-9, abs=1e-12), key
+
+
+#: In a fresh interpreter, which runs no other thread (this one may: then nothing would fork).
+FIGURES_PROBE = """
+import sys
+from pathlib import Path
+from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
+from surge_sil.analysis.plots import make_figures
+runs = [analyze_bag(Path(path), AnalysisOptions()) for path in sys.argv[1:]]
+here = make_figures(runs)
+print(list(here), make_figures(runs, workers=2) == here)
+"""
+
+
+def test_figures_drawn_on_two_forks_are_the_figures_drawn_here(bags) -> None:
+    paths = [str(path) for path, _ in bags.values()]
+    done = subprocess.run([sys.executable, "-c", FIGURES_PROBE, *paths], capture_output=True, text=True)
+    assert done.stdout.strip() == "['speed', 'error', 'command', 'disturbance'] True", done.stderr

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+import threading
 
 import numpy as np
 import pytest
 
 from surge_sil.core.config import load_config
-from surge_sil.parallel import ParallelError, ParallelMap, chunked, parallel_map
+from surge_sil.parallel import ParallelError, ParallelMap, chunked, forked_map, parallel_map
 from surge_sil.tuning.cost import Cost
 from surge_sil.tuning.run import PopulationCost, tune
 from surge_sil.tuning.settings import load_settings
@@ -83,3 +87,49 @@ def test_refusals():
     with pytest.raises(ParallelError, match="cannot reach the Dask scheduler"):
         with ParallelMap(scheduler="tcp://127.0.0.1:9", timeout=1.0):
             pass
+
+
+def _pid_and_square(value: int) -> tuple[int, int]:
+    return os.getpid(), value * value
+
+
+#: A fresh interpreter: this one may run other threads (Dask keeps its IO loop), and then nothing forks.
+FORKED_PROBE = """
+import os
+from surge_sil.parallel import forked_map
+def pid_and_square(value):
+    return os.getpid(), value * value
+found = forked_map(pid_and_square, range(8), workers=2)
+pids = {pid for pid, _ in found}
+print(*[square for _, square in found], os.getpid() in pids, len(pids))
+"""
+
+
+def test_forked_map_is_ordered_and_runs_on_forks_of_this_process():
+    done = subprocess.run([sys.executable, "-c", FORKED_PROBE], capture_output=True, text=True, check=True)
+    *squares, here, forks = done.stdout.split()
+    assert squares == [str(value * value) for value in range(8)]
+    assert here == "False" and forks in ("1", "2")
+
+
+def test_forked_map_stays_in_this_process_while_another_thread_runs():
+    """A fork copies only the calling thread (and any lock another held): then no fork at all."""
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        found = forked_map(_pid_and_square, range(4), workers=2)
+    finally:
+        release.set()
+        other.join()
+    assert {pid for pid, _ in found} == {os.getpid()}
+    assert {pid for pid, _ in forked_map(_pid_and_square, range(4), workers=1)} == {os.getpid()}
+
+
+def _fails(value: int) -> int:
+    raise ValueError(f"item {value}")
+
+
+def test_forked_map_raises_what_a_fork_raised():
+    with pytest.raises(ValueError, match="item"):
+        forked_map(_fails, range(3), workers=2)
