@@ -30,6 +30,7 @@ from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take, rcl_error
 __all__ = [
     "SLOW_POLL_NS",
     "STOP_WATCHDOG_S",
+    "WAIT_LIMIT_NS",
     "RosArgumentsError",
     "Spinner",
     "StopRequests",
@@ -39,8 +40,11 @@ __all__ = [
     "stop_requests",
 ]
 
-#: Period of the slow path (parameter services, QoS events) and the longest single wait [ns].
+#: Period of the slow path (parameter services, QoS events) [ns].
 SLOW_POLL_NS = 50_000_000
+#: The longest single wait [ns]: a signal's Python handler runs only once the wait returns, so a stop
+#: request (SIGINT/SIGTERM) is acted on within this (the end of every run waits for its sources to stop).
+WAIT_LIMIT_NS = 10_000_000
 #: Longest a node may take from the end of its run (or a stop request) to its exit [s]; past it, every
 #: thread's stack goes to stderr and the process exits 1 instead of hanging (CI once: a node alive 30 s
 #: after SIGINT, with nothing in its log).
@@ -61,7 +65,7 @@ class StopRequests:
         self._raising = False
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
-        """Signal handler: count the request; the spin loop acts on it within SLOW_POLL_NS."""
+        """Signal handler: count the request; the spin loop acts on it within WAIT_LIMIT_NS."""
         self.count += 1
         if self._raising:
             raise KeyboardInterrupt
@@ -186,7 +190,8 @@ class Spinner:
         if self.batch_ns:
             time.sleep(self.batch_ns / NS_PER_S)
             self.drain()
-        timeout = min(earliest, self._next_slow) - time.monotonic_ns()
+        now = time.monotonic_ns()
+        timeout = min(earliest, self._next_slow, now + WAIT_LIMIT_NS) - now
         if timeout <= 0:
             return
         if not self._subscriptions:  # rcl refuses to wait on an empty wait set
