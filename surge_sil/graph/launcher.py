@@ -445,6 +445,7 @@ def run_processes(
     env = node_environment(os.environ, fastdds_profile())
     failure: str | None = None
     placed = _LoopPlacement(group) if spec.cpu_affinity == "auto" and spec.mode == "lockstep" else None
+
     def at_t0() -> None:
         if placed is not None:
             placed.start()
