@@ -97,17 +97,25 @@ class ParallelMap:
             futures = self._client.map(fn, items, pure=False)
             return list(self._client.gather(futures))
         if self._pool is not None and len(items) > 1:
-            with _sigint_blocked():  # workers spawned by the submits inherit the mask: Ctrl-C is ours
-                futures = [self._pool.submit(fn, item) for item in items]
             try:
-                return [future.result() for future in futures]
-            except KeyboardInterrupt:  # end now, not after the items in work (the workers print nothing)
-                for worker in multiprocessing.active_children():
-                    worker.terminate()
-                self._pool.shutdown(wait=False)  # broken now: every pending future fails, none is cancelled
-                self._pool = None
+                return _pool_map(self._pool, fn, items)
+            except KeyboardInterrupt:
+                self._pool = None  # shut down by _pool_map: broken now
                 raise
         return [fn(item) for item in items]
+
+
+def _pool_map(pool: ProcessPoolExecutor, fn: Callable[[T], R], items: list[T]) -> list[R]:
+    """``fn`` over ``items`` on ``pool``, in order; Ctrl-C ends its workers at once and shuts it down."""
+    with _sigint_blocked():  # workers started by the submits inherit the mask: Ctrl-C is ours
+        futures = [pool.submit(fn, item) for item in items]
+    try:
+        return [future.result() for future in futures]
+    except KeyboardInterrupt:  # end now, not after the items in work (the workers print nothing)
+        for worker in multiprocessing.active_children():
+            worker.terminate()
+        pool.shutdown(wait=False)  # broken now: every pending future fails, none is cancelled
+        raise
 
 
 def forked_map(fn: Callable[[T], R], items: Iterable[T], workers: int) -> list[R]:
@@ -121,17 +129,9 @@ def forked_map(fn: Callable[[T], R], items: Iterable[T], workers: int) -> list[R
     workers = min(workers, len(items))
     if workers <= 1 or threading.active_count() > 1:
         return [fn(item) for item in items]
-    with _sigint_blocked():  # the forks inherit the mask: Ctrl-C is this process's to handle
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"))
-        futures = [pool.submit(fn, item) for item in items]  # the first submit forks every worker
-    try:
-        return [future.result() for future in futures]
-    except KeyboardInterrupt:
-        for worker in multiprocessing.active_children():
-            worker.terminate()
-        raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    # with a fork context the first submit forks every worker (after a shutdown, the exit's is a no-op)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        return _pool_map(pool, fn, items)
 
 
 @contextmanager

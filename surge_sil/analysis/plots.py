@@ -140,30 +140,16 @@ class PlotError(SurgeSilError):
     """Matplotlib could not draw a figure; no partial output is written."""
 
 
-def _speed(run: Run) -> np.ndarray:
-    return run.y
-
-
-def _error(run: Run) -> np.ndarray:
-    return np.abs(run.r - run.y)
-
-
-def _command(run: Run) -> np.ndarray:
-    return run.u
-
-
-def _disturbance(run: Run) -> np.ndarray | None:
-    return run.d
-
-
 def _draw(runs: Sequence[Run], name: str) -> bytes:
     """Figure ``name`` of FIGURE_NAMES (a module-level function: forks get it by name)."""
     if name == "speed":
         title = f"Surge speed y(t) vs reference ({runs[0].speed_topic})"
-        return _figure(runs, title, "speed [m/s]", _speed, reference=True)
+        return _figure(runs, title, "speed [m/s]", lambda run: run.y, reference=True)
     if name == "error":
-        return _figure(runs, "Absolute tracking error |e(t)| = |r − y|", "|e| [m/s]", _error)
+        title = "Absolute tracking error |e(t)| = |r − y|"
+        return _figure(runs, title, "|e| [m/s]", lambda run: np.abs(run.r - run.y))
     if name == "command":
         title = f"Controller output u(t) ({runs[0].command_topic})"
-        return _figure(runs, title, "thrust command u [N]", _command)
-    return _figure(runs, f"Wave disturbance d(t) ({TOPIC_DISTURBANCE})", "force d [N]", _disturbance)
+        return _figure(runs, title, "thrust command u [N]", lambda run: run.u)
+    title = f"Wave disturbance d(t) ({TOPIC_DISTURBANCE})"
+    return _figure(runs, title, "force d [N]", lambda run: run.d)
