@@ -114,8 +114,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=CPU_AFFINITIES,
         default="auto",
         help="auto (default): from t = 0 of a multi-process lockstep run, plant, sensor and controller "
-        "share one CPU claimed for the run, and the other nodes use the CPUs no other run holds, else the "
-        "loop's (two or more CPUs; runs side by side never share a loop CPU); off: leave it to the OS",
+        "share one CPU claimed for the run, the other nodes use the CPUs no other run holds, else the "
+        "loop's (two or more CPUs; runs side by side never share a loop CPU), and every node runs "
+        "SCHED_BATCH (a woken node does not preempt the one that woke it); off: leave CPUs and scheduling "
+        "to the OS",
     )
     parser.add_argument(
         "--node-start",

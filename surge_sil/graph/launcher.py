@@ -53,9 +53,9 @@ NODES = ("plant_node", "controller_node", "recorder_node", "sensor_node", "refer
 SOURCES = ("controller_node", "sensor_node", "reference_node", "wave_node")
 #: The nodes every step passes through (plant -> sensor -> controller -> plant), in both modes.
 LOOP_NODES = ("plant_node", "sensor_node", "controller_node")
-#: ``auto``: once a lockstep run starts, the loop's nodes share one CPU claimed for the run and the other
-#: nodes get the CPUs no run holds, else the loop's (graph/placement.py; real time keeps the OS's placement:
-#: its step-period jitter p50 was ~50 % higher pinned); ``off``.
+#: ``auto``: once a lockstep run starts, the loop's nodes share one CPU claimed for the run, the other
+#: nodes get the CPUs no run holds, else the loop's (graph/placement.py), and every node runs SCHED_BATCH
+#: (real time keeps the OS's placement: its step-period jitter p50 was ~50 % higher pinned); ``off``.
 CPU_AFFINITIES = ("auto", "off")
 #: How often a placed run looks whether other runs took or left CPUs, to move its other nodes [s].
 FOLLOW_S = 0.2
@@ -330,6 +330,9 @@ def fastdds_profile() -> Path | None:
 class _LoopPlacement:
     """A lockstep run's CPU placement from t = 0: its loop CPU claimed, its other nodes where no run is.
 
+    Every node also runs SCHED_BATCH from then on: a lockstep step is a chain of wake-ups, and a woken
+    node that preempted the one that woke it (the OS's default) cost context switches mid-publish.
+
     ``follow`` (at every supervisor poll, acting every ``FOLLOW_S``) moves the other nodes when another
     run claims their CPU (onto the loop's CPU when none is left) and back when it is free again.
     """
@@ -338,12 +341,18 @@ class _LoopPlacement:
         self.group = group
         self.claim: LoopClaim | None = None
         self.line = "CPU placement pending"
+        self.scheduling = "OS scheduling"
         self.moves = 0
         self._allowed = os.sched_getaffinity(0)
         self._next_follow = 0.0
 
     def start(self) -> None:
-        """Claim a loop CPU and move the running nodes; ``line`` says where they went (or why not)."""
+        """Make the running nodes SCHED_BATCH, claim a loop CPU, move them; ``summary`` says what was done."""
+        try:
+            self.group.set_batch_scheduling(self.group.nodes)
+            self.scheduling = "SCHED_BATCH"
+        except OSError as error:
+            self.scheduling = f"SCHED_BATCH refused ({error.strerror})"
         if len(self._allowed) < 2:
             self.line = "one CPU: no placement"
             return
@@ -382,11 +391,11 @@ class _LoopPlacement:
         self.moves += 1
 
     def summary(self) -> str:
-        """``line``, with how often the other nodes moved and where they ended."""
+        """``line``, with how often the other nodes moved and where they ended, and the scheduling."""
         if not self.moves or self.claim is None:
-            return self.line
+            return f"{self.line}; {self.scheduling}"
         moved = f"moved {self.moves}x as other runs came and went; at the end CPU {_cpus(self.claim.side)}"
-        return f"{self.line} ({moved})"
+        return f"{self.line} ({moved}); {self.scheduling}"
 
     def release(self) -> None:
         """Give the loop CPU back."""

@@ -332,22 +332,39 @@ class ProcessGroup:
     def set_affinity(self, names: Iterable[str], cpus: set[int]) -> None:
         """Let every thread of the named running nodes run only on ``cpus`` (threads started later inherit).
 
-        Linux keeps the CPU mask per thread, so each task of the process is set; a thread that ends while
-        this runs is no longer there to set. Raises OSError when the system refuses (e.g. a CPU not allowed).
+        Linux keeps the CPU mask per thread, so each task of the process is set. Raises OSError when the
+        system refuses (e.g. a CPU not allowed).
         """
+        for tid in self._threads(names):
+            try:
+                os.sched_setaffinity(tid, cpus)
+            except ProcessLookupError:
+                continue
+
+    def set_batch_scheduling(self, names: Iterable[str]) -> None:
+        """Run every thread of the named running nodes SCHED_BATCH (threads started later inherit it).
+
+        A woken SCHED_BATCH thread waits for the CPU instead of preempting the thread that woke it, so a
+        node that publishes goes on until it waits itself. Raises OSError when the system refuses.
+        """
+        for tid in self._threads(names):
+            try:
+                os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+            except ProcessLookupError:
+                continue
+
+    def _threads(self, names: Iterable[str]) -> list[int]:
+        """Thread ids of the named nodes still running; one that ends before it is set is skipped there."""
+        threads = []
         for name in names:
             node = self.nodes.get(name)
             if node is None or node.returncode is not None:
                 continue
             try:
-                threads = [int(tid) for tid in os.listdir(f"/proc/{node.process.pid}/task")]
+                threads += [int(tid) for tid in os.listdir(f"/proc/{node.process.pid}/task")]
             except FileNotFoundError:
                 continue  # exited since returncode was read
-            for tid in threads:
-                try:
-                    os.sched_setaffinity(tid, cpus)
-                except ProcessLookupError:
-                    continue
+        return threads
 
     def close(self) -> None:
         """Stop everything still running, reap every child, sweep the group, close the logs."""

@@ -37,7 +37,9 @@ class PlantReport:
     off_grid_commands: int | None = None  # real time: commands whose stamp is no sample of the run
     #: CLOCK_MONOTONIC [s] at t = 0 (system-wide on Linux: other processes measure start-up against it).
     t0_monotonic_s: float | None = None
-    scheduling: str | None = None  # real time: what the plant's process ran with (SCHED_FIFO or the OS's)
+    #: What the plant ran with: in real time its process's scheduling (SCHED_FIFO or the OS's, a phrase), in
+    #: lockstep its main thread's policy at the end (SCHED_BATCH from t = 0 under ``surge-sil run``).
+    scheduling: str | None = None
 
     @classmethod
     def running(cls, mode: str, samples: int, t0_monotonic_s: float | None = None) -> PlantReport:

@@ -50,7 +50,12 @@ from surge_sil.interface import (
 from surge_sil.interface.report import PlantReport
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, guarded_check, refuse
-from surge_sil.nodes.scheduling import FIFO_PRIORITY, SCHEDULING_CHOICES, take_realtime_scheduling
+from surge_sil.nodes.scheduling import (
+    FIFO_PRIORITY,
+    SCHEDULING_CHOICES,
+    policy_name,
+    take_realtime_scheduling,
+)
 from surge_sil.nodes.wire import BENCH_QOS
 
 MODES = ("lockstep", "realtime")
@@ -340,7 +345,8 @@ class PlantNode(BenchNode):
             wall_s=wall / 1e9,
             steps_per_s=steps_done / (wall / 1e9) if wall else 0.0,
             stale_messages=self.stale_messages,
-            cpus=sorted(os.sched_getaffinity(0)),  # where this node's main thread may run
+            cpus=sorted(os.sched_getaffinity(0)),  # where this node's main thread may run, and with what
+            scheduling=policy_name() if self.mode == "lockstep" else None,
             t0_monotonic_s=self.start_ns / NS_PER_S if self.start_ns else None,
         )
         return self.stepper.add_statistics(summary, steps_done)

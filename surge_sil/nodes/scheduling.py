@@ -17,12 +17,13 @@ import os
 import resource
 import threading
 
-__all__ = ["FIFO_PRIORITY", "SCHEDULING_CHOICES", "take_realtime_scheduling"]
+__all__ = ["FIFO_PRIORITY", "SCHEDULING_CHOICES", "policy_name", "take_realtime_scheduling"]
 
 #: ``os`` rather than ``off``: YAML (a parameter file, ``-p name:=off``) reads a bare off as false.
 SCHEDULING_CHOICES = ("auto", "os")
 #: SCHED_FIFO priority (1-99): any is above every SCHED_OTHER process; 10 stays below threaded IRQs (50).
 FIFO_PRIORITY = 10
+_POLICIES = ("SCHED_OTHER", "SCHED_BATCH", "SCHED_IDLE", "SCHED_FIFO", "SCHED_RR")
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 _PR_SET_TIMERSLACK = 29
 
@@ -42,6 +43,13 @@ def take_realtime_scheduling(choice: str) -> str:
         return f"OS scheduling (SCHED_FIFO refused: {error.strerror})"
     threads = 1 + _fifo_other_threads(policy)
     return f"SCHED_FIFO priority {FIFO_PRIORITY} ({threads} threads), {_lock_memory(libc)}"
+
+
+def policy_name() -> str:
+    """This thread's scheduling policy by its Linux name (e.g. SCHED_BATCH), for a run's report."""
+    policy = os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK
+    names = {getattr(os, name): name for name in _POLICIES}
+    return names.get(policy, f"policy {policy}")
 
 
 def _fifo_other_threads(policy: int) -> int:

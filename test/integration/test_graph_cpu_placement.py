@@ -1,8 +1,9 @@
 """CPU placement of a multi-process lockstep run: from t = 0 the loop's nodes share one CPU.
 
-The other nodes get the CPUs no run holds, and the run's own once another run takes theirs. The plant
-reports the CPUs its main thread may run on at the end of the run, so the placement is seen from inside
-a real node process; with ``off``, and in real time, the nodes keep every CPU the launcher has.
+The other nodes get the CPUs no run holds, and the run's own once another run takes theirs; every node
+runs SCHED_BATCH. The plant reports the CPUs its main thread may run on and its scheduling policy at the
+end of the run, so both are seen from inside a real node process; with ``off``, and in real time, the
+nodes keep every CPU the launcher has and the OS's scheduling.
 """
 
 from __future__ import annotations
@@ -48,11 +49,12 @@ def test_auto_puts_the_plant_alone_on_its_loop_cpu_once_the_run_starts(tmp_path:
     allowed = os.sched_getaffinity(0)
     outcome = _short_run(tmp_path, "auto")
     assert outcome.plant_report.status == "ok" and outcome.plant_report.published == 201
-    placed = re.fullmatch(r"loop on CPU (\d+), other nodes on CPU ([\d,]+)", outcome.placement)
+    placed = re.fullmatch(r"loop on CPU (\d+), other nodes on CPU ([\d,]+); SCHED_BATCH", outcome.placement)
     assert placed, outcome.placement
     loop, others = int(placed.group(1)), {int(cpu) for cpu in placed.group(2).split(",")}
     assert loop in allowed and others <= allowed - {loop}  # the highest free CPU: see test_graph_placement
     assert outcome.plant_report.cpus == [loop]
+    assert outcome.plant_report.scheduling == "SCHED_BATCH"
 
 
 @pytest.mark.timeout(90)
@@ -67,6 +69,8 @@ def test_off_and_real_time_leave_every_cpu_to_the_nodes(
     assert outcome.plant_report.status == "ok"
     assert outcome.plant_report.cpus == sorted(os.sched_getaffinity(0))
     assert outcome.placement == placement
+    if mode == "lockstep":  # (real time reports the scheduling it took itself: test_scheduling)
+        assert outcome.plant_report.scheduling == "SCHED_OTHER"
 
 
 def _loop_cpus_held() -> set[int]:
