@@ -206,6 +206,7 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
     # A writer this package does not run (a node left out, or a user's command in its place) waits for no
     # reader, so in lockstep the recorder holds t = 0 (through its /clock reader) until it hears them all.
     foreign = any(t.publisher not in spec.nodes or t.publisher in spec.executables for t in TOPICS)
+    foreign_controller = "controller_node" not in spec.nodes or "controller_node" in spec.executables
     recorder = {
         "bag_path": str(spec.bag.resolve()),
         "expected_samples": spec.samples if spec.mode == "lockstep" else 0,
@@ -225,7 +226,13 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
         "plant_node": plant,
         "wave_node": {"seed": spec.seed, **source, "expected_subscribers": readers[TOPIC_DISTURBANCE]},
         "sensor_node": {"seed": spec.seed, "expected_subscribers": readers[TOPIC_MEASURED_SPEED]},
-        "reference_node": {**source, "expected_subscribers": readers[TOPIC_REFERENCE]},
+        "reference_node": {
+            **source,
+            "expected_subscribers": readers[TOPIC_REFERENCE],
+            # a controller of the user's holds the latest reference: r_0 must be there before t = 0 (ours
+            # takes r_k by stamp and waits for it)
+            "start_when_acked": lookahead > 0 and foreign_controller,
+        },
         "controller_node": {
             "controller": spec.controller,
             "discretization": spec.discretization,

@@ -155,7 +155,7 @@ class BenchNode(Node):
         self.finished = False
         self.exit_code = 0
         self.failure: str | None = None
-        self._gates: list[tuple[list[Any], int, Callable[[], None]]] = []
+        self._gates: list[tuple[Callable[[], bool], Callable[[], None]]] = []
         self._next_match_poll: int | None = None
         #: > 0: run_node spins this node in batches (Spinner batch_s); only for nodes off the critical path.
         self.spin_batch_s = 0.0
@@ -174,23 +174,33 @@ class BenchNode(Node):
         Creating inputs only after the outputs are matched makes readiness transitive: when the plant
         sees its readers, every node downstream of it can already deliver what it will publish.
         """
-        self._gates.append((publishers, expected, start))
+        self._open_when(lambda: all(p.get_subscription_count() >= expected for p in publishers), start)
+
+    def open_when_acked(self, publisher: Any, start: Callable[[], None]) -> None:
+        """Call ``start`` once every reader of ``publisher`` has acknowledged what it published so far.
+
+        A reader whose participant has not yet matched the writer drops what it is sent (the writer's next
+        heartbeat, 50 ms later, repairs it): a source's first samples are only sure to be there once acked.
+        """
+        self._open_when(lambda: publisher.wait_for_all_acked(Duration(nanoseconds=0)), start)
+
+    def _open_when(self, ready: Callable[[], bool], start: Callable[[], None]) -> None:
+        self._gates.append((ready, start))
         self._next_match_poll = time.monotonic_ns()
 
     def cancel_gates(self) -> None:
-        """Forget every pending ``open_when_matched`` (its publishers are about to be destroyed)."""
+        """Forget every pending gate (its publishers are about to be destroyed)."""
         self._gates = []
         self._next_match_poll = None
 
     def _poll_gates(self) -> None:
-        pending = []
-        for publishers, expected, start in self._gates:
-            if all(p.get_subscription_count() >= expected for p in publishers):
-                start()
+        gates, self._gates = self._gates, []
+        for ready, start in gates:
+            if ready():
+                start()  # which may open a gate of its own
             else:
-                pending.append((publishers, expected, start))
-        self._gates = pending
-        self._next_match_poll = time.monotonic_ns() + MATCH_POLL_NS if pending else None
+                self._gates.append((ready, start))
+        self._next_match_poll = time.monotonic_ns() + MATCH_POLL_NS if self._gates else None
 
     def deadline_ns(self) -> int | None:
         """Next time this node needs ``on_deadline`` (monotonic ns), None when only messages matter."""
@@ -253,6 +263,14 @@ class ClockDrivenSource(BenchNode):
             read_only=True,
             floating=(0.0, 1e7),
         )
+        self.start_when_acked = declare(
+            self,
+            "start_when_acked",
+            False,
+            f"with lookahead: open the {TOPIC_CLOCK} reader (t = 0 waits for it) only once every reader has "
+            "acknowledged the first samples; for a reader that takes the latest value, not its stamp's",
+            read_only=True,
+        )
         self.grid = SampleGrid(config)
         self.last_of_run = round((run_s or duration) / self.grid.dt)
         self.codec = StampedCodec()
@@ -268,9 +286,17 @@ class ClockDrivenSource(BenchNode):
         raise NotImplementedError
 
     def _listen(self) -> None:
+        if not self.lookahead:
+            self._subscribe_clock()
+            return
+        self._publish_through(min(self.lookahead, self.last_of_run))
+        if self.start_when_acked:  # t = 0 waits for the /clock reader: every reader holds r_0 by then
+            self.open_when_acked(self.publisher, self._subscribe_clock)
+        else:
+            self._subscribe_clock()
+
+    def _subscribe_clock(self) -> None:
         self.create_subscription(Clock, TOPIC_CLOCK, self._on_clock, BENCH_QOS, raw=True)
-        if self.lookahead:
-            self._publish_through(min(self.lookahead, self.last_of_run))
 
     def _publish(self, k: int) -> None:
         self.publisher.publish(self.codec.encode(self.grid.stamp(k), self.value_at(k)))

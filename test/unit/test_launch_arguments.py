@@ -132,3 +132,17 @@ def test_the_recorder_waits_for_writers_this_package_does_not_run_in_lockstep_on
     assert not waits(spec_of(tmp_path, controller="external", mode="realtime"))  # no lockstep t = 0 to hold
     own_command = replace(spec_of(tmp_path), executables={"controller_node": ["my_controller"]})
     assert waits(own_command)
+
+
+def test_with_a_users_controller_the_reference_starts_only_once_its_first_samples_are_acknowledged(
+    tmp_path: Path,
+) -> None:
+    """A user's controller holds the latest reference, so r_0 must be there by t = 0; ours waits for it."""
+
+    def acked(spec: RunSpec) -> bool:
+        return node_parameters(spec, report_file=None)["reference_node"]["start_when_acked"]
+
+    assert not acked(spec_of(tmp_path))  # controller_node takes r_k by stamp
+    assert acked(spec_of(tmp_path, controller="external"))
+    assert acked(replace(spec_of(tmp_path), executables={"controller_node": ["my_controller"]}))
+    assert not acked(spec_of(tmp_path, controller="external", mode="realtime"))  # no lookahead in real time
