@@ -1,7 +1,8 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS profile that `surge-sil run` gives its node processes (when you have set no profile of your
-  own and the RMW is rmw_fastrtps_cpp). With a real Jazzy install:
+  Fast DDS profile that `surge-sil run` and `ros2 launch surge_sil sil.launch.py` give their node
+  processes (when you have set no profile of your own and the RMW is rmw_fastrtps_cpp). For nodes you
+  start yourself with `ros2 run` on a Jazzy install:
     export FASTRTPS_DEFAULT_PROFILES_FILE=$(ros2 pkg prefix surge_sil)/share/surge_sil/config/fastdds_sil.xml
 
   Two timings of the reliable writers and one of discovery change; every other setting, discovery range,

@@ -3,13 +3,15 @@
 The arguments are checked before any node starts (surge_sil.graph.launch_arguments: names from the
 config, seed, duration, mode, a bag that must not exist; every bad one named, exit 1). Every node gets the
 package's parameter files (share/surge_sil/config) plus the run's parameters from the same table
-``surge-sil run`` uses (graph.launcher.node_parameters: expected readers, lookahead, run metadata), so a
-launch bag scores like a ``surge-sil run`` bag. ``controller:=external`` starts no controller_node: run
+``surge-sil run`` uses (graph.launcher.node_parameters: expected readers, lookahead, run metadata), and
+the environment it gives (its Fast DDS profile unless you set your own), so a launch bag scores like a
+``surge-sil run`` bag. ``controller:=external`` starts no controller_node: run
 your own (README "Your own controller"). The launch ends when the plant finishes the run; a node that
 exits non-zero ends it at once with a line naming the node and its last error line (or the signal that
 killed it), and exit 1.
 """
 
+import os
 from pathlib import Path
 
 from launch import LaunchContext, LaunchDescription
@@ -26,6 +28,7 @@ from surge_sil.graph.launch_arguments import (
     LAUNCH_ARGUMENTS,
     error_lines,
     exit_reason,
+    launch_environment,
     launch_parameters,
     run_spec_from_arguments,
 )
@@ -47,6 +50,7 @@ def _graph(context: LaunchContext) -> list:
     spec = run_spec_from_arguments(values, config_files)  # raises before any process starts
     check_new_bag(spec.bag)  # creates its parent
     parameters = launch_parameters(spec)
+    environment = launch_environment(os.environ, config_dir)
     nodes = {
         name: Node(
             package=PACKAGE_NAME,
@@ -54,6 +58,7 @@ def _graph(context: LaunchContext) -> list:
             output="screen",
             emulate_tty=True,
             parameters=[*(str(path) for path in config_files), parameters[name]],
+            additional_env=environment,
         )
         for name in spec.nodes
     }

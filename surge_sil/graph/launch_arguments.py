@@ -20,7 +20,15 @@ from typing import Any
 from surge_sil.core.config import load_config
 from surge_sil.core.errors import UnknownNameError
 from surge_sil.errors import SurgeSilError
-from surge_sil.graph.launcher import EXTERNAL_CONTROLLER, MODES, NODES, RunSpec, node_parameters
+from surge_sil.graph.launcher import (
+    EXTERNAL_CONTROLLER,
+    FASTDDS_PROFILE,
+    MODES,
+    NODES,
+    RunSpec,
+    node_environment,
+    node_parameters,
+)
 from surge_sil.interface import TOPIC_CLOCK
 
 __all__ = [
@@ -30,6 +38,7 @@ __all__ = [
     "default_bag",
     "error_lines",
     "exit_reason",
+    "launch_environment",
     "launch_parameters",
     "run_spec_from_arguments",
 ]
@@ -163,6 +172,17 @@ def launch_parameters(spec: RunSpec) -> dict[str, dict[str, Any]]:
         if key not in NODES:  # a wildcard section: applies to every node
             shared.update(section)
     return {name: {**shared, **sections[name]} for name in spec.nodes}
+
+
+def launch_environment(environ: Mapping[str, str], config_dir: Path) -> dict[str, str]:
+    """The variables the launch adds to its nodes' environment, as ``surge-sil run`` gives its nodes.
+
+    That is the package's Fast DDS profile (50 ms writer heartbeats, 250 ms participant announcements),
+    unless the user has set a profile or another RMW, and unbuffered output; nothing else changes.
+    """
+    profile = config_dir / FASTDDS_PROFILE
+    env = node_environment(environ, profile if profile.is_file() else None)
+    return {name: value for name, value in env.items() if environ.get(name) != value}
 
 
 def error_lines(text: str) -> list[str]:

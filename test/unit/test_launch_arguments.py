@@ -18,10 +18,11 @@ from surge_sil.graph.launch_arguments import (
     LaunchArgumentError,
     error_lines,
     exit_reason,
+    launch_environment,
     launch_parameters,
     run_spec_from_arguments,
 )
-from surge_sil.graph.launcher import EXTERNAL_CONTROLLER, NODES, RunSpec, node_parameters
+from surge_sil.graph.launcher import EXTERNAL_CONTROLLER, FASTDDS_PROFILE, NODES, RunSpec, node_parameters
 
 FILES = tuple(default_config_files())
 
@@ -146,3 +147,19 @@ def test_with_a_users_controller_the_reference_starts_only_once_its_first_sample
     assert acked(spec_of(tmp_path, controller="external"))
     assert acked(replace(spec_of(tmp_path), executables={"controller_node": ["my_controller"]}))
     assert not acked(spec_of(tmp_path, controller="external", mode="realtime"))  # no lookahead in real time
+
+
+def test_the_launch_gives_its_nodes_the_profile_surge_sil_run_gives_unless_the_user_set_one(
+    tmp_path: Path,
+) -> None:
+    config_dir = tmp_path / "config"
+    config_dir.mkdir()
+    (config_dir / FASTDDS_PROFILE).write_text("<profiles/>")
+    profile = str(config_dir / FASTDDS_PROFILE)
+    added = launch_environment({"ROS_DOMAIN_ID": "7"}, config_dir)
+    assert added == {"FASTRTPS_DEFAULT_PROFILES_FILE": profile, "PYTHONUNBUFFERED": "1"}
+    own = {"FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml", "PYTHONUNBUFFERED": "1"}
+    assert launch_environment(own, config_dir) == {}  # a profile of the user's stays theirs
+    cyclone = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}
+    assert launch_environment(cyclone, config_dir) == {"PYTHONUNBUFFERED": "1"}
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in launch_environment({}, tmp_path)  # no profile installed
