@@ -290,7 +290,7 @@ class ClockDrivenSource(BenchNode):
             self._subscribe_clock()
             return
         self._publish_through(min(self.lookahead, self.last_of_run))
-        if self.start_when_acked:  # t = 0 waits for the /clock reader: every reader holds r_0 by then
+        if self.start_when_acked:  # t = 0 waits for the /clock reader: by then every reader has sample 0
             self.open_when_acked(self.publisher, self._subscribe_clock)
         else:
             self._subscribe_clock()
