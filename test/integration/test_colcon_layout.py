@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from surge_sil.nodes.spinning import STOP_WATCHDOG_S
+
 pytestmark = pytest.mark.integration
 
 REPO = Path(__file__).resolve().parents[2]
@@ -164,21 +166,50 @@ def test_sourced_colcon_install_runs_from_its_own_prefix(colcon_install: Path, t
 
 
 SHORT_RUN_S = 0.5  # 101 samples at 200 Hz: enough to prove the graph steps, short enough for CI
+#: A node not gone this long after SIGINT is stuck (they exit in ~0.1 s); its stop watchdog ends it later.
+NATIVE_STACK_AFTER_S = STOP_WATCHDOG_S / 2
 
 
 def stop_all(processes: dict[str, subprocess.Popen[str]]) -> dict[str, str]:
-    """SIGINT every process still running, wait for it (SIGKILL after 30 s); return each one's output."""
+    """SIGINT every process still running, wait for it (SIGKILL after 30 s); return each one's output.
+
+    A node still there ``NATIVE_STACK_AFTER_S`` after the SIGINT gets its native stacks (gdb, where there
+    is one) appended to its output: the rare hang in DDS teardown shows only Python frames otherwise.
+    """
     for process in processes.values():
         if process.poll() is None:
             process.send_signal(signal.SIGINT)
+    signalled = time.monotonic()
+    stacks = {}
+    for name, process in processes.items():
+        try:
+            process.wait(timeout=max(0.0, signalled + NATIVE_STACK_AFTER_S - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            stacks[name] = native_stacks(process.pid)
     outputs = {}
     for name, process in processes.items():
         try:
-            outputs[name] = process.communicate(timeout=30)[0]
+            outputs[name] = process.communicate(timeout=30)[0] + stacks.get(name, "")
         except subprocess.TimeoutExpired:
             os.killpg(process.pid, signal.SIGKILL)
-            outputs[name] = process.communicate()[0] + "\n[killed: no exit 30 s after SIGINT]"
+            killed = "\n[killed: no exit 30 s after SIGINT]"
+            outputs[name] = process.communicate()[0] + stacks.get(name, "") + killed
     return outputs
+
+
+def native_stacks(pid: int) -> str:
+    """Every thread's native stack of process ``pid`` (gdb batch mode), or why there is none."""
+    gdb = shutil.which("gdb")
+    if gdb is None:
+        return "\n[no gdb for the native stacks]"
+    result = subprocess.run(
+        [gdb, "-p", str(pid), "-batch", "-ex", "thread apply all bt"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    return f"\n[native stacks {NATIVE_STACK_AFTER_S:g} s after SIGINT]\n{result.stdout}{result.stderr}"
 
 
 @pytest.mark.timeout(240)
