@@ -608,7 +608,7 @@ def _set(listener: Listener, **values: object) -> list[object]:
     ).results
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(90)
 def test_live_law_swap_limits_refusals_and_arming(graph: Graph, listener: Listener) -> None:
     from geometry_msgs.msg import WrenchStamped
     from std_srvs.srv import SetBool
@@ -616,7 +616,9 @@ def test_live_law_swap_limits_refusals_and_arming(graph: Graph, listener: Listen
     listener.record("/surge/thrust_cmd", WrenchStamped)
     for name in ("wave_node", "reference_node", "sensor_node", "controller_node"):
         graph.start(name, scenario="nominal")
-    plant = graph.start("plant_node", scenario="nominal", mode="realtime", duration=9.0)
+    # Long enough that every step below happens while the plant runs, also on a loaded CI machine (with 9 s
+    # the run could end first and the controller's stale-input zeros meet the limit check).
+    plant = graph.start("plant_node", scenario="nominal", mode="realtime", duration=20.0)
     assert wait_until(lambda: len(listener.messages("/surge/thrust_cmd")) > 500, 40), graph.log("plant_node")
 
     def commands_after(t: float) -> list[float]:
@@ -632,7 +634,8 @@ def test_live_law_swap_limits_refusals_and_arming(graph: Graph, listener: Listen
     mark = time.monotonic()
     assert wait_until(lambda: len(commands_after(mark + 0.05)) > 50, 5.0)
     after = commands_after(mark + 0.05)
-    assert all(-0.5 <= u <= 0.5 for u in after) and any(abs(u) == 0.5 for u in after)
+    seen = f"commands {after[:8]}..., plant running: {plant.poll() is None}"
+    assert all(-0.5 <= u <= 0.5 for u in after) and any(abs(u) == 0.5 for u in after), seen
     # refused with a reason; the old values stay
     bad = _set(listener, u_max=-5.0)[0]
     assert not bad.successful and "u_min <= 0 <= u_max" in bad.reason
