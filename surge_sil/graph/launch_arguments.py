@@ -22,10 +22,10 @@ from surge_sil.core.errors import UnknownNameError
 from surge_sil.errors import SurgeSilError
 from surge_sil.graph.launcher import (
     EXTERNAL_CONTROLLER,
-    FASTDDS_PROFILE,
     MODES,
     NODES,
     RunSpec,
+    fastdds_profile,
     node_environment,
     node_parameters,
 )
@@ -180,8 +180,7 @@ def launch_environment(environ: Mapping[str, str], config_dir: Path) -> dict[str
     That is the package's Fast DDS profile (50 ms writer heartbeats, 250 ms participant announcements),
     unless the user has set a profile or another RMW, and unbuffered output; nothing else changes.
     """
-    profile = config_dir / FASTDDS_PROFILE
-    env = node_environment(environ, profile if profile.is_file() else None)
+    env = node_environment(environ, fastdds_profile(config_dir))
     return {name: value for name, value in env.items() if environ.get(name) != value}
 
 

@@ -325,10 +325,13 @@ def node_environment(base: Mapping[str, str], profile: Path | None) -> dict[str,
     return env
 
 
-def fastdds_profile() -> Path | None:
-    """The package's Fast DDS profile for the graph (None when the config directory lacks it)."""
+def fastdds_profile(config_dir: Path | None = None) -> Path | None:
+    """The package's Fast DDS profile for the graph, in ``config_dir`` (default: the package's config).
+
+    None when the config directory lacks it.
+    """
     try:
-        profile = default_config_dir() / FASTDDS_PROFILE
+        profile = (config_dir or default_config_dir()) / FASTDDS_PROFILE
     except ConfigError:
         return None
     return profile if profile.is_file() else None
