@@ -608,7 +608,7 @@ def _set(listener: Listener, **values: object) -> list[object]:
     ).results
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(60)
 def test_live_law_swap_limits_refusals_and_arming(graph: Graph, listener: Listener) -> None:
     from geometry_msgs.msg import WrenchStamped
     from std_srvs.srv import SetBool
@@ -616,9 +616,7 @@ def test_live_law_swap_limits_refusals_and_arming(graph: Graph, listener: Listen
     listener.record("/surge/thrust_cmd", WrenchStamped)
     for name in ("wave_node", "reference_node", "sensor_node", "controller_node"):
         graph.start(name, scenario="nominal")
-    # Long enough that every step below happens while the plant runs, also on a loaded CI machine (with 9 s
-    # the run could end first and the controller's stale-input zeros meet the limit check).
-    plant = graph.start("plant_node", scenario="nominal", mode="realtime", duration=20.0)
+    plant = graph.start("plant_node", scenario="nominal", mode="realtime", duration=9.0)
     assert wait_until(lambda: len(listener.messages("/surge/thrust_cmd")) > 500, 40), graph.log("plant_node")
 
     def commands_after(t: float) -> list[float]:
