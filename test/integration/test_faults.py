@@ -614,7 +614,10 @@ def test_live_law_swap_limits_refusals_and_arming(graph: Graph, listener: Listen
     from std_srvs.srv import SetBool
 
     listener.record("/surge/thrust_cmd", WrenchStamped)
-    for name in ("wave_node", "reference_node", "sensor_node", "controller_node"):
+    # The wave (8 N at 0.03 Hz, 4-8 N over the plant's 9 s) keeps the law's demand far beyond the limits set
+    # below: without it a settled nominal run demands ~0 N (the vehicle is a pure integrator).
+    graph.start("wave_node", scenario="wave")
+    for name in ("reference_node", "sensor_node", "controller_node"):
         graph.start(name, scenario="nominal")
     plant = graph.start("plant_node", scenario="nominal", mode="realtime", duration=9.0)
     assert wait_until(lambda: len(listener.messages("/surge/thrust_cmd")) > 500, 40), graph.log("plant_node")
