@@ -171,29 +171,31 @@ NATIVE_STACK_AFTER_S = STOP_WATCHDOG_S / 2
 
 
 def stop_all(processes: dict[str, subprocess.Popen[str]]) -> dict[str, str]:
-    """SIGINT every process still running, wait for it (SIGKILL after 30 s); return each one's output.
+    """SIGINT each process still running and wait for it, one after another; return each one's output.
 
-    A node still there ``NATIVE_STACK_AFTER_S`` after the SIGINT gets its native stacks (gdb, where there
-    is one) appended to its output: the rare hang in DDS teardown shows only Python frames otherwise.
+    One at a time: the three shutdown hangs CI saw (never reproduced by hand) all came with every node told
+    to stop at once, in Fast DDS's teardown of readers (rcl_node_fini; the lifecycle state machine's
+    services): most likely the deadlock of Fast-DDS issue 6502 (a timer unregistered while the event
+    thread's callback waits for a lock the destroying thread holds), which peers leaving at the same time
+    make likelier. The nodes bound that hang themselves (stop watchdog: exit 1); this test is
+    about the installed layout. A node still there ``NATIVE_STACK_AFTER_S`` after its SIGINT gets its
+    native stacks (gdb, where there is one) appended to its output; SIGKILL after 30 s more.
     """
-    for process in processes.values():
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-    signalled = time.monotonic()
-    stacks = {}
-    for name, process in processes.items():
-        try:
-            process.wait(timeout=max(0.0, signalled + NATIVE_STACK_AFTER_S - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            stacks[name] = native_stacks(process.pid)
     outputs = {}
     for name, process in processes.items():
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+        stacks = ""
         try:
-            outputs[name] = process.communicate(timeout=30)[0] + stacks.get(name, "")
+            output = process.communicate(timeout=NATIVE_STACK_AFTER_S)[0]
         except subprocess.TimeoutExpired:
-            os.killpg(process.pid, signal.SIGKILL)
-            killed = "\n[killed: no exit 30 s after SIGINT]"
-            outputs[name] = process.communicate()[0] + stacks.get(name, "") + killed
+            stacks = native_stacks(process.pid)
+            try:
+                output = process.communicate(timeout=30)[0]
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+                output = process.communicate()[0] + "\n[killed: no exit 30 s after SIGINT]"
+        outputs[name] = output + stacks
     return outputs
 
 
