@@ -281,15 +281,19 @@ def test_sensor_sigkill_in_real_time_zeroes_the_command_and_the_plant_keeps_runn
     assert wait_until(zeroed, 5.0), "no zero command after the sensor died"
     commands = listener.messages("/surge/thrust_cmd")
     before = [u for t, _, u in commands if t <= killed]
-    first_zero = next(t for t, _, u in commands if t > killed and u == 0.0)
+    zero_at = next(i for i, (t, _, u) in enumerate(commands) if t > killed and u == 0.0)
+    first_zero = commands[zero_at][0]
     reaction = first_zero - killed
     print(
         f"sensor SIGKILL -> first 0 N command after {reaction * 1e3:.1f} ms "
         f"(measurement_timeout {timeout * 1e3:.0f} ms + one period {DT * 1e3:.0f} ms)"
     )
     assert before[-1] != 0.0
-    # trip = last valid stamp + timeout, seen at the next reference (one period); 20 ms of delivery jitter
-    assert reaction <= timeout + DT + 0.02
+    # trip = last valid stamp + timeout, seen at the next reference (one period); 20 ms of delivery jitter.
+    # On failure, arrival (s after the kill), stamp and value of the commands before the first 0 N tell a
+    # late trip (stamps far past the kill's) from a late delivery (stamps ~timeout after, arrivals late).
+    seen = [(round(t - killed, 3), stamp, u) for t, stamp, u in commands[max(0, zero_at - 4) : zero_at + 2]]
+    assert reaction <= timeout + DT + 0.02, f"commands up to the first 0 N (s, stamp ns, N): {seen}"
     assert all(u == 0.0 for t, _, u in commands if t > first_zero)
     speeds_at_kill = len([m for m in listener.messages("/surge/true_speed") if m[0] <= first_zero])
     assert wait_until(lambda: len(listener.messages("/surge/true_speed")) > speeds_at_kill + 100, 5.0)
