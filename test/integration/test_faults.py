@@ -618,8 +618,8 @@ def test_live_law_swap_limits_refusals_and_arming(graph: Graph, listener: Listen
     from std_srvs.srv import SetBool
 
     listener.record("/surge/thrust_cmd", WrenchStamped)
-    # The wave (8 N at 0.03 Hz, 4-8 N over the plant's 9 s) keeps the law's demand far beyond the limits set
-    # below: without it a settled nominal run demands ~0 N (the vehicle is a pure integrator).
+    # The wave (8 N at 0.03 Hz: 3.6-8 N while the checks run, t = 2.5-9 s) keeps the law's demand far beyond
+    # the limits set below (seen: -6 to -9 N); a settled nominal run demands ~0 N (a pure integrator).
     graph.start("wave_node", scenario="wave")
     for name in ("reference_node", "sensor_node", "controller_node"):
         graph.start(name, scenario="nominal")
