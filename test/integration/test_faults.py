@@ -168,26 +168,30 @@ class Listener:
         with self._lock:
             return list(self.received[topic])
 
-    def call(self, service_type: type, name: str, request: object, timeout: float = 5.0) -> object:
+    def call(
+        self, service_type: type, name: str, request: object, timeout: float = 5.0, first_try: float = 1.0
+    ) -> object:
         """Call a service from the spinning node; the response (or fail the test).
 
         One client per service, kept for the test: a new client's first response can be lost (the server
         may answer before its response writer has matched the client's reader: DDS discovery is per
-        endpoint), so an unanswered request is sent once more before the test fails.
+        endpoint), so a request unanswered after ``first_try`` s is sent once more and waited for up to
+        ``timeout`` s. A request that must not be handled twice (a lifecycle transition) passes
+        ``first_try=timeout``.
         """
         client = self._clients.get(name)
         if client is None:
             client = self._clients[name] = self.node.create_client(service_type, name)
         assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
-        for _ in range(2):
+        for wait_s in (min(first_try, timeout), timeout):
             future = client.call_async(request)
-            end = time.monotonic() + timeout
+            end = time.monotonic() + wait_s
             while not future.done() and time.monotonic() < end:
                 time.sleep(0.005)
             if future.done():
                 return future.result()
             client.remove_pending_request(future)
-        raise AssertionError(f"service {name} did not answer in {timeout} s, twice")
+        raise AssertionError(f"service {name} did not answer in {first_try:g} s, then in {timeout:g} s")
 
     def close(self) -> None:
         """Stop spinning and shut the context down."""
@@ -531,8 +535,9 @@ def test_parameter_fuzz_leaves_every_node_up_with_valid_parameters(graph: Graph,
     listener.record("/surge/thrust_cmd", WrenchStamped)
     for name in ("wave_node", "reference_node", "sensor_node", "controller_node"):
         graph.start(name, scenario="noise_wave")
+    # Long enough to outlast the calls below however slowly they are answered; stopped by SIGINT at the end.
     plant = graph.start(
-        "plant_node", scenario="noise_wave", mode="realtime", duration=14.0, expected_subscribers=1
+        "plant_node", scenario="noise_wave", mode="realtime", duration=60.0, expected_subscribers=1
     )
     assert wait_until(lambda: len(listener.messages("/surge/thrust_cmd")) > 100, 40), graph.log("plant_node")
     rng = np.random.default_rng(2026)
@@ -571,7 +576,12 @@ def test_parameter_fuzz_leaves_every_node_up_with_valid_parameters(graph: Graph,
                 for n in chosen
             ]
         )
-        results = listener.call(SetParameters, f"/{node}/set_parameters", request).results
+        try:
+            results = listener.call(SetParameters, f"/{node}/set_parameters", request).results
+        except AssertionError as unanswered:  # say which nodes still run, and what the one asked printed
+            codes = {n: graph.processes[n].poll() for n in NODES}
+            seen = f"exit codes (None: running) {codes}\n{graph.log(node)}"
+            raise AssertionError(f"{unanswered}; {seen}") from None
         tried += len(results)
         refused += sum(not r.successful for r in results)
     print(f"parameter fuzz: {tried} values set, {refused} refused with a reason")
@@ -591,7 +601,8 @@ def test_parameter_fuzz_leaves_every_node_up_with_valid_parameters(graph: Graph,
             SafetySettings.from_parameters(current)  # still a valid set of safety parameters
             assert current["command_sign"] in (-1.0, 1.0)
     assert all(math.isfinite(u) for _, _, u in listener.messages("/surge/thrust_cmd"))
-    assert plant.wait(30) == 0, graph.log("plant_node")
+    assert plant.poll() is None, graph.log("plant_node")
+    assert graph.stop("plant_node") == 0, graph.log("plant_node")
 
 
 # --- live reconfiguration and arming -----------------------------------------------------------------
@@ -758,7 +769,9 @@ def test_rov_dropin_preset_starts_disarmed_checks_frames_and_times_out(
     )
     for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):  # managed there
         request = ChangeState.Request(transition=Transition(id=transition))
-        assert listener.call(ChangeState, "/controller_node/change_state", request, timeout=30.0).success
+        assert listener.call(
+            ChangeState, "/controller_node/change_state", request, timeout=30.0, first_try=30.0
+        ).success
 
     def send(speed: float, frame: str = "base_link", pings: int = 10) -> None:
         for _ in range(pings):  # a 20 Hz DVL
