@@ -121,6 +121,10 @@ class RunSpec:
         """Whether a controller this package did not start drives the plant (no controller_node)."""
         return "controller_node" not in self.nodes
 
+    def foreign(self, name: str) -> bool:
+        """Whether node ``name`` is not this package's here: left out, or a user's command in its place."""
+        return name not in self.nodes or name in self.executables
+
     @property
     def samples(self) -> int:
         """N = round(T/dt) + 1."""
@@ -205,8 +209,7 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
     window = min(scenario.window, (spec.samples - 1) * spec.config.plant.dt)
     # A writer this package does not run (a node left out, or a user's command in its place) waits for no
     # reader, so in lockstep the recorder holds t = 0 (through its /clock reader) until it hears them all.
-    foreign = any(t.publisher not in spec.nodes or t.publisher in spec.executables for t in TOPICS)
-    foreign_controller = "controller_node" not in spec.nodes or "controller_node" in spec.executables
+    foreign = any(spec.foreign(t.publisher) for t in TOPICS)
     recorder = {
         "bag_path": str(spec.bag.resolve()),
         "expected_samples": spec.samples if spec.mode == "lockstep" else 0,
@@ -231,7 +234,7 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
             "expected_subscribers": readers[TOPIC_REFERENCE],
             # a controller of the user's holds the latest reference: r_0 must be there before t = 0 (ours
             # takes r_k by stamp and waits for it)
-            "start_when_acked": lookahead > 0 and foreign_controller,
+            "start_when_acked": lookahead > 0 and spec.foreign("controller_node"),
         },
         "controller_node": {
             "controller": spec.controller,

@@ -18,7 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -335,11 +335,7 @@ class ProcessGroup:
         Linux keeps the CPU mask per thread, so each task of the process is set. Raises OSError when the
         system refuses (e.g. a CPU not allowed).
         """
-        for tid in self._threads(names):
-            try:
-                os.sched_setaffinity(tid, cpus)
-            except ProcessLookupError:
-                continue
+        self._each_thread(names, lambda tid: os.sched_setaffinity(tid, cpus))
 
     def set_batch_scheduling(self, names: Iterable[str]) -> None:
         """Run every thread of the named running nodes SCHED_BATCH (threads started later inherit it).
@@ -347,24 +343,23 @@ class ProcessGroup:
         A woken SCHED_BATCH thread waits for the CPU instead of preempting the thread that woke it, so a
         node that publishes goes on until it waits itself. Raises OSError when the system refuses.
         """
-        for tid in self._threads(names):
-            try:
-                os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
-            except ProcessLookupError:
-                continue
+        self._each_thread(names, lambda tid: os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0)))
 
-    def _threads(self, names: Iterable[str]) -> list[int]:
-        """Thread ids of the named nodes still running; one that ends before it is set is skipped there."""
-        threads = []
+    def _each_thread(self, names: Iterable[str], action: Callable[[int], None]) -> None:
+        """``action(tid)`` for each thread of the named running nodes; a thread gone meanwhile is skipped."""
         for name in names:
             node = self.nodes.get(name)
             if node is None or node.returncode is not None:
                 continue
             try:
-                threads += [int(tid) for tid in os.listdir(f"/proc/{node.process.pid}/task")]
+                threads = [int(tid) for tid in os.listdir(f"/proc/{node.process.pid}/task")]
             except FileNotFoundError:
                 continue  # exited since returncode was read
-        return threads
+            for tid in threads:
+                try:
+                    action(tid)
+                except ProcessLookupError:
+                    continue
 
     def close(self) -> None:
         """Stop everything still running, reap every child, sweep the group, close the logs."""
