@@ -50,7 +50,7 @@ EXTRAS_REQUIRE = {
         "mcap",  # the independent MCAP reader of the tests (the project reads MCAP with bags/mcap_scan.py)
         "mcap-ros2-support",
         "control",
-        "ruff",
+        "ruff~=0.17.7",  # CI checks lint and format: a minor release may restyle the formatter
         "colcon-common-extensions",
         "colcon-ros",
         "ros-ament-package==0.16.4",

@@ -151,6 +151,7 @@ def main() -> None:
         for i, value in enumerate(delta):
             totals[i] += value
         rows.append((key[0], comm, *delta))
+
     def figures(cpu: float, vcs: float, ivcs: float) -> str:
         return f"{cpu / steps * 1e6:7.1f} us CPU  {vcs / steps:5.2f} vcs  {ivcs / steps:5.2f} ivcs a step"
 

@@ -34,9 +34,14 @@ from surge_sil.nodes.wire import BENCH_QOS
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = [f"{ROOT}/config/{name}.yaml" for name in ("plant", "scenarios", "controllers")]
-TOPICS = {"/clock": Clock, "/surge/true_speed": TwistStamped, "/surge/measured_speed": TwistStamped,
-          "/surge/reference": TwistStamped, "/surge/disturbance": WrenchStamped,
-          "/surge/thrust_cmd": WrenchStamped}
+TOPICS = {
+    "/clock": Clock,
+    "/surge/true_speed": TwistStamped,
+    "/surge/measured_speed": TwistStamped,
+    "/surge/reference": TwistStamped,
+    "/surge/disturbance": WrenchStamped,
+    "/surge/thrust_cmd": WrenchStamped,
+}
 WARM_UP_S = 10.0
 SAMPLE_EVERY_S = 5.0
 
@@ -82,6 +87,7 @@ class Counter:
     def _counter(self, topic: str):  # noqa: ANN202 - a callback factory
         def count(_: bytes) -> None:
             self.counts[topic] += 1
+
         return count
 
     def _spin(self) -> None:
@@ -107,8 +113,12 @@ def main() -> int:
     parser.add_argument("--minutes", type=float, default=10.0, help="simulated = wall minutes (default 10)")
     parser.add_argument("--domain", type=int, default=118, help="ROS_DOMAIN_ID (default 118)")
     parser.add_argument("--controller", default="mrc", help="controller preset (default mrc)")
-    parser.add_argument("--measurement-timeout", type=float, default=0.1,
-                        help="controller watchdog [s] (default 0.1, the node's; 0 = off)")
+    parser.add_argument(
+        "--measurement-timeout",
+        type=float,
+        default=0.1,
+        help="controller watchdog [s] (default 0.1, the node's; 0 = off)",
+    )
     args = parser.parse_args()
     duration = args.minutes * 60.0
     workdir = Path(tempfile.mkdtemp(prefix="surge_soak_"))
@@ -120,12 +130,27 @@ def main() -> int:
     nodes = {"recorder_node": start("recorder_node", env, workdir, bag_path=bag)}
     for name in ("wave_node", "reference_node", "sensor_node"):  # readers: next node, recorder, counter
         nodes[name] = start(name, env, workdir, scenario="noise_wave", expected_subscribers=3)
-    nodes["controller_node"] = start("controller_node", env, workdir, controller=args.controller,
-                                     expected_subscribers=3, measurement_timeout=args.measurement_timeout)
+    nodes["controller_node"] = start(
+        "controller_node",
+        env,
+        workdir,
+        controller=args.controller,
+        expected_subscribers=3,
+        measurement_timeout=args.measurement_timeout,
+    )
     report = workdir / "plant.json"
-    nodes["plant_node"] = start("plant_node", env, workdir, scenario="noise_wave", mode="realtime",
-                                duration=duration, expected_subscribers=3, expected_clock_subscribers=4,
-                                report_file=report, connect_timeout=60.0)
+    nodes["plant_node"] = start(
+        "plant_node",
+        env,
+        workdir,
+        scenario="noise_wave",
+        mode="realtime",
+        duration=duration,
+        expected_subscribers=3,
+        expected_clock_subscribers=4,
+        report_file=report,
+        connect_timeout=60.0,
+    )
     memory: dict[str, list[tuple[float, int]]] = {name: [] for name in nodes}
     started = time.monotonic()
     plant = nodes["plant_node"]
@@ -151,13 +176,18 @@ def main() -> int:
     with Reader(bag) as reader:
         recorded = {c.topic: c.msgcount for c in reader.connections}
         command = [c for c in reader.connections if c.topic == "/surge/thrust_cmd"]
-        zero_commands = sum(1 for _, _, raw in reader.messages(connections=command)
-                            if StampedCodec.decode(bytes(raw))[1] == 0.0)
-    print(f"soak: {args.minutes:g} min real time at 200 Hz, controller {args.controller}; plant "
-          f"{summary.get('status', '?')}, {samples} samples, jitter p99 "
-          f"{summary.get('jitter_us', {}).get('p99', float('nan')):.0f} us, {summary.get('late_steps', '?')} "
-          f"steps held an older command; {zero_commands} commands were the watchdog's 0 N "
-          f"(measurement_timeout {args.measurement_timeout:g} s)")
+        zero_commands = sum(
+            1
+            for _, _, raw in reader.messages(connections=command)
+            if StampedCodec.decode(bytes(raw))[1] == 0.0
+        )
+    print(
+        f"soak: {args.minutes:g} min real time at 200 Hz, controller {args.controller}; plant "
+        f"{summary.get('status', '?')}, {samples} samples, jitter p99 "
+        f"{summary.get('jitter_us', {}).get('p99', float('nan')):.0f} us, {summary.get('late_steps', '?')} "
+        f"steps held an older command; {zero_commands} commands were the watchdog's 0 N "
+        f"(measurement_timeout {args.measurement_timeout:g} s)"
+    )
     print("| topic | samples stepped | received (independent reader) | recorded | received, not recorded |")
     print("|---|---|---|---|---|")
     lost_any = False

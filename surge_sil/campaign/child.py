@@ -188,6 +188,7 @@ def serve(requests: IO[str], replies: IO[str]) -> int:
     server = start_fork_server()
     import surge_sil.analysis.analyzer
     import surge_sil.core.simulate  # noqa: F401
+
     try:
         for line in requests:
             request = json.loads(line)

@@ -74,9 +74,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--run-timeout", type=float, default=None, help="wall seconds before a run counts as hung"
     )
-    parser.add_argument(
-        "--cpu-affinity", choices=CPU_AFFINITIES, default=None, help="as for `surge-sil run`"
-    )
+    parser.add_argument("--cpu-affinity", choices=CPU_AFFINITIES, default=None, help="as for `surge-sil run`")
     parser.add_argument("--config-dir", type=Path, default=None, help="plant/scenarios/controllers directory")
     parser.add_argument(
         "--params-file",

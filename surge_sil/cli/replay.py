@@ -126,8 +126,11 @@ def run_replay(args: argparse.Namespace) -> int:
     options.validate(bag)
     with stop_requests() as stops:  # the loop stops before its next publish; then the context ends
         context = rclpy.Context()
-        rclpy.init(args=["surge-sil-replay", *_ros_arguments(args.remap)], context=context,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            args=["surge-sil-replay", *_ros_arguments(args.remap)],
+            context=context,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         node = None
         try:
             node = ReplayNode(bag, options, delay=args.delay, context=context)

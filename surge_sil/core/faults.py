@@ -28,14 +28,24 @@ FAULT_PARAMETERS: dict[str, tuple[float | int, str]] = {
 class SensorFaults:
     """A seeded schedule of NaN bursts and dropouts, one decision per sensor sample, reproducible."""
 
-    def __init__(self, dt: float, nan_rate: float = 0.0, nan_length: int = 5, dropout_rate: float = 0.0,
-                 dropout_length: int = 5, seed: int = 0) -> None:
+    def __init__(
+        self,
+        dt: float,
+        nan_rate: float = 0.0,
+        nan_length: int = 5,
+        dropout_rate: float = 0.0,
+        dropout_length: int = 5,
+        seed: int = 0,
+    ) -> None:
         for key, rate in (("fault_nan_rate", nan_rate), ("fault_dropout_rate", dropout_rate)):
             rate = real_number(rate, key)
             if not 0.0 <= rate * dt <= 1.0:
                 raise ConfigError(f"must be in [0, 1/dt] = [0, {1 / dt:g}], got {rate}", key=key)
-        counts = (("fault_nan_length", nan_length, 1), ("fault_dropout_length", dropout_length, 1),
-                  ("fault_seed", seed, 0))
+        counts = (
+            ("fault_nan_length", nan_length, 1),
+            ("fault_dropout_length", dropout_length, 1),
+            ("fault_seed", seed, 0),
+        )
         for key, count, least in counts:
             if isinstance(count, bool) or not isinstance(count, int) or count < least:
                 raise ConfigError(f"must be an integer >= {least}, got {count!r}", key=key)
@@ -74,5 +84,11 @@ class SensorFaults:
         """Build from sensor-node parameter values (missing keys take their defaults)."""
         merged = {name: default for name, (default, _) in FAULT_PARAMETERS.items()}
         merged.update({key: value for key, value in values.items() if key in FAULT_PARAMETERS})
-        return cls(dt, merged["fault_nan_rate"], merged["fault_nan_length"], merged["fault_dropout_rate"],
-                   merged["fault_dropout_length"], merged["fault_seed"])
+        return cls(
+            dt,
+            merged["fault_nan_rate"],
+            merged["fault_nan_length"],
+            merged["fault_dropout_rate"],
+            merged["fault_dropout_length"],
+            merged["fault_seed"],
+        )

@@ -133,8 +133,9 @@ def _realisation(law: DiscreteController) -> tuple[np.ndarray, np.ndarray, np.nd
 class SafeController:
     """A DiscreteController behind saturation, slew-rate limit, deadband and anti-windup (composition)."""
 
-    def __init__(self, controller: DiscreteController, dt: float,
-                 limits: ActuatorLimits | None = None) -> None:
+    def __init__(
+        self, controller: DiscreteController, dt: float, limits: ActuatorLimits | None = None
+    ) -> None:
         if not dt > 0.0:
             raise ConfigError(f"dt must be > 0, got {dt}", key="dt")
         self.dt = float(dt)
@@ -235,19 +236,26 @@ class SafeController:
                 gains = law.params
                 tracking = default_tracking_time_constant(gains["kp"], gains["ki"], gains.get("kd", 0.0))
                 if not tracking > 0.0:
-                    raise ConfigError(f"default tracking time constant {tracking:g} s is not > 0; set it",
-                                      key="tracking_time_constant")
+                    raise ConfigError(
+                        f"default tracking time constant {tracking:g} s is not > 0; set it",
+                        key="tracking_time_constant",
+                    )
             return tracking, 1.0
         if d == 0.0:
-            raise ConfigError(f"{limits.antiwindup} on a state-space law conditions its state through D, "
-                              "which is 0 for this strictly proper law; use antiwindup none",
-                              key="antiwindup")
+            raise ConfigError(
+                f"{limits.antiwindup} on a state-space law conditions its state through D, "
+                "which is 0 for this strictly proper law; use antiwindup none",
+                key="antiwindup",
+            )
         use_tracking = limits.antiwindup == "back_calculation" and tracking > 0.0
         kappa = min(1.0, self.dt / tracking) if use_tracking else 1.0
         radius = float(np.max(np.abs(np.linalg.eigvals(a - kappa * np.outer(b, c) / d)))) if a.size else 0.0
         if radius >= 1.0:
-            raise ConfigError(f"back_calculation would make the conditioned law unstable (spectral radius "
-                              f"{radius:.6g} >= 1); use antiwindup none", key="antiwindup")
+            raise ConfigError(
+                f"back_calculation would make the conditioned law unstable (spectral radius "
+                f"{radius:.6g} >= 1); use antiwindup none",
+                key="antiwindup",
+            )
         return tracking, kappa
 
 
@@ -264,8 +272,9 @@ class SignalCheck:
         low = real_number(self.minimum, f"{self.name}_min")
         high = real_number(self.maximum, f"{self.name}_max")
         if not low < high:
-            raise ConfigError(f"need {self.name}_min < {self.name}_max, got [{low}, {high}]",
-                              key=f"{self.name}_min")
+            raise ConfigError(
+                f"need {self.name}_min < {self.name}_max, got [{low}, {high}]", key=f"{self.name}_min"
+            )
         self.minimum, self.maximum = low, high
 
     def accept(self, value: float) -> str:
@@ -407,11 +416,17 @@ class SafetySupervisor:
         self._needs_reset = False
 
     @classmethod
-    def from_settings(cls, controller: DiscreteController, dt: float, settings: SafetySettings,
-                      armed: bool = True) -> SafetySupervisor:
+    def from_settings(
+        cls, controller: DiscreteController, dt: float, settings: SafetySettings, armed: bool = True
+    ) -> SafetySupervisor:
         """Build a supervisor for ``controller`` at period ``dt`` from validated settings."""
-        return cls(SafeController(controller, dt, settings.limits), settings.measurement, settings.reference,
-                   Watchdog(settings.measurement_timeout), armed)
+        return cls(
+            SafeController(controller, dt, settings.limits),
+            settings.measurement,
+            settings.reference,
+            Watchdog(settings.measurement_timeout),
+            armed,
+        )
 
     def apply(self, settings: SafetySettings, controller: DiscreteController | None = None) -> None:
         """Apply new settings (and optionally a new law, bumplessly) at the next step; counters are kept.
@@ -508,8 +523,10 @@ class SafetySupervisor:
         timeout = self.watchdog.timeout_ns / 1e9
         if self.watchdog.last_valid_ns is None:
             return f"watchdog: no valid measurement within measurement_timeout {timeout:g} s; command 0 N"
-        return (f"watchdog: no valid measurement since t = {self.watchdog.last_valid_ns / 1e9:.3f} s "
-                f"(measurement_timeout {timeout:g} s); command 0 N")
+        return (
+            f"watchdog: no valid measurement since t = {self.watchdog.last_valid_ns / 1e9:.3f} s "
+            f"(measurement_timeout {timeout:g} s); command 0 N"
+        )
 
     def status(self) -> tuple[int, str, dict[str, str]]:
         """(level, message, key/values) for diagnostic_msgs/DiagnosticStatus."""

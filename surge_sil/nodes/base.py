@@ -319,7 +319,6 @@ class ClockDrivenSource(BenchNode):
             self._publish(k)  # the tick's own sample only, as a bag player's sparse /clock expects
 
 
-
 def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None) -> int:
     """Entry point body of a bench node: build it, spin until finished or signalled, shut down cleanly.
 

@@ -51,15 +51,28 @@ REFERENCE_TYPES = ("twist", "float64")
 COMMAND_TYPES = ("wrench", "float64")
 SYNC_MODES = ("stamp", "latest")
 RELIABILITIES = ("reliable", "best_effort")
-_LEVELS = {LEVEL_OK: DiagnosticStatus.OK, LEVEL_WARN: DiagnosticStatus.WARN,
-           LEVEL_ERROR: DiagnosticStatus.ERROR}
+_LEVELS = {
+    LEVEL_OK: DiagnosticStatus.OK,
+    LEVEL_WARN: DiagnosticStatus.WARN,
+    LEVEL_ERROR: DiagnosticStatus.ERROR,
+}
 
 
 class ControllerIO:
     """controller_node's inputs, command output, safety supervisor, arming and status (by composition)."""
 
-    OPTIONS = ("measurement_type", "reference_type", "command_type", "sync", "input_reliability", "frame_id",
-               "start_armed", "status_rate", "command_sign", "command_scale")
+    OPTIONS = (
+        "measurement_type",
+        "reference_type",
+        "command_type",
+        "sync",
+        "input_reliability",
+        "frame_id",
+        "start_armed",
+        "status_rate",
+        "command_sign",
+        "command_scale",
+    )
 
     def __init__(self, node: Node, dt: float, dt_ns: int, lifecycle_state: Callable[[], str]) -> None:
         """Declare the parameters and create ``~/enable`` and ``~/status``; ``configure`` checks and arms."""
@@ -69,18 +82,31 @@ class ControllerIO:
         self.lifecycle_state = lifecycle_state
         for name, (default, text) in SAFETY_PARAMETERS.items():
             node.declare_parameter(name, default, ParameterDescriptor(name=name, description=text))
-        self._declare_choice("measurement_type", "twist", MEASUREMENT_TYPES,
-                             "measured speed message (twist.linear.x)")
-        self._declare_choice("reference_type", "twist", REFERENCE_TYPES,
-                             "reference message (linear.x or data) [m/s]")
+        self._declare_choice(
+            "measurement_type", "twist", MEASUREMENT_TYPES, "measured speed message (twist.linear.x)"
+        )
+        self._declare_choice(
+            "reference_type", "twist", REFERENCE_TYPES, "reference message (linear.x or data) [m/s]"
+        )
         self._declare_choice("command_type", "wrench", COMMAND_TYPES, "command message (force.x or data) [N]")
-        self._declare_choice("sync", "stamp", SYNC_MODES,
-                             "stamp: pair r_k with y_m,k by header stamp (SIL); latest: each "
-                             "measurement uses the latest reference (real stacks)")
-        self._declare_choice("input_reliability", "reliable", RELIABILITIES,
-                             "input QoS; best_effort also matches sensor-data publishers")
-        self._declare_read_only("frame_id", FRAME_ID, "frame of stamped inputs (others dropped, counted) and "
-                                "of the command; '' = not checked")
+        self._declare_choice(
+            "sync",
+            "stamp",
+            SYNC_MODES,
+            "stamp: pair r_k with y_m,k by header stamp (SIL); latest: each "
+            "measurement uses the latest reference (real stacks)",
+        )
+        self._declare_choice(
+            "input_reliability",
+            "reliable",
+            RELIABILITIES,
+            "input QoS; best_effort also matches sensor-data publishers",
+        )
+        self._declare_read_only(
+            "frame_id",
+            FRAME_ID,
+            "frame of stamped inputs (others dropped, counted) and of the command; '' = not checked",
+        )
         self._declare_read_only("start_armed", True, "armed on activate (SIL); false on a real robot")
         self._declare_number("status_rate", 2.0, "~/status rate [Hz]", (0.01, 100.0))
         self._declare_number("command_sign", 1.0, "command sign: +1 or -1", (-1.0, 1.0))
@@ -95,17 +121,23 @@ class ControllerIO:
     def configure(self, law: DiscreteController) -> None:
         """Check every option and safety parameter and build the supervisor; NodeFailure says why not."""
         value = self._value
-        for name, choices in (("measurement_type", MEASUREMENT_TYPES), ("reference_type", REFERENCE_TYPES),
-                              ("command_type", COMMAND_TYPES), ("sync", SYNC_MODES),
-                              ("input_reliability", RELIABILITIES)):
+        for name, choices in (
+            ("measurement_type", MEASUREMENT_TYPES),
+            ("reference_type", REFERENCE_TYPES),
+            ("command_type", COMMAND_TYPES),
+            ("sync", SYNC_MODES),
+            ("input_reliability", RELIABILITIES),
+        ):
             if value(name) not in choices:
-                raise NodeFailure(f"parameter '{name}': unknown value '{value(name)}'; "
-                                  f"valid: {', '.join(choices)}")
+                raise NodeFailure(
+                    f"parameter '{name}': unknown value '{value(name)}'; valid: {', '.join(choices)}"
+                )
         self.measurement_type, self.reference_type = value("measurement_type"), value("reference_type")
         self.command_type, self.sync, self.frame_id = value("command_type"), value("sync"), value("frame_id")
         if self.sync == "stamp" and "float64" in (self.measurement_type, self.reference_type):
-            raise NodeFailure("sync 'stamp' needs stamped inputs; a float64 measurement or reference needs "
-                              "sync 'latest'")
+            raise NodeFailure(
+                "sync 'stamp' needs stamped inputs; a float64 measurement or reference needs sync 'latest'"
+            )
         options = [self.node.get_parameter(n) for n in ("command_sign", "command_scale", "status_rate")]
         reason = self._reason(options, None, check_limits=False)
         if reason:
@@ -118,8 +150,11 @@ class ControllerIO:
             self.supervisor = SafetySupervisor.from_settings(law, self.dt, settings, armed=armed)
         except ConfigError as error:
             raise NodeFailure(f"safety parameters: {error}") from None
-        self.input_qos = BENCH_QOS if value("input_reliability") == "reliable" else QoSProfile(
-            depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.input_qos = (
+            BENCH_QOS
+            if value("input_reliability") == "reliable"
+            else QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        )
         self.codec = StampedCodec(self.frame_id or FRAME_ID)
         self.next_status_ns = time.monotonic_ns()
 
@@ -151,8 +186,9 @@ class ControllerIO:
         return self.node.declare_parameter(name, default, descriptor).value
 
     def _declare_number(self, name: str, default: float, text: str, bounds: tuple[float, float]) -> None:
-        descriptor = ParameterDescriptor(name=name, description=text,
-                                         floating_point_range=[float_range(*bounds)])
+        descriptor = ParameterDescriptor(
+            name=name, description=text, floating_point_range=[float_range(*bounds)]
+        )
         self.node.declare_parameter(name, default, descriptor)
 
     def _status_period(self, rate: float) -> int:
@@ -169,8 +205,9 @@ class ControllerIO:
             self.supervisor.last_error = reason
         return reason
 
-    def _reason(self, parameters: list[Parameter], law: DiscreteController | None, *,
-                check_limits: bool) -> str | None:
+    def _reason(
+        self, parameters: list[Parameter], law: DiscreteController | None, *, check_limits: bool
+    ) -> str | None:
         if check_limits:
             try:
                 self.supervisor.controller.check_limits(self._settings(parameters).limits, law)
@@ -181,7 +218,8 @@ class ControllerIO:
                 return f"command_sign: must be +1 or -1, got {parameter.value!r}"
             value = parameter.value
             if parameter.name in ("command_scale", "status_rate") and not (
-                    isinstance(value, float) and math.isfinite(value) and value > 0):
+                isinstance(value, float) and math.isfinite(value) and value > 0
+            ):
                 return f"{parameter.name}: must be a finite number > 0, got {parameter.value!r}"
         return None
 
@@ -208,21 +246,28 @@ class ControllerIO:
         return SafetySettings.from_parameters(values)
 
     # --- inputs ----------------------------------------------------------------------------------
-    def subscribe(self, reference_topic: str, on_reference: Callable[[int, float], None],
-                  measurement_topic: str, on_measurement: Callable[[int, float], None]) -> list[Any]:
+    def subscribe(
+        self,
+        reference_topic: str,
+        on_reference: Callable[[int, float], None],
+        measurement_topic: str,
+        on_measurement: Callable[[int, float], None],
+    ) -> list[Any]:
         """Create the input subscriptions for the configured message types; callbacks get (stamp ns, value).
 
         Topics are remapped the ROS way (``--ros-args -r /surge/measured_speed:=/dvl/odom``).
         """
         supervisor = self.supervisor
         reference = self._subscribe(self.reference_type, reference_topic, supervisor.reference, on_reference)
-        measurement = self._subscribe(self.measurement_type, measurement_topic, supervisor.measurement,
-                                      on_measurement)
+        measurement = self._subscribe(
+            self.measurement_type, measurement_topic, supervisor.measurement, on_measurement
+        )
         return [reference, measurement]
 
     def _subscribe(self, kind: str, topic: str, check: Any, deliver: Callable[[int, float], None]) -> Any:
         node = self.node
         if kind == "twist":
+
             def on_twist(payload: bytes) -> None:
                 frame = cdr_frame_id(payload)
                 if self.frame_id and frame != self.frame_id:
@@ -230,20 +275,25 @@ class ControllerIO:
                     self.supervisor.last_error = f"{topic}: frame_id '{frame}' != '{self.frame_id}'"
                     return
                 deliver(*StampedCodec.decode(payload))
+
             return node.create_subscription(TwistStamped, topic, on_twist, self.input_qos, raw=True)
         if kind == "odometry":
+
             def on_odometry(message: Odometry) -> None:
                 if self.frame_id and message.child_frame_id != self.frame_id:
                     check.drop("frame_id")
-                    self.supervisor.last_error = (f"{topic}: child_frame_id '{message.child_frame_id}' != "
-                                                  f"'{self.frame_id}'")
+                    self.supervisor.last_error = (
+                        f"{topic}: child_frame_id '{message.child_frame_id}' != '{self.frame_id}'"
+                    )
                     return
                 stamp = message.header.stamp
                 deliver(stamp.sec * NS_PER_S + stamp.nanosec, message.twist.twist.linear.x)
+
             return node.create_subscription(Odometry, topic, on_odometry, self.input_qos)
 
         def on_float(message: Float64) -> None:
             deliver(self.node.get_clock().now().nanoseconds, message.data)
+
         return node.create_subscription(Float64, topic, on_float, self.input_qos)
 
     # --- commands --------------------------------------------------------------------------------
@@ -302,11 +352,21 @@ class ControllerIO:
     def publish_status(self) -> None:
         """Publish ~/status (configured only): lifecycle state, armed, law, saturation, watchdog, drops."""
         level, message, values = self.supervisor.status()
-        values = {"lifecycle_state": self.lifecycle_state(), "law": self._law_name(), **values,
-                  "published_commands": str(self.published)}
-        self.status_publisher.publish(DiagnosticStatus(
-            level=_LEVELS[level], name=f"{self.node.get_fully_qualified_name()}: safety", message=message,
-            hardware_id="", values=[KeyValue(key=k, value=v) for k, v in values.items()]))
+        values = {
+            "lifecycle_state": self.lifecycle_state(),
+            "law": self._law_name(),
+            **values,
+            "published_commands": str(self.published),
+        }
+        self.status_publisher.publish(
+            DiagnosticStatus(
+                level=_LEVELS[level],
+                name=f"{self.node.get_fully_qualified_name()}: safety",
+                message=message,
+                hardware_id="",
+                values=[KeyValue(key=k, value=v) for k, v in values.items()],
+            )
+        )
 
     def _law_name(self) -> str:
         law = self.supervisor.controller.controller

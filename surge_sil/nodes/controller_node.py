@@ -75,26 +75,46 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         self.config = declare_config(self, presets=True)
         self.grid = SampleGrid(self.config)
         presets = self.config.controllers
-        name = declare(self, "controller", next(iter(presets), CUSTOM),
-                       f"preset name, or '{CUSTOM}' for law + gains.*")
+        name = declare(
+            self, "controller", next(iter(presets), CUSTOM), f"preset name, or '{CUSTOM}' for law + gains.*"
+        )
         self.laws = list(available_laws())
         start = presets.get(name)
-        declare(self, "law", start.law if start else "pid",
-                f"law used when controller is '{CUSTOM}' (one of: {', '.join(self.laws)})")
+        declare(
+            self,
+            "law",
+            start.law if start else "pid",
+            f"law used when controller is '{CUSTOM}' (one of: {', '.join(self.laws)})",
+        )
         self.gain_defaults = self._declare_gains(start)
-        declare(self, "discretization", "tustin",
-                f"continuous -> discrete mapping (one of: {', '.join(METHODS)})")
+        declare(
+            self, "discretization", "tustin", f"continuous -> discrete mapping (one of: {', '.join(METHODS)})"
+        )
         self.expected_readers = declare(
-            self, "expected_subscribers", 1,
+            self,
+            "expected_subscribers",
+            1,
             f"matched readers {TOPIC_THRUST_CMD} needs before the controller listens",
-            read_only=True, integer=(0, 1000))
-        self.reference_lookahead = declare(self, "reference_lookahead", 0,
-                                           f"samples the reference source publishes ahead of {TOPIC_CLOCK} "
-                                           "(its lookahead); r_k then proves only that t_(k - this) has come",
-                                           read_only=True, integer=(0, 100_000))
-        autostart = declare(self, "autostart", True,
-                            "configure and activate at start (no lifecycle manager); false: wait for "
-                            "`ros2 lifecycle set /controller_node configure`", read_only=True)
+            read_only=True,
+            integer=(0, 1000),
+        )
+        self.reference_lookahead = declare(
+            self,
+            "reference_lookahead",
+            0,
+            f"samples the reference source publishes ahead of {TOPIC_CLOCK} "
+            "(its lookahead); r_k then proves only that t_(k - this) has come",
+            read_only=True,
+            integer=(0, 100_000),
+        )
+        autostart = declare(
+            self,
+            "autostart",
+            True,
+            "configure and activate at start (no lifecycle manager); false: wait for "
+            "`ros2 lifecycle set /controller_node configure`",
+            read_only=True,
+        )
         self.io = ControllerIO(self, self.grid.dt, self.grid.dt_ns, lambda: self.state_label)
         self.law: DiscreteController | None = None
         self.publisher: Any = None
@@ -130,9 +150,11 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
                     except Exception as error:  # noqa: BLE001 - rclpy raises RCLError (not public) here
                         transition = request.transition.label or request.transition.id
                         self.get_logger().warning(
-                            f"transition {transition!r} refused in state {self.state_label}: {error}")
+                            f"transition {transition!r} refused in state {self.state_label}: {error}"
+                        )
                         response.success = False
                         return response
+
                 service.callback = guarded
 
     def _refuse(self, transition: str, error: SurgeSilError) -> TransitionCallbackReturn:
@@ -256,9 +278,9 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
 
     def _gains(self, overrides: dict[str, Any] | None = None) -> dict[str, float]:
         names = self.list_parameters([GAINS_PREFIX.rstrip(".")], 1).names
-        gains = {name[len(GAINS_PREFIX):]: self.get_parameter(name).value for name in names}
+        gains = {name[len(GAINS_PREFIX) :]: self.get_parameter(name).value for name in names}
         for name, value in (overrides or {}).items():
-            gains[name[len(GAINS_PREFIX):]] = value
+            gains[name[len(GAINS_PREFIX) :]] = value
         return gains
 
     def _gain_problem(self, changed: dict[str, float], before: dict[str, float]) -> str | None:
@@ -322,8 +344,10 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         """
         changed = {p.name: p.value for p in parameters}
         self._check_names(changed)
-        if self.law is None or not ({"controller", "law", "discretization"} & changed.keys()
-                                    or any(n.startswith(GAINS_PREFIX) for n in changed)):
+        if self.law is None or not (
+            {"controller", "law", "discretization"} & changed.keys()
+            or any(n.startswith(GAINS_PREFIX) for n in changed)
+        ):
             return None
         name = changed.get("controller", self.get_parameter("controller").value)
         law = changed.get("law", self.get_parameter("law").value)
@@ -343,7 +367,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
                 reason = check_finite(parameter)
                 if reason:
                     return refuse(reason)
-                gains[parameter.name[len(GAINS_PREFIX):]] = float(parameter.value)
+                gains[parameter.name[len(GAINS_PREFIX) :]] = float(parameter.value)
         reason = self._gain_problem(gains, self._gains()) if gains else None
         if reason:
             return refuse(reason)
@@ -370,17 +394,22 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
     # --- samples ---------------------------------------------------------------------------------
     def _listen(self) -> None:
         if self.io.sync == "latest":
-            self.inputs = self.io.subscribe(TOPIC_REFERENCE, self._while_active(self.io.on_latest_reference),
-                                            TOPIC_MEASURED_SPEED,
-                                            self._while_active(self.io.on_latest_measurement))
+            self.inputs = self.io.subscribe(
+                TOPIC_REFERENCE,
+                self._while_active(self.io.on_latest_reference),
+                TOPIC_MEASURED_SPEED,
+                self._while_active(self.io.on_latest_measurement),
+            )
         else:
-            self.inputs = self.io.subscribe(TOPIC_REFERENCE, self._on_reference,
-                                            TOPIC_MEASURED_SPEED, self._on_measurement)
+            self.inputs = self.io.subscribe(
+                TOPIC_REFERENCE, self._on_reference, TOPIC_MEASURED_SPEED, self._on_measurement
+            )
 
     def _while_active(self, deliver: Callable[[int, float], None]) -> Callable[[int, float], None]:
         def gated(stamp: int, value: float) -> None:
             if self.state_label == "active":
                 deliver(stamp, value)
+
         return gated
 
     def _store(self, stamp: int, value: float, topic: str) -> None:
@@ -395,8 +424,9 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
             if k is not None and topic == TOPIC_MEASURED_SPEED:
                 self.io.late_measurement(stamp, value)
                 return
-            self.get_logger().warning(f"ignoring {topic} stamped {stamp} ns (off the grid or repeated)",
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f"ignoring {topic} stamped {stamp} ns (off the grid or repeated)", throttle_duration_sec=1.0
+            )
             return
         if k > join.next:
             self._catch_up(k, topic == TOPIC_MEASURED_SPEED)

@@ -278,5 +278,3 @@ def check_finite(parameter: Parameter, *, minimum: float | None = None) -> str |
     if minimum is not None and value < minimum:
         return f"{parameter.name}: must be >= {minimum:g}, got {value:g}"
     return None
-
-

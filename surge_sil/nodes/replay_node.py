@@ -77,9 +77,7 @@ class ReplayNode(Node):
             for topic in topics_to_play
         }
         self.clock_publisher = (
-            self.create_publisher(message_class(CLOCK), TOPIC_CLOCK, REPLAY_QOS)
-            if options.clock
-            else None
+            self.create_publisher(message_class(CLOCK), TOPIC_CLOCK, REPLAY_QOS) if options.clock else None
         )
 
     def play(self, stopped: Callable[[], bool] = lambda: False) -> int:
@@ -122,8 +120,11 @@ class ReplayNode(Node):
         """Wait until every publisher has matched a subscriber, ``timeout_s`` has passed, or ``stopped()``."""
         publishers = self.all_publishers()
         deadline = time.monotonic() + timeout_s
-        while (time.monotonic() < deadline and not stopped()
-               and any(p.get_subscription_count() == 0 for p in publishers)):
+        while (
+            time.monotonic() < deadline
+            and not stopped()
+            and any(p.get_subscription_count() == 0 for p in publishers)
+        ):
             time.sleep(_POLL_S)
 
     def wait_for_delivery(self, timeout_s: float = ACK_TIMEOUT_S) -> None:

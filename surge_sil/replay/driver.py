@@ -27,7 +27,6 @@ from surge_sil.nodes.wire import BENCH_QOS, message_class
 __all__ = ["RegressionDriver"]
 
 
-
 class RegressionDriver(BenchNode):
     """Publishes recorded inputs sample by sample and collects the controller's commands by stamp."""
 

@@ -74,8 +74,9 @@ class Client:
         return self.call(self.change, ChangeState.Request(transition=Transition(id=transition_id))).success
 
     def set_string(self, name: str, value: str) -> bool:
-        parameter = ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
-                                                                 string_value=value))
+        parameter = ParameterMsg(
+            name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+        )
         answer = self.call(self.set_parameters, SetParameters.Request(parameters=[parameter]))
         return answer.results[0].successful
 
@@ -125,9 +126,23 @@ def managed(ros_env: dict[str, str], tmp_path: Path) -> Iterator[tuple[subproces
     files = [arg for path in CONFIG for arg in ("--params-file", str(path))]
     with log.open("w") as out:
         process = subprocess.Popen(
-            [sys.executable, "-m", "surge_sil.nodes.controller_node", "--ros-args", *files,
-             "-p", "autostart:=false", "-p", "controller:=bogus", "-p", "measurement_timeout:=0.0"],
-            env=ros_env, stdout=out, stderr=subprocess.STDOUT)
+            [
+                sys.executable,
+                "-m",
+                "surge_sil.nodes.controller_node",
+                "--ros-args",
+                *files,
+                "-p",
+                "autostart:=false",
+                "-p",
+                "controller:=bogus",
+                "-p",
+                "measurement_timeout:=0.0",
+            ],
+            env=ros_env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
     client = Client(load_config(CONFIG).plant.dt_ns)
     try:
         yield process, client, log

@@ -65,7 +65,6 @@ def runs(
     }
 
 
-
 @pytest.mark.timeout(200)
 def test_run_prints_the_metrics_of_its_bag_equal_to_the_sampled_simulation(runs: dict) -> None:
     result = runs["multi"]

@@ -25,8 +25,11 @@ from rosbags.rosbag2 import Reader
 
 pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[2]
-CONFIG = [arg for name in ("plant", "scenarios", "controllers")
-          for arg in ("--params-file", str(ROOT / "config" / f"{name}.yaml"))]
+CONFIG = [
+    arg
+    for name in ("plant", "scenarios", "controllers")
+    for arg in ("--params-file", str(ROOT / "config" / f"{name}.yaml"))
+]
 BAG = ROOT / "bags" / "mrc"
 GRACE_S = 2.0
 LOOP_NODES = ("plant_node", "wave_node", "sensor_node", "reference_node", "controller_node")
@@ -89,40 +92,132 @@ def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Star
     loop, playback, run, replay, campaign = (next_domain_id() for _ in range(5))
     python = [sys.executable, "-m"]
     table: list[tuple[str, list[str], int, dict]] = [
-        *((name, [*python, f"surge_sil.nodes.{name}", "--ros-args", *CONFIG], loop,
-           {"node": name, "built": True}) for name in LOOP_NODES),
-        ("recorder_node", [*python, "surge_sil.nodes.recorder_node", "--ros-args", *CONFIG,
-                           "-p", f"bag_path:={work / 'recorded'}"], playback,
-         {"node": "recorder_node", "built": True, "bag": work / "recorded"}),
-        ("replay_node", [*python, "surge_sil.nodes.replay_node", "--ros-args", "-p", f"bag:={BAG}",
-                         "-p", "rate:=0.2", "-p", "delay:=0.0"], playback,
-         {"node": "replay_node", "settle_s": 1.0}),
-        ("surge-sil run", [*python, "surge_sil.cli", "run", "--scenario", "nominal", "--controller", "mrc",
-                           "--real-time-factor", "1", "--bag", str(work / "run")],
-         run, {"bag": work / "run", "settle_s": 1.0}),
-        ("surge-sil replay", [*python, "surge_sil.cli", "replay", str(BAG), "--rate", "0.2", "--delay", "0"],
-         replay, {"node": "replay_node", "settle_s": 1.0}),
-        ("surge-sil campaign", [*python, "surge_sil.cli", "campaign", "--controller", "mrc", "--scenario",
-                                "nominal", "--seeds", "0:10", "--jobs", "1", "--real-time-factor", "1",
-                                "--domains", f"{campaign}-{campaign}", "--out", str(work / "campaign"),
-                                "--progress", "lines"],
-         None, {"bag": work / "campaign" / "nominal" / "mrc" / "seed0"}),
-        ("surge-sil tune", [*python, "surge_sil.cli", "tune", "--method", "pso", "--budget", "100000"],
-         None, {"cpu_s": 4.0}),
-        ("surge-sil reproduce", [*python, "surge_sil.cli", "reproduce", "--runs", "1000", "--workers", "2"],
-         None, {"cpu_s": 6.0}),
-        ("surge-sil simulate", [*python, "surge_sil.cli", "simulate", "--runs", "3000", "--workers", "2"],
-         None, {"cpu_s": 6.0}),
+        *(
+            (
+                name,
+                [*python, f"surge_sil.nodes.{name}", "--ros-args", *CONFIG],
+                loop,
+                {"node": name, "built": True},
+            )
+            for name in LOOP_NODES
+        ),
+        (
+            "recorder_node",
+            [
+                *python,
+                "surge_sil.nodes.recorder_node",
+                "--ros-args",
+                *CONFIG,
+                "-p",
+                f"bag_path:={work / 'recorded'}",
+            ],
+            playback,
+            {"node": "recorder_node", "built": True, "bag": work / "recorded"},
+        ),
+        (
+            "replay_node",
+            [
+                *python,
+                "surge_sil.nodes.replay_node",
+                "--ros-args",
+                "-p",
+                f"bag:={BAG}",
+                "-p",
+                "rate:=0.2",
+                "-p",
+                "delay:=0.0",
+            ],
+            playback,
+            {"node": "replay_node", "settle_s": 1.0},
+        ),
+        (
+            "surge-sil run",
+            [
+                *python,
+                "surge_sil.cli",
+                "run",
+                "--scenario",
+                "nominal",
+                "--controller",
+                "mrc",
+                "--real-time-factor",
+                "1",
+                "--bag",
+                str(work / "run"),
+            ],
+            run,
+            {"bag": work / "run", "settle_s": 1.0},
+        ),
+        (
+            "surge-sil replay",
+            [*python, "surge_sil.cli", "replay", str(BAG), "--rate", "0.2", "--delay", "0"],
+            replay,
+            {"node": "replay_node", "settle_s": 1.0},
+        ),
+        (
+            "surge-sil campaign",
+            [
+                *python,
+                "surge_sil.cli",
+                "campaign",
+                "--controller",
+                "mrc",
+                "--scenario",
+                "nominal",
+                "--seeds",
+                "0:10",
+                "--jobs",
+                "1",
+                "--real-time-factor",
+                "1",
+                "--domains",
+                f"{campaign}-{campaign}",
+                "--out",
+                str(work / "campaign"),
+                "--progress",
+                "lines",
+            ],
+            None,
+            {"bag": work / "campaign" / "nominal" / "mrc" / "seed0"},
+        ),
+        (
+            "surge-sil tune",
+            [*python, "surge_sil.cli", "tune", "--method", "pso", "--budget", "100000"],
+            None,
+            {"cpu_s": 4.0},
+        ),
+        (
+            "surge-sil reproduce",
+            [*python, "surge_sil.cli", "reproduce", "--runs", "1000", "--workers", "2"],
+            None,
+            {"cpu_s": 6.0},
+        ),
+        (
+            "surge-sil simulate",
+            [*python, "surge_sil.cli", "simulate", "--runs", "3000", "--workers", "2"],
+            None,
+            {"cpu_s": 6.0},
+        ),
     ]
     processes: dict[str, Started] = {}
     for name, command, domain, options in table:
-        env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-               "ROS_DOMAIN_ID": str(domain if domain is not None else next_domain_id())}
+        env = {
+            **os.environ,
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            "ROS_DOMAIN_ID": str(domain if domain is not None else next_domain_id()),
+        }
         log = work / f"{name.replace(' ', '_')}.log"
         preexec = _default_sigint_niced if options.get("cpu_s") else _default_sigint
         with log.open("w") as out:
-            process = subprocess.Popen(command, env=env, stdout=out, stderr=subprocess.STDOUT, cwd=work,
-                                       start_new_session=True, preexec_fn=preexec)
+            process = subprocess.Popen(
+                command,
+                env=env,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                cwd=work,
+                start_new_session=True,
+                preexec_fn=preexec,
+            )
         code = 130 if name.startswith("surge-sil") else 0
         domain = domain if options.get("node") else None
         processes[name] = Started(name, process, log, code, domain, **options)
@@ -177,11 +272,23 @@ def wait_until(condition: Callable[[], bool], timeout_s: float) -> bool:
 
 # replay_node before recorder_node: the recorder, like a run's, is stopped after what it records has ended
 # (with a live stream it drains the reliable tail up to drain_timeout, 4 s; a second Ctrl-C skips that).
-@pytest.mark.parametrize("name", [*LOOP_NODES, "replay_node", "recorder_node", "surge-sil run",
-                                  "surge-sil replay", "surge-sil campaign", "surge-sil tune",
-                                  "surge-sil reproduce", "surge-sil simulate"])
-def test_sigint_ends_it_cleanly_within_two_seconds(name: str, started: dict[str, Started],
-                                                   graph: Graph) -> None:
+@pytest.mark.parametrize(
+    "name",
+    [
+        *LOOP_NODES,
+        "replay_node",
+        "recorder_node",
+        "surge-sil run",
+        "surge-sil replay",
+        "surge-sil campaign",
+        "surge-sil tune",
+        "surge-sil reproduce",
+        "surge-sil simulate",
+    ],
+)
+def test_sigint_ends_it_cleanly_within_two_seconds(
+    name: str, started: dict[str, Started], graph: Graph
+) -> None:
     entry = started[name]
     process = entry.process
     if entry.domain is not None:

@@ -593,7 +593,7 @@ def test_wire_fact_scan_finds_literals_and_skips_docs() -> None:
         'A = "/surge/reference"\nB = f"no topic /clock in {x}"\nC = "geometry_msgs/msg/TwistStamped"\n'
         'D = {"surge_sil.window": 1, "surge_sil.controllers": 2, "surge_sil.nodes.plant_node": 3}\n'
         'E = "/surge/new_topic"\nF = "/clockwork pkg/msg/Name"\n'
-        "def f():\n    \"\"\"Publishes /surge/thrust_cmd.\"\"\"\n"
+        'def f():\n    """Publishes /surge/thrust_cmd."""\n'
     )
     assert wire_literals(source, wire_fact_pattern()) == [
         (2, "/surge/reference"),

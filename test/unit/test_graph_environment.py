@@ -52,7 +52,13 @@ def test_the_package_profile_sets_two_reliable_writer_timings_and_the_announceme
     settings = [element.tag.split("}")[1] for element in participant.iter()]
     # one discovery timing: no discovery range, peers, domain or lease of ours (a robot needs the network)
     assert settings == [
-        "participant", "rtps", "builtin", "discovery_config", "leaseAnnouncement", "sec", "nanosec"
+        "participant",
+        "rtps",
+        "builtin",
+        "discovery_config",
+        "leaseAnnouncement",
+        "sec",
+        "nanosec",
     ]
     announcement = participant.find(".//dds:leaseAnnouncement", NAMESPACE)
     assert int(announcement.findtext("dds:sec", namespaces=NAMESPACE)) == 0

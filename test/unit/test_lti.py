@@ -33,8 +33,12 @@ def _random_systems(count: int) -> list[tuple[np.ndarray, np.ndarray]]:
 
 @pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
 def test_tf2ss_matches_scipy_bit_for_bit() -> None:
-    cases = [*_random_systems(300), (np.array([0.0, 1e-15, 2.0, 1.0]), np.array([1.0, 3.0, 2.0])),
-             (np.array([5.0]), np.array([2.0])), (np.array([1.0, 2.0]), np.array([0.0, 4.0, 1.0]))]
+    cases = [
+        *_random_systems(300),
+        (np.array([0.0, 1e-15, 2.0, 1.0]), np.array([1.0, 3.0, 2.0])),
+        (np.array([5.0]), np.array([2.0])),
+        (np.array([1.0, 2.0]), np.array([0.0, 4.0, 1.0])),
+    ]
     for num, den in cases:
         assert _identical(tf2ss(num, den), signal.tf2ss(num, den)), (num, den)
 

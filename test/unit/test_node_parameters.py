@@ -93,8 +93,11 @@ def test_parameters_apply_in_command_line_order(make_node, tmp_path: Path) -> No
 
 
 def test_rov_dropin_file_then_p_controller_takes_effect(make_node) -> None:
-    files = [item for name in ("plant", "controllers", "rov_dropin") for item in
-             ("--params-file", str(CONFIG / f"{name}.yaml"))]
+    files = [
+        item
+        for name in ("plant", "controllers", "rov_dropin")
+        for item in ("--params-file", str(CONFIG / f"{name}.yaml"))
+    ]
     dropin = make_node("controller_node", *files)
     declare_config(dropin, presets=True)  # no scenario file: the package's scenarios are the defaults
     assert declare(dropin, "controller", "mrc", "preset") == "imc"

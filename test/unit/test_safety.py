@@ -149,11 +149,15 @@ def test_pid_antiwindup_matches_control_toolbox_formulas(strategy: str) -> None:
 
 def test_explicit_tracking_time_constant_is_used() -> None:
     errors = np.full(200, 2.0)
-    safe = SafeController(law("pid_de"), DT, ActuatorLimits(u_max=50.0, antiwindup="back_calculation",
-                                                            tracking_time_constant=0.05))
+    safe = SafeController(
+        law("pid_de"),
+        DT,
+        ActuatorLimits(u_max=50.0, antiwindup="back_calculation", tracking_time_constant=0.05),
+    )
     got = [safe.step(e).u for e in errors] + [safe.step(-1.0).u]
-    assert got == pytest.approx(_hand_tustin_pi(np.append(errors, -1.0), 108.909, 63.386, 50.0,
-                                                "back_calculation", 0.05), rel=1e-12)
+    assert got == pytest.approx(
+        _hand_tustin_pi(np.append(errors, -1.0), 108.909, 63.386, 50.0, "back_calculation", 0.05), rel=1e-12
+    )
 
 
 @pytest.mark.parametrize("preset", ["pid_de", "pid_pso"])
@@ -194,8 +198,9 @@ def test_full_conditioning_reproduces_the_applied_command() -> None:
 
 def test_conditional_integration_on_state_space_advances_freely_when_error_opposes() -> None:
     conditioned, plain = law("imc"), law("imc")
-    safe = SafeController(conditioned, DT, ActuatorLimits(u_min=-1.0, u_max=1.0,
-                                                          antiwindup="conditional_integration"))
+    safe = SafeController(
+        conditioned, DT, ActuatorLimits(u_min=-1.0, u_max=1.0, antiwindup="conditional_integration")
+    )
     plain.state = np.full(plain.system.order, 10.0)
     conditioned.state = plain.state.copy()
     command = safe.step(-0.001)  # saturated high (C x large) but the error pulls down: no conditioning
@@ -205,8 +210,11 @@ def test_conditional_integration_on_state_space_advances_freely_when_error_oppos
 
 
 def test_back_calculation_refused_on_strictly_proper_and_unstable_conditioning() -> None:
-    strictly_proper = DiscreteController(StateSpace(np.array([[0.9]]), np.array([[1.0]]), np.array([[1.0]]),
-                                                    np.array([[0.0]]), DT), law="custom", method="tustin")
+    strictly_proper = DiscreteController(
+        StateSpace(np.array([[0.9]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]]), DT),
+        law="custom",
+        method="tustin",
+    )
     with pytest.raises(ConfigError, match="strictly proper"):
         SafeController(strictly_proper, DT, ActuatorLimits(u_max=1.0, antiwindup="back_calculation"))
     # a zero outside the unit circle: A - B C / D = 0.5 - 2 = -1.5
@@ -281,9 +289,12 @@ def test_watchdog_refuses_a_timeout_its_nanosecond_clock_cannot_hold(timeout: fl
 
 
 def supervisor(preset: str = "mrc", timeout: float = 0.05, **limits: float) -> SafetySupervisor:
-    return SafetySupervisor(SafeController(law(preset), DT, ActuatorLimits(**limits)),
-                            SignalCheck("measurement", -10.0, 10.0), SignalCheck("reference", -5.0, 5.0),
-                            Watchdog(timeout))
+    return SafetySupervisor(
+        SafeController(law(preset), DT, ActuatorLimits(**limits)),
+        SignalCheck("measurement", -10.0, 10.0),
+        SignalCheck("reference", -5.0, 5.0),
+        Watchdog(timeout),
+    )
 
 
 def test_supervisor_matches_the_plain_law_when_inputs_are_clean() -> None:
@@ -350,8 +361,18 @@ def test_overflowing_law_output_is_suppressed_and_the_law_restarted() -> None:
     assert sup.update(1, 0.5, 2.0).u == law("mrc").step(1.5)
 
 
-@pytest.mark.parametrize(("value", "expected"), [(1.5, 1.5), (math.nan, 0.0), (-math.inf, 0.0), ("x", 0.0),
-                                                 (None, 0.0), (np.float64(2.0), 2.0), (3, 3.0)])
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [
+        (1.5, 1.5),
+        (math.nan, 0.0),
+        (-math.inf, 0.0),
+        ("x", 0.0),
+        (None, 0.0),
+        (np.float64(2.0), 2.0),
+        (3, 3.0),
+    ],
+)
 def test_finite_command_guard(value: object, expected: float) -> None:
     assert finite_command(value) == expected
 
@@ -360,8 +381,12 @@ def test_settings_from_parameters_default_to_off_and_refuse_bad_values() -> None
     settings = SafetySettings.from_parameters({})
     assert settings.limits == ActuatorLimits() and not settings.limits.limiting
     assert settings.measurement_timeout == SAFETY_PARAMETERS["measurement_timeout"][0]
-    for bad in ({"u_max": "big"}, {"measurement_timeout": -1.0}, {"reference_min": 3.0, "reference_max": 1.0},
-                {"antiwindup": 7}):
+    for bad in (
+        {"u_max": "big"},
+        {"measurement_timeout": -1.0},
+        {"reference_min": 3.0, "reference_max": 1.0},
+        {"antiwindup": 7},
+    ):
         with pytest.raises(ConfigError):
             SafetySettings.from_parameters(bad)
 
@@ -377,8 +402,10 @@ def test_live_apply_keeps_counters_and_swaps_the_law_bumplessly() -> None:
     assert sup.measurement.dropped["non_finite"] == 1
     assert sup.controller.limits.u_max == 500.0
     with pytest.raises(ConfigError):
-        sup.apply(SafetySettings.from_parameters({"u_max": 5.0, "antiwindup": "back_calculation"}),
-                  nonminimum_phase_law())
+        sup.apply(
+            SafetySettings.from_parameters({"u_max": 5.0, "antiwindup": "back_calculation"}),
+            nonminimum_phase_law(),
+        )
     assert sup.controller.limits.u_max == 500.0 and sup.controller.controller.law == "imc"
 
 
@@ -394,8 +421,13 @@ def test_sensor_faults_are_seeded_sized_and_off_by_default() -> None:
     # a dropout pre-empts a NaN burst without shortening it: with drops removed, NaN runs are whole bursts
     runs = "".join("n" if p == "nan" else "" if p == "drop" else "." for p in plan).split(".")
     assert {len(run) % 7 for run in runs} == {0}
-    for bad in ({"fault_nan_rate": -1.0}, {"fault_nan_rate": 1e6}, {"fault_nan_length": 0},
-                {"fault_dropout_length": 2.5}, {"fault_seed": -1}):
+    for bad in (
+        {"fault_nan_rate": -1.0},
+        {"fault_nan_rate": 1e6},
+        {"fault_nan_length": 0},
+        {"fault_dropout_length": 2.5},
+        {"fault_seed": -1},
+    ):
         with pytest.raises(ConfigError):
             SensorFaults.from_parameters(DT, bad)
 

@@ -24,4 +24,3 @@ def test_a_process_stuck_past_the_watchdog_dumps_its_stacks_and_exits_1() -> Non
     assert time.monotonic() - started < 10
     assert "Timeout (0:00:00.500000)!" in result.stderr
     assert "in stuck_in_shutdown" in result.stderr
-
