@@ -9,12 +9,15 @@ the same load:
     10 s nominal (pid_pso), the whole command; the start-up (command start -> t = 0) of both;
   - the 50 s run with --compose, and with --cpu-affinity off;
   - real time at 200 Hz with the recorder (10 s): the plant's step-period jitter.
-Then once, the 13-hop ring (every delivery the graph makes per step). Each measurement is printed as soon
-as it is made; the table of figures against their goals comes last (ratios: medians of the per-round
-ratios; times: medians). Start-up is `t0_monotonic_s` of `surge-sil run --format json` minus the spawn
+First the package's bytecode is compiled next to its sources, as a default Python does on the first run
+(an editable install under PYTHONDONTWRITEBYTECODE, as on this VM, would otherwise compile every module
+in every run); --no-compile measures the tree as it is. Then once, the 13-hop ring (every delivery the
+graph makes per step). Each measurement is printed as soon as it is made; the table of figures against
+their goals comes last (ratios: medians of the per-round ratios; times: medians). Start-up is
+`t0_monotonic_s` of `surge-sil run --format json` minus the spawn
 time when the run reports it, otherwise the moment the plant's report file (written at t = 0) appears.
 
-Usage: python bench/bench_graph.py [--runs R] [--steps N] [--domain D] [--skip-realtime]
+Usage: python bench/bench_graph.py [--runs R] [--steps N] [--domain D] [--skip-realtime] [--no-compile]
        python bench/bench_graph.py --compare-executors N [--steps N] [--domain D]
 (the second: only N interleaved A/B pairs of the 3-hop ring, the nodes' Spinner against EventsExecutor)
 (sets ROS_DOMAIN_ID=D, default 39, and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST for everything it starts)
@@ -38,6 +41,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import surge_sil
 from surge_sil.graph.launcher import fastdds_profile, node_environment
 from surge_sil.graph.placement import plan_placement
 
@@ -366,6 +370,20 @@ def surge_sil_run(args: list[str], env: dict[str, str], bag: str) -> tuple[RunFi
     )
 
 
+def compile_package() -> str:
+    """Compile this package's bytecode next to its sources, as its first import does where Python may.
+
+    Returns the line that says what was done.
+    """
+    package = Path(surge_sil.__file__).parent
+    done = subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", str(package)], capture_output=True, text=True
+    )
+    if done.returncode != 0:
+        return f"bytecode: compiling {package} failed, measured as it is ({done.stdout.strip()[-200:]})"
+    return f"bytecode: {package} compiled (PYTHONDONTWRITEBYTECODE only stops writing it, not reading)"
+
+
 def compare_executors(pairs: int, steps: int, env: dict[str, str]) -> None:
     """Interleaved A/B of the 3-hop ring: Spinner (raw takes from one wait set) vs EventsExecutor."""
     times: dict[str, list[float]] = {name: [] for name in EXECUTORS}
@@ -615,6 +633,9 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3, help="rounds of measurements; medians (default 3)")
     parser.add_argument("--skip-realtime", action="store_true", help="skip the 200 Hz real-time runs")
     parser.add_argument(
+        "--no-compile", action="store_true", help="do not compile the package's bytecode first"
+    )
+    parser.add_argument(
         "--compare-executors",
         type=int,
         default=0,
@@ -635,6 +656,8 @@ def main() -> None:
         compare_executors(args.compare_executors, args.steps, ring_env)
         return
     started = time.monotonic()
+    if not args.no_compile:
+        print(compile_package(), flush=True)
     with tempfile.TemporaryDirectory() as scratch:
         bench = Bench(args, base, ring_env, scratch)
         bench.measure()
