@@ -9,12 +9,12 @@ the same load:
     10 s nominal (pid_pso), the whole command; the start-up (command start -> t = 0) of both;
   - the 50 s run with --compose, and with --cpu-affinity off;
   - real time at 200 Hz with the recorder (10 s): the plant's step-period jitter.
-First the package's bytecode is compiled next to its sources, as a default Python does on the first run
-(an editable install under PYTHONDONTWRITEBYTECODE, as on this VM, would otherwise compile every module
-in every run); --no-compile measures the tree as it is. Then once, the 13-hop ring (every delivery the
-graph makes per step). Each measurement is printed as soon as it is made; the table of figures against
-their goals comes last (ratios: medians of the per-round ratios; times: medians). Start-up is
-`t0_monotonic_s` of `surge-sil run --format json` minus the spawn
+Before the rounds the package's bytecode is compiled next to its sources, as a default Python does on
+the first run (an editable install under PYTHONDONTWRITEBYTECODE, as on this VM, would otherwise compile
+every module in every run; --no-compile measures the tree as it is); after them, once, the 13-hop ring
+(every delivery the graph makes per step). Each measurement is printed as soon as it is made; the table
+of figures against their goals comes last (ratios: medians of the per-round ratios; times: medians).
+Start-up is `t0_monotonic_s` of `surge-sil run --format json` minus the spawn
 time when the run reports it, otherwise the moment the plant's report file (written at t = 0) appears.
 
 Usage: python bench/bench_graph.py [--runs R] [--steps N] [--domain D] [--skip-realtime] [--no-compile]
