@@ -380,7 +380,8 @@ def compile_package() -> str:
         [sys.executable, "-m", "compileall", "-q", str(package)], capture_output=True, text=True
     )
     if done.returncode != 0:
-        return f"bytecode: compiling {package} failed, measured as it is ({done.stdout.strip()[-200:]})"
+        why = (done.stderr or done.stdout).strip()[-200:]
+        return f"bytecode: compiling {package} failed, measured as it is ({why})"
     return f"bytecode: {package} compiled (PYTHONDONTWRITEBYTECODE only stops writing it, not reading)"
 
 
