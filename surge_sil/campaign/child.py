@@ -34,8 +34,8 @@ DETERMINISM_RTOL = 1e-9
 
 def _run_graph(
     job: RunJob, config: Any, config_files: list[Path], bag: Path, logs: Path, fork_server: Any
-) -> str:
-    """Run the job's graph once (the campaign's only use of the graph API); its CPU placement line.
+) -> Any:
+    """Run the job's graph once (the campaign's only use of the graph API); its ``RunOutcome``.
 
     Raises the graph's GraphError when a node dies, times out or cannot start.
     """
@@ -59,7 +59,7 @@ def _run_graph(
         cpu_affinity=job.cpu_affinity,
         executables={"controller_node": job.command} if job.command else {},
     )
-    return run(spec, compose=job.compose, fork_server=fork_server).placement
+    return run(spec, compose=job.compose, fork_server=fork_server)
 
 
 def determinism_check(job: RunJob, config: Any, run: Any) -> dict[str, Any]:
@@ -103,8 +103,11 @@ def determinism_check(job: RunJob, config: Any, run: Any) -> dict[str, Any]:
 
 
 def run_attempt(job: RunJob, bag: Path, logs: Path, fork_server: Any = None) -> dict[str, Any]:
-    """One attempt's work: write the parameter files, run the graph, score the bag, check determinism."""
-    from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
+    """One attempt's work: write the parameter files, run the graph, score the bag, check determinism.
+
+    The bag is analysed once, by the graph's own run (``RunOutcome.analysis``: the analyzer's rules for
+    the run's mode, as ``surge-sil run`` reports it).
+    """
     from surge_sil.core.config import load_config
 
     params = logs / "params"
@@ -114,8 +117,8 @@ def run_attempt(job: RunJob, bag: Path, logs: Path, fork_server: Any = None) -> 
         (params / name).write_text(text)
         paths.append((params / name).resolve())
     config = load_config(paths[: job.base_files], extra=paths[job.base_files :])
-    placement = _run_graph(job, config, paths, bag, logs, fork_server)
-    run = analyze_bag(bag, AnalysisOptions())
+    outcome = _run_graph(job, config, paths, bag, logs, fork_server)
+    run = outcome.analysis
     if job.mode == "lockstep" and run.y.size != job.samples:
         return {
             "status": "failed",
@@ -125,7 +128,7 @@ def run_attempt(job: RunJob, bag: Path, logs: Path, fork_server: Any = None) -> 
         "status": "ok",
         "metrics": run.metrics,
         "determinism": determinism_check(job, config, run),
-        "placement": placement,
+        "placement": outcome.placement,
     }
 
 

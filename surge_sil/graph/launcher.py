@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -42,6 +42,9 @@ from surge_sil.interface import (
 )
 from surge_sil.interface.report import PlantReport
 from surge_sil.nodes.registry import node_entry
+
+if TYPE_CHECKING:  # the analyzer is imported once a run is under way (``_import_analyzer``), not here
+    from surge_sil.analysis.analyzer import Run
 
 MODES = ("lockstep", "realtime")
 #: Wall seconds the plant waits for a step's command/disturbance, and every node for the graph to connect.
@@ -150,6 +153,8 @@ class RunOutcome:
     pgid: int | None = None
     placement: str = ""
     startup_s: float | None = None
+    #: The analysed bag the metrics come from (None without a recorder), for a caller that needs its signals.
+    analysis: Run | None = field(default=None, repr=False)
 
     def timing(self) -> dict[str, Any]:
         """The run's timing as plain numbers (what ``surge-sil run --format json`` prints under "timing")."""
@@ -281,8 +286,8 @@ def default_run_dir(scenario: str, controller: str, root: Path = Path("runs")) -
     return candidate
 
 
-def bag_metrics(spec: RunSpec) -> dict[str, float]:
-    """The study's metrics of the recorded bag, by the analyzer's own rules (its one window rule)."""
+def bag_analysis(spec: RunSpec) -> Run:
+    """The recorded bag analysed by the analyzer's own rules (its one window rule): signals and metrics."""
     from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
     from surge_sil.bags.reader import open_bag
 
@@ -294,11 +299,11 @@ def bag_metrics(spec: RunSpec) -> dict[str, float]:
             raise GraphError(f"{spec.bag}: expected {spec.samples} samples, the bag has {found}")
     # Real time: a sample the controller skipped is held by the plant, so its command is held here too.
     options = AnalysisOptions() if spec.mode == "lockstep" else AnalysisOptions(gaps="hold")
-    return analyze_bag(spec.bag, options).metrics
+    return analyze_bag(spec.bag, options)
 
 
 def _import_analyzer() -> None:
-    """Import what ``bag_metrics`` needs (a failure is left to ``bag_metrics`` itself)."""
+    """Import what ``bag_analysis`` needs (a failure is left to ``bag_analysis`` itself)."""
     with contextlib.suppress(Exception):
         import surge_sil.analysis.analyzer  # noqa: F401
 
@@ -424,12 +429,14 @@ def _cpus(cpus: set[int]) -> str:
 
 
 def _outcome(
-    spec: RunSpec, metrics: dict[str, float], report: PlantReport, started: float, **more: Any
+    spec: RunSpec, analysis: Run | None, report: PlantReport, started: float, **more: Any
 ) -> RunOutcome:
     """The outcome of a run that started at monotonic time ``started`` and is over now."""
     t0 = report.t0_monotonic_s
     startup = t0 - started if t0 is not None else None
-    return RunOutcome(spec, metrics, report, time.monotonic() - started, startup_s=startup, **more)
+    metrics = analysis.metrics if analysis is not None else {}
+    wall = time.monotonic() - started
+    return RunOutcome(spec, metrics, report, wall, startup_s=startup, analysis=analysis, **more)
 
 
 def start_fork_server(nodes: Sequence[str] = NODES) -> ForkServer | None:
@@ -499,10 +506,10 @@ def run_processes(
         if temporary:
             failure += f" (node logs in {log_dir})"
         raise GraphError(failure)
-    metrics = bag_metrics(spec) if "recorder_node" in spec.nodes else {}
+    analysis = bag_analysis(spec) if "recorder_node" in spec.nodes else None
     if temporary:
         shutil.rmtree(log_dir, ignore_errors=True)
-    return _outcome(spec, metrics, report, started, pids=pids, pgid=group.pgid, placement=placement)
+    return _outcome(spec, analysis, report, started, pids=pids, pgid=group.pgid, placement=placement)
 
 
 def _start_nodes(
@@ -606,8 +613,8 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
         shutil.rmtree(log_dir, ignore_errors=True)
     if failure is not None:
         raise GraphError(failure)
-    metrics = bag_metrics(spec) if "recorder_node" in spec.nodes else {}
-    return _outcome(spec, metrics, report, started, pids=[os.getpid()])
+    analysis = bag_analysis(spec) if "recorder_node" in spec.nodes else None
+    return _outcome(spec, analysis, report, started, pids=[os.getpid()])
 
 
 def run(
