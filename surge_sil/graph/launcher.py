@@ -33,6 +33,7 @@ from surge_sil.graph.supervisor import OWNER_EXIT_S, Ending, LocalNodes, Process
 from surge_sil.interface import (
     TOPIC_CLOCK,
     TOPIC_DISTURBANCE,
+    TOPIC_LOCKSTEP_TICKS,
     TOPIC_MEASURED_SPEED,
     TOPIC_REFERENCE,
     TOPIC_THRUST_CMD,
@@ -64,10 +65,19 @@ CPU_AFFINITIES = ("auto", "off")
 FOLLOW_S = 0.2
 #: Topics a lockstep bag must hold exactly N samples of (what the metrics are computed from).
 LOCKSTEP_COUNTED = (TOPIC_TRUE_SPEED, TOPIC_THRUST_CMD)
-#: Samples the wave and reference nodes publish ahead of /clock in lockstep (200 ms at 200 Hz): their
+#: Samples the wave and reference nodes publish ahead of the latest tick in lockstep (2 s at 200 Hz): their
 #: values depend on t_k only, and the plant and controller buffer by stamp, so the loop stops waiting on
 #: them; the controller is told, so that early references never look like time passing to its watchdog.
-LOCKSTEP_LOOKAHEAD = 40
+LOCKSTEP_LOOKAHEAD = 400
+#: In lockstep the plant ticks the package's sources every this many samples on TOPIC_LOCKSTEP_TICKS
+#: instead of their reading every /clock message: a /clock delivery to each source and its wake-up every
+#: step cost the loop more than the sources' work (noise_wave 50 s, interleaved pairs on 2026-12-17:
+#: ~2400 → ~3300 steps/s). A tick moves a source's lookahead on by this many samples, in one burst that
+#: stays well inside a Fast DDS shared-memory port's 512 descriptors; half the lookahead, so a source
+#: always has a tick's worth of samples out before its consumer needs them.
+LOCKSTEP_TICK_PERIOD = 200
+#: The sources that tick (the clock readers of the topic table: wave and reference).
+TICKED_SOURCES = next(topic.readers for topic in TOPICS if topic.name == TOPIC_CLOCK)
 #: How multi-process runs start the package's nodes: ``fork`` (default) forks each from one fork server that
 #: has imported numpy, rclpy and the node modules once (graph/forkserver.py); ``exec`` starts each node's
 #: installed executable, importing everything anew. External executables (``RunSpec.executables``) are
@@ -197,18 +207,24 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
         "controller_names": list(spec.config.controllers),
         "scenario_names": list(spec.config.scenarios),
     }
+    lookahead = LOCKSTEP_LOOKAHEAD if spec.mode == "lockstep" else 0
+    # In lockstep this package's sources keep their lookahead by the plant's sparse ticks, not /clock (a
+    # user's command in a source's place reads /clock as any node does).
+    ticked = [name for name in TICKED_SOURCES if lookahead and not spec.foreign(name)]
     plant: dict[str, Any] = {
         "mode": spec.mode,
         "step_timeout": float(spec.step_timeout),
         "connect_timeout": float(spec.connect_timeout),
         "real_time_factor": float(spec.real_time_factor),
         "expected_subscribers": readers[TOPIC_TRUE_SPEED],
-        "expected_clock_subscribers": readers[TOPIC_CLOCK],
+        "expected_clock_subscribers": readers[TOPIC_CLOCK] - len(ticked),
+        "tick_period": LOCKSTEP_TICK_PERIOD if ticked else 0,
+        "expected_tick_subscribers": len(ticked),
     }
     if report_file is not None:
         plant["report_file"] = str(report_file)
-    lookahead = LOCKSTEP_LOOKAHEAD if spec.mode == "lockstep" else 0
     source = {"lookahead": lookahead}
+    tick_topic = {name: TOPIC_LOCKSTEP_TICKS if name in ticked else TOPIC_CLOCK for name in TICKED_SOURCES}
     if spec.duration is not None:
         plant["duration"] = source["duration"] = float(spec.duration)
     window = min(scenario.window, (spec.samples - 1) * spec.config.plant.dt)
@@ -232,10 +248,16 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
     }
     sections = {
         "plant_node": plant,
-        "wave_node": {"seed": spec.seed, **source, "expected_subscribers": readers[TOPIC_DISTURBANCE]},
+        "wave_node": {
+            "seed": spec.seed,
+            **source,
+            "tick_topic": tick_topic["wave_node"],
+            "expected_subscribers": readers[TOPIC_DISTURBANCE],
+        },
         "sensor_node": {"seed": spec.seed, "expected_subscribers": readers[TOPIC_MEASURED_SPEED]},
         "reference_node": {
             **source,
+            "tick_topic": tick_topic["reference_node"],
             "expected_subscribers": readers[TOPIC_REFERENCE],
             # a controller of the user's holds the latest reference: r_0 must be there before t = 0 (ours
             # takes r_k by stamp and waits for it)

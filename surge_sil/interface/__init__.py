@@ -31,6 +31,7 @@ __all__, __getattr__, __dir__ = lazy_face(
             "TIME",
             "TOPIC_CLOCK",
             "TOPIC_DISTURBANCE",
+            "TOPIC_LOCKSTEP_TICKS",
             "TOPIC_MEASURED_SPEED",
             "TOPIC_REFERENCE",
             "TOPIC_THRUST_CMD",

@@ -20,6 +20,7 @@ __all__ = [
     "TOPICS",
     "TOPIC_CLOCK",
     "TOPIC_DISTURBANCE",
+    "TOPIC_LOCKSTEP_TICKS",
     "TOPIC_MEASURED_SPEED",
     "TOPIC_REFERENCE",
     "TOPIC_THRUST_CMD",
@@ -46,6 +47,9 @@ TOPIC_MEASURED_SPEED = "/surge/measured_speed"
 TOPIC_THRUST_CMD = "/surge/thrust_cmd"
 TOPIC_DISTURBANCE = "/surge/disturbance"
 TOPIC_CLOCK = "/clock"
+#: Sparse lockstep ticks (rosgraph_msgs/Clock, t_k every ``tick_period`` samples) that ``surge-sil run``'s
+#: sources keep their lookahead by instead of every /clock tick; not recorded (a bag's /clock has them all).
+TOPIC_LOCKSTEP_TICKS = "/surge/lockstep_ticks"
 
 #: Frame of every stamped bench message (the vehicle body).
 FRAME_ID = "base_link"

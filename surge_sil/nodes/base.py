@@ -3,7 +3,7 @@
 ``BenchNode`` is what every node of the loop derives from and what a supervisor relies on (``RunNode``);
 ``SampleGrid`` maps stamps to sample indices exactly as the offline core does; ``StampJoin`` is the one
 "buffer by stamp, step while the next sample is in" join of the sensor, controller and plant;
-``ClockDrivenSource`` answers /clock ticks (wave, reference); ``run_node`` is an executable's body.
+``ClockDrivenSource`` answers clock ticks (wave, reference); ``run_node`` is an executable's body.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 
 from surge_sil.core.config import SilConfig
 from surge_sil.core.errors import SurgeSilError
-from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, StampedCodec, decode_clock
+from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS, StampedCodec, decode_clock
 from surge_sil.nodes._rclpy_compat import remove_time_source_clock_reader
 from surge_sil.nodes.parameters import NodeFailure, declare
 from surge_sil.nodes.spinning import Spinner, arm_stop_watchdog, exit_process, init_ros
@@ -46,7 +46,7 @@ MATCH_POLL_NS = 2_000_000
 ACK_TIMEOUT_S = 2.0
 #: The same after a SIGINT/SIGTERM: the process must be gone within 2 s of the signal [s].
 STOP_ACK_TIMEOUT_S = 0.5
-#: A source with lookahead sleeps this long after each drain so /clock ticks arrive in batches [s].
+#: A source with lookahead sleeps this long after each drain so its ticks arrive in batches [s].
 SOURCE_BATCH_S = 0.010
 
 
@@ -232,13 +232,15 @@ class BenchNode(Node):
 
 
 class ClockDrivenSource(BenchNode):
-    """A node that answers /clock ticks on the sample grid with stamped values (wave, reference).
+    """A node that answers clock ticks on the sample grid with stamped values (wave, reference).
 
     With ``lookahead`` = 0 it publishes sample k when tick t_k arrives. With ``lookahead`` = L > 0 (a
     lockstep run; ``surge-sil run`` sets it) it keeps L samples ahead of the latest tick, up to the run's
     last sample, and handles ticks in batches of SOURCE_BATCH_S: its consumer finds d_k or r_k already
-    buffered by stamp, so the source is off the loop's critical path and wakes once a batch instead of
-    once a tick (the graph runs ~20 % faster). The values and stamps are the same either way.
+    buffered by stamp, so the source is off the loop's critical path. The ticks come from ``tick_topic``:
+    /clock by default, in ``surge-sil run``'s lockstep the plant's sparse TOPIC_LOCKSTEP_TICKS (one tick
+    every ``tick_period`` samples), so the source publishes in bursts and neither it nor the plant pays a
+    delivery per step. The values and stamps are the same either way.
     Subclasses call ``start_source`` at the end of ``__init__`` and implement ``value_at(k)``; ticks off
     the grid or already answered (e.g. from a bag player) are ignored.
     """
@@ -246,14 +248,22 @@ class ClockDrivenSource(BenchNode):
     def start_source(
         self, config: SilConfig, duration: float, message_type: type, topic: str, expected_readers: int
     ) -> None:
-        """Declare ``lookahead`` and ``duration``; create the output and, once matched, listen to /clock."""
+        """Declare the source's parameters; create the output and, once it is matched, listen to the ticks."""
         self.lookahead = declare(
             self,
             "lookahead",
             0,
-            f"samples published ahead of {TOPIC_CLOCK} (lockstep only; 0 = answer each tick)",
+            "samples published ahead of the latest tick (lockstep only; 0 = answer each tick)",
             read_only=True,
             integer=(0, 100_000),
+        )
+        self.tick_topic = declare(
+            self,
+            "tick_topic",
+            TOPIC_CLOCK,
+            f"the clock ticks it answers: {TOPIC_CLOCK}, or with lookahead the plant's sparse "
+            f"{TOPIC_LOCKSTEP_TICKS} (surge-sil run's lockstep)",
+            read_only=True,
         )
         run_s = declare(
             self,
@@ -267,15 +277,20 @@ class ClockDrivenSource(BenchNode):
             self,
             "start_when_acked",
             False,
-            f"with lookahead: open the {TOPIC_CLOCK} reader (t = 0 waits for it) only once every reader has "
+            "with lookahead: open the tick reader (t = 0 waits for it) only once every reader has "
             "acknowledged the first samples; for a reader that takes the latest value, not its stamp's",
             read_only=True,
         )
+        if self.tick_topic == TOPIC_LOCKSTEP_TICKS and not self.lookahead:
+            raise NodeFailure(
+                f"tick_topic {TOPIC_LOCKSTEP_TICKS} has a tick every tick_period samples only; "
+                f"it needs lookahead >= tick_period (or tick_topic {TOPIC_CLOCK})"
+            )
         self.grid = SampleGrid(config)
         self.last_of_run = round((run_s or duration) / self.grid.dt)
         self.codec = StampedCodec()
         self.last_sample = -1  # newest sample published
-        self.last_tick = -1  # newest /clock tick seen
+        self.last_tick = -1  # newest tick seen
         if self.lookahead:
             self.spin_batch_s = SOURCE_BATCH_S
         self.publisher = self.create_publisher(message_type, topic, BENCH_QOS)
@@ -287,16 +302,16 @@ class ClockDrivenSource(BenchNode):
 
     def _listen(self) -> None:
         if not self.lookahead:
-            self._subscribe_clock()
+            self._subscribe_ticks()
             return
         self._publish_through(min(self.lookahead, self.last_of_run))
-        if self.start_when_acked:  # t = 0 waits for the /clock reader: by then every reader has sample 0
-            self.open_when_acked(self.publisher, self._subscribe_clock)
+        if self.start_when_acked:  # t = 0 waits for the tick reader: by then every reader has sample 0
+            self.open_when_acked(self.publisher, self._subscribe_ticks)
         else:
-            self._subscribe_clock()
+            self._subscribe_ticks()
 
-    def _subscribe_clock(self) -> None:
-        self.create_subscription(Clock, TOPIC_CLOCK, self._on_clock, BENCH_QOS, raw=True)
+    def _subscribe_ticks(self) -> None:
+        self.create_subscription(Clock, self.tick_topic, self._on_tick, BENCH_QOS, raw=True)
 
     def _publish(self, k: int) -> None:
         self.publisher.publish(self.codec.encode(self.grid.stamp(k), self.value_at(k)))
@@ -306,7 +321,7 @@ class ClockDrivenSource(BenchNode):
         for j in range(self.last_sample + 1, k + 1):
             self._publish(j)
 
-    def _on_clock(self, payload: bytes) -> None:
+    def _on_tick(self, payload: bytes) -> None:
         stamp = decode_clock(payload)
         k = self.grid.index(stamp)
         if k is None or k <= self.last_tick:

@@ -6,7 +6,8 @@ steps to t_{k+1}; after ``step_timeout`` s of waiting it names the missing topic
 A command stamped anything but the t_k it waits for ends the run at once with a line naming the
 contract (LOCKSTEP_COMMAND_RULE). The last sample N-1 still gets its command; the plant does not step
 after it. Before k = 0 it waits until its readers and writers are matched (``expected_subscribers``,
-``expected_clock_subscribers``).
+``expected_clock_subscribers``, ``expected_tick_subscribers``). With ``tick_period`` P it also publishes
+t_k on the sparse TOPIC_LOCKSTEP_TICKS every P samples, for sources that keep a lookahead by it.
 
 Real time: a wall-clock schedule at rate_hz steps the plant with the latest command received, whatever
 its stamp (arrival order, as hardware does), and the newest disturbance stamped at or before the current
@@ -41,6 +42,7 @@ from surge_sil.interface import (
     NS_PER_S,
     TOPIC_CLOCK,
     TOPIC_DISTURBANCE,
+    TOPIC_LOCKSTEP_TICKS,
     TOPIC_MEASURED_SPEED,
     TOPIC_THRUST_CMD,
     TOPIC_TRUE_SPEED,
@@ -145,6 +147,23 @@ class PlantNode(BenchNode):
             read_only=True,
             integer=(0, 1000),
         )
+        self.tick_period = declare(
+            self,
+            "tick_period",
+            0,
+            f"lockstep: publish t_k on {TOPIC_LOCKSTEP_TICKS} every this many samples, the ticks sources "
+            "with lookahead keep ahead of (tick_topic); 0 = no such topic",
+            read_only=True,
+            integer=(0, 100_000),
+        )
+        self.expected_tick_subscribers = declare(
+            self,
+            "expected_tick_subscribers",
+            0,
+            f"matched {TOPIC_LOCKSTEP_TICKS} readers needed before k = 0 (the sources that read it)",
+            read_only=True,
+            integer=(0, 1000),
+        )
         self.realtime_scheduling = declare(
             self,
             "realtime_scheduling",
@@ -168,6 +187,11 @@ class PlantNode(BenchNode):
         self.plant = Plant(self.config.plant)
         self.codec = StampedCodec()
         self.clock_publisher = self.create_publisher(Clock, TOPIC_CLOCK, BENCH_QOS)
+        self.tick_publisher = (
+            self.create_publisher(Clock, TOPIC_LOCKSTEP_TICKS, BENCH_QOS)
+            if self.mode == "lockstep" and self.tick_period > 0
+            else None
+        )
         self.speed_publisher = self.create_publisher(TwistStamped, TOPIC_TRUE_SPEED, BENCH_QOS)
         self.command_subscription = self.create_subscription(
             WrenchStamped, TOPIC_THRUST_CMD, self._on_command, BENCH_QOS, raw=True
@@ -240,7 +264,10 @@ class PlantNode(BenchNode):
         self.follow_time(stamp)
         # y_k first: the sensor -> controller chain is the critical path; /clock feeds the parallel ones.
         self.speed_publisher.publish(self.codec.encode(stamp, self.plant.output()))
-        self.clock_publisher.publish(encode_clock(stamp))
+        clock = encode_clock(stamp)
+        self.clock_publisher.publish(clock)
+        if self.tick_publisher is not None and k % self.tick_period == 0:
+            self.tick_publisher.publish(clock)
         self.k = k
         now = time.monotonic_ns()
         self.publish_ns[k] = now
@@ -294,6 +321,10 @@ class PlantNode(BenchNode):
                 f"{clock_topic}: {reliable} of {self.expected_clock_subscribers} reliable readers "
                 f"({matched} of {len(endpoints)} matched)"
             )
+        if self.tick_publisher is not None:
+            ticks = self.tick_publisher.get_subscription_count()
+            if ticks < self.expected_tick_subscribers:
+                gaps.append(f"{TOPIC_LOCKSTEP_TICKS}: {ticks} of {self.expected_tick_subscribers} readers")
         for subscription in (self.command_subscription, self.disturbance_subscription):
             if subscription.get_publisher_count() < 1:
                 gaps.append(f"{subscription.topic_name}: no publisher")

@@ -1,9 +1,9 @@
 """reference_node: the scenario's speed reference r_k, keyed on simulated time.
 
-For every /clock tick on the sample grid it publishes r_k on /surge/reference stamped t_k: the
-scenario's step (reference.step, or scenarios.<name>.reference) from t = 0, from rest; with
-``lookahead`` L it keeps L samples ahead of the tick (ClockDrivenSource; give the controller the same
-``reference_lookahead``).
+For every clock tick on the sample grid (``tick_topic``, /clock by default) it publishes r_k on
+/surge/reference stamped t_k: the scenario's step (reference.step, or scenarios.<name>.reference) from
+t = 0, from rest; with ``lookahead`` L it keeps L samples ahead of the tick (ClockDrivenSource; give the
+controller the same ``reference_lookahead``).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 
 from geometry_msgs.msg import TwistStamped
 
-from surge_sil.interface import TOPIC_CLOCK, TOPIC_REFERENCE
+from surge_sil.interface import TOPIC_REFERENCE
 from surge_sil.nodes.base import ClockDrivenSource, run_node
 from surge_sil.nodes.parameters import declare, declare_config
 
@@ -31,7 +31,7 @@ class ReferenceNode(ClockDrivenSource):
             self,
             "expected_subscribers",
             1,
-            f"matched readers {TOPIC_REFERENCE} needs before the reference listens to {TOPIC_CLOCK}",
+            f"matched readers {TOPIC_REFERENCE} needs before the reference listens to its ticks",
             read_only=True,
             integer=(0, 1000),
         )

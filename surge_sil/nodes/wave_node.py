@@ -1,9 +1,9 @@
 """wave_node: the wave force d_k at the plant input (SPEC §3), keyed on simulated time.
 
-For every /clock tick on the sample grid it publishes d_k = Wave.value(t_k) on /surge/disturbance
-stamped t_k (0 N when the scenario has no wave, so the plant's lockstep protocol is the same in every
-scenario); with ``lookahead`` L it keeps L samples ahead of the tick (ClockDrivenSource). Off-grid
-clock ticks (e.g. from a bag player) are ignored.
+For every clock tick on the sample grid (``tick_topic``, /clock by default) it publishes
+d_k = Wave.value(t_k) on /surge/disturbance stamped t_k (0 N when the scenario has no wave, so the plant's
+lockstep protocol is the same in every scenario); with ``lookahead`` L it keeps L samples ahead of the
+tick (ClockDrivenSource). Off-grid clock ticks (e.g. from a bag player) are ignored.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 from geometry_msgs.msg import WrenchStamped
 
 from surge_sil.core.disturbances import Wave
-from surge_sil.interface import TOPIC_CLOCK, TOPIC_DISTURBANCE
+from surge_sil.interface import TOPIC_DISTURBANCE
 from surge_sil.nodes.base import ClockDrivenSource, run_node
 from surge_sil.nodes.parameters import declare, declare_config
 
@@ -40,7 +40,7 @@ class WaveNode(ClockDrivenSource):
             self,
             "expected_subscribers",
             1,
-            f"matched readers {TOPIC_DISTURBANCE} needs before the wave listens to {TOPIC_CLOCK}",
+            f"matched readers {TOPIC_DISTURBANCE} needs before the wave listens to its ticks",
             read_only=True,
             integer=(0, 1000),
         )

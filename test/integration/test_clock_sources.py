@@ -1,4 +1,4 @@
-"""wave_node driven by this test's /clock: each tick's own sample, or a lookahead up to the run's end.
+"""wave_node driven by this test's ticks: each tick's own sample, or a lookahead up to the run's end.
 
 A real wave_node process over loopback DDS; the test publishes /clock like the plant (or a bag player
 with a sparse clock) would and records what the node publishes on /surge/disturbance.
@@ -19,7 +19,13 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from surge_sil.core.config import default_config_files
-from surge_sil.interface import TOPIC_CLOCK, TOPIC_DISTURBANCE, StampedCodec, encode_clock
+from surge_sil.interface import (
+    TOPIC_CLOCK,
+    TOPIC_DISTURBANCE,
+    TOPIC_LOCKSTEP_TICKS,
+    StampedCodec,
+    encode_clock,
+)
 from surge_sil.nodes.wire import BENCH_QOS
 
 pytestmark = pytest.mark.integration
@@ -64,7 +70,8 @@ def disturbance_stamps(
         )  # fmt: skip
         matched: list[int] = []  # DDS-level matches of the /clock writer: graph discovery can come first
         events = PublisherEventCallbacks(matched=lambda status: matched.append(status.current_count))
-        clock = node.create_publisher(Clock, TOPIC_CLOCK, BENCH_QOS, event_callbacks=events)
+        topic = str(parameters.get("tick_topic", TOPIC_CLOCK))
+        clock = node.create_publisher(Clock, topic, BENCH_QOS, event_callbacks=events)
         assert spin_until(executor, lambda: bool(matched) and matched[-1] >= 1, 30), "wave never listened"
         first_answers, all_answers = answers
         deadline = time.monotonic() + 20
@@ -91,7 +98,15 @@ def test_without_lookahead_each_tick_gets_its_own_sample_only(ros_env: dict[str,
 
 
 @pytest.mark.timeout(60)
-def test_lookahead_runs_ahead_of_the_ticks_and_stops_at_the_last_sample(ros_env: dict[str, str]) -> None:
-    """Lookahead 3 in a 0.05 s run (samples 0..10): 0..3 at once, 3 ahead of each tick, never past 10."""
-    stamps = disturbance_stamps(ros_env, [1, 4, 9], answers=(5, 11), lookahead=3, duration=0.05)
+@pytest.mark.parametrize("tick_topic", [TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS])
+def test_lookahead_runs_ahead_of_the_ticks_and_stops_at_the_last_sample(
+    ros_env: dict[str, str], tick_topic: str
+) -> None:
+    """Lookahead 3 in a 0.05 s run (samples 0..10): 0..3 at once, 3 ahead of each tick, never past 10.
+
+    The same from /clock and from the plant's sparse lockstep ticks (``tick_topic``, what surge-sil run sets).
+    """
+    stamps = disturbance_stamps(
+        ros_env, [1, 4, 9], answers=(5, 11), lookahead=3, duration=0.05, tick_topic=tick_topic
+    )
     assert stamps == list(range(11))

@@ -265,6 +265,7 @@ def test_a_preset_that_cannot_be_designed_stops_the_run_and_leaves_no_bag(
     ("node", "parameter", "exit_code"),
     [
         ("wave_node", "lookahead:=-1", 7),  # outside the descriptor's integer range
+        ("reference_node", "tick_topic:=/surge/lockstep_ticks", 7),  # sparse ticks without a lookahead
         ("controller_node", "reference_lookahead:=abc", 7),  # wrong type
         ("plant_node", "step_timeout:=0.0", 7),
         ("recorder_node", "chunk_messages:=abc", 2),

@@ -22,7 +22,16 @@ from surge_sil.graph.launch_arguments import (
     launch_parameters,
     run_spec_from_arguments,
 )
-from surge_sil.graph.launcher import EXTERNAL_CONTROLLER, FASTDDS_PROFILE, NODES, RunSpec, node_parameters
+from surge_sil.graph.launcher import (
+    EXTERNAL_CONTROLLER,
+    FASTDDS_PROFILE,
+    LOCKSTEP_LOOKAHEAD,
+    LOCKSTEP_TICK_PERIOD,
+    NODES,
+    RunSpec,
+    node_parameters,
+)
+from surge_sil.interface import TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS
 
 FILES = tuple(default_config_files())
 
@@ -147,6 +156,29 @@ def test_with_a_users_controller_the_reference_starts_only_once_its_first_sample
     assert acked(spec_of(tmp_path, controller="external"))
     assert acked(replace(spec_of(tmp_path), executables={"controller_node": ["my_controller"]}))
     assert not acked(spec_of(tmp_path, controller="external", mode="realtime"))  # no lookahead in real time
+
+
+def test_in_lockstep_the_packages_sources_keep_their_lookahead_by_the_plants_sparse_ticks(
+    tmp_path: Path,
+) -> None:
+    """Wave and reference read the plant's ticks, which t = 0 waits for; a user's source reads /clock."""
+
+    def wiring(spec: RunSpec) -> tuple:
+        table = node_parameters(spec, report_file=None)
+        plant = table["plant_node"]
+        ticks = {name: table[name]["tick_topic"] for name in ("wave_node", "reference_node")}
+        counts = plant["tick_period"], plant["expected_tick_subscribers"], plant["expected_clock_subscribers"]
+        return ticks, counts, {table[name]["lookahead"] for name in ticks}
+
+    ticked = dict.fromkeys(("wave_node", "reference_node"), TOPIC_LOCKSTEP_TICKS)
+    assert LOCKSTEP_LOOKAHEAD >= 2 * LOCKSTEP_TICK_PERIOD  # a tick's worth out before the consumer needs it
+    # /clock: only the recorder is left to wait for
+    assert wiring(spec_of(tmp_path)) == (ticked, (LOCKSTEP_TICK_PERIOD, 2, 1), {LOCKSTEP_LOOKAHEAD})
+    clock = dict.fromkeys(ticked, TOPIC_CLOCK)
+    assert wiring(spec_of(tmp_path, mode="realtime")) == (clock, (0, 0, 3), {0})
+    users_wave = replace(spec_of(tmp_path), executables={"wave_node": ["my_wave"]})
+    mixed = {"wave_node": TOPIC_CLOCK, "reference_node": TOPIC_LOCKSTEP_TICKS}
+    assert wiring(users_wave) == (mixed, (LOCKSTEP_TICK_PERIOD, 1, 2), {LOCKSTEP_LOOKAHEAD})
 
 
 def test_the_launch_gives_its_nodes_the_profile_surge_sil_run_gives_unless_the_user_set_one(
