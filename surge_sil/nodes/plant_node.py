@@ -52,6 +52,7 @@ from surge_sil.interface import (
 from surge_sil.interface.report import PlantReport
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, guarded_check, refuse
+from surge_sil.nodes.registry import PLANT_RANGES
 from surge_sil.nodes.scheduling import (
     FIFO_PRIORITY,
     SCHEDULING_CHOICES,
@@ -107,28 +108,28 @@ class PlantNode(BenchNode):
             0.0,
             "simulated time [s]; 0 = the scenario's",
             read_only=True,
-            floating=(0.0, 1e7),
+            floating=PLANT_RANGES["duration"],
         )
         self.step_timeout = declare(
             self,
             "step_timeout",
             5.0,
             "wall seconds to wait for u_k and d_k before giving up",
-            floating=(1e-3, 3600.0),
+            floating=PLANT_RANGES["step_timeout"],
         )
         self.connect_timeout = declare(
             self,
             "connect_timeout",
             30.0,
             "wall seconds to wait for the graph to connect before k = 0",
-            floating=(1e-3, 3600.0),
+            floating=PLANT_RANGES["connect_timeout"],
         )
         self.real_time_factor = declare(
             self,
             "real_time_factor",
             0.0,
             "lockstep pacing: simulated s per wall s; 0 = as fast as possible",
-            floating=(0.0, 1e6),
+            floating=PLANT_RANGES["real_time_factor"],
         )
         self.expected_subscribers = declare(
             self,
@@ -223,9 +224,9 @@ class PlantNode(BenchNode):
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         for parameter in parameters:
             if parameter.name == "step_timeout":
-                reason = check_finite(parameter, minimum=1e-3)
+                reason = check_finite(parameter, minimum=PLANT_RANGES["step_timeout"][0])
             elif parameter.name == "real_time_factor":
-                reason = check_finite(parameter, minimum=0.0)
+                reason = check_finite(parameter, minimum=PLANT_RANGES["real_time_factor"][0])
             else:
                 continue
             if reason:
