@@ -24,6 +24,7 @@ __all__ = [
     "Damage",
     "DamagePolicy",
     "Integrity",
+    "file_kind",
     "load_yaml",
     "open_regular",
     "read_regular",
@@ -36,7 +37,8 @@ MAX_YAML_DEPTH = 32  # metadata.yaml nests 5 levels deep
 DamagePolicy = Literal["refuse", "skip"]
 
 
-def _kind(mode: int) -> str:
+def file_kind(mode: int) -> str:
+    """What a file that is not regular is (``mode``: its ``st_mode``), for a refusal."""
     for test, name in (
         (stat.S_ISDIR, "a directory"),
         (stat.S_ISFIFO, "a FIFO"),
@@ -58,7 +60,7 @@ def open_regular(path: Path) -> tuple[BinaryIO, int]:
     try:
         status = os.fstat(descriptor)
         if not stat.S_ISREG(status.st_mode):
-            raise NotABagError(f"{path}: is {_kind(status.st_mode)}, not a bag file")
+            raise NotABagError(f"{path}: is {file_kind(status.st_mode)}, not a bag file")
         os.set_blocking(descriptor, True)
         return os.fdopen(descriptor, "rb"), status.st_size
     except BaseException:

@@ -17,7 +17,9 @@ relative to the file. Example::
 
 from __future__ import annotations
 
+import math
 import re
+import reprlib
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -25,74 +27,109 @@ from typing import Any
 
 import yaml
 
+from surge_sil.campaign.files import read_text
 from surge_sil.campaign.model import CampaignError, Entry, Plan, RunJob
 from surge_sil.core.config import CONFIG_FILES, SilConfig, default_config_files, load_config, load_yaml
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
+from surge_sil.nodes.registry import PLANT_RANGES
 
 __all__ = ["build_jobs", "load_campaign_file", "parse_entries", "parse_seeds", "parse_tolerances"]
 
 _LABEL = re.compile(r"^[A-Za-z0-9_.-]+$")
+ENTRY_KEYS = {"name", "preset", "params_file", "params_files", "params", "command", "determinism"}
+#: The type a plain campaign-file key must have, what that is in words, and its Plan value (ranges are
+#: build_jobs's, which checks flags and files alike).
+_PLAIN_KEYS: dict[str, tuple[tuple[type, ...], str, type]] = {
+    "duration": ((int, float), "a number", float),
+    "mode": ((str,), "a name", str),
+    "compose": ((bool,), "true or false", bool),
+    "discretization": ((str,), "a name", str),
+    "real_time_factor": ((int, float), "a number", float),
+    "step_timeout": ((int, float), "a number", float),
+    "connect_timeout": ((int, float), "a number", float),
+    "cpu_affinity": ((str,), "a name", str),
+    "retries": ((int,), "a whole number", int),
+    "run_timeout": ((int, float), "a number", float),
+    "jobs": ((int,), "a whole number", int),
+    "scheduler": ((str,), "an address", str),
+    "domains": ((str,), "LO-HI", str),
+}
 #: Keys a campaign file may hold (anything else is refused, so a typo never passes silently).
 FILE_KEYS = {
     "scenarios",
     "controllers",
     "seeds",
-    "duration",
-    "mode",
-    "compose",
-    "discretization",
-    "real_time_factor",
-    "step_timeout",
-    "connect_timeout",
-    "cpu_affinity",
     "config_dir",
     "params_files",
     "require",
     "baseline",
     "tolerance",
-    "retries",
-    "run_timeout",
-    "jobs",
-    "scheduler",
-    "domains",
+    *_PLAIN_KEYS,
 }
-ENTRY_KEYS = {"name", "preset", "params_file", "params_files", "params", "command", "determinism"}
+#: Runs a campaign may hold (scenarios x controllers x seeds): a matrix larger is a typo, not a plan.
+MAX_RUNS = 20_000
 #: Wall seconds a run may take beyond its connect timeout and twice its simulated time before it is hung.
 RUN_TIMEOUT_MARGIN_S = 60.0
+#: Inputs quoted in a refusal are cut to a few items and characters (a value may be an alias bomb).
+_SHOWN = reprlib.Repr()
+_SHOWN.maxlevel, _SHOWN.maxlist, _SHOWN.maxdict, _SHOWN.maxstring, _SHOWN.maxother = 2, 4, 4, 60, 60
+
+
+def _shown(value: Any) -> str:
+    """``value``'s repr, cut short: a refusal quotes what it refuses without expanding it."""
+    return _SHOWN.repr(value)
+
+
+def _is_whole(value: Any) -> bool:
+    """An int that is not a bool (YAML's true/false are bools)."""
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
     """``A:B`` (A … B−1), ``0,3,7`` or one seed; a YAML list of ints is taken as it is."""
-    if isinstance(text, bool):
-        raise CampaignError(f"seeds must be A:B, a comma list or a number, got {text!r}")
-    if isinstance(text, int):
-        return (text,)
-    if not isinstance(text, str):
-        try:
-            seeds = tuple(int(s) for s in text)
-        except (TypeError, ValueError):
-            raise CampaignError(f"seeds must be whole numbers, got {text!r}") from None
+    if isinstance(text, str):
+        seeds = _seeds_from_text(text)
+    elif _is_whole(text):
+        seeds = (text,)
+    elif isinstance(text, Sequence) and len(text) <= MAX_RUNS and all(_is_whole(s) for s in text):
+        seeds = tuple(text)
     else:
-        try:
-            if ":" in text:
-                start, _, stop = text.partition(":")
-                seeds = tuple(range(int(start), int(stop)))
-            else:
-                seeds = tuple(int(s) for s in text.split(",") if s.strip())
-        except ValueError:
-            raise CampaignError(
-                f"seeds must be A:B (e.g. 0:10), a comma list or a number, got '{text}'"
-            ) from None
+        raise CampaignError(f"seeds must be A:B, a comma list or a list of whole numbers, got {_shown(text)}")
     if not seeds:
-        raise CampaignError(f"no seeds in {text!r}")
+        raise CampaignError(f"no seeds in {_shown(text)}")
+    if len(seeds) > MAX_RUNS:
+        raise CampaignError(f"{len(seeds)} seeds: a campaign holds at most {MAX_RUNS} runs")
     if any(seed < 0 for seed in seeds) or len(set(seeds)) != len(seeds):
-        raise CampaignError(f"seeds must be distinct and >= 0, got {text!r}")
+        raise CampaignError(f"seeds must be distinct and >= 0, got {_shown(text)}")
     return seeds
+
+
+def _seeds_from_text(text: str) -> tuple[int, ...]:
+    """``A:B`` or ``0,3,7``; a range is measured before it is expanded (``0:100000000`` is refused)."""
+    try:
+        if ":" in text:
+            first, _, last = text.partition(":")
+            start, stop = int(first), int(last)
+            if stop - start > MAX_RUNS:
+                raise CampaignError(
+                    f"seeds {_shown(text)}: {stop - start} seeds; a campaign holds at most {MAX_RUNS} runs"
+                )
+            return tuple(range(start, stop))
+        return tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError:
+        raise CampaignError(
+            f"seeds must be A:B (e.g. 0:10), a comma list or a number, got {_shown(text)}"
+        ) from None
 
 
 def parse_names(text: str | Sequence[str], kind: str) -> tuple[str, ...]:
     """A comma-separated string or a list of names (``all`` is expanded by the caller)."""
-    names = [n.strip() for n in text.split(",")] if isinstance(text, str) else [str(n) for n in text]
+    if isinstance(text, str):
+        names = [n.strip() for n in text.split(",")]
+    elif isinstance(text, list) and all(isinstance(n, str) for n in text):
+        names = list(text)
+    else:
+        raise CampaignError(f"{kind}s must be names, comma-separated or a list, got {_shown(text)}")
     names = [n for n in names if n]
     if not names:
         raise CampaignError(f"no {kind} given")
@@ -111,15 +148,17 @@ def parse_tolerances(items: Sequence[str] | Mapping[str, Any]) -> tuple[dict[str
     tolerances: dict[str, float] = {}
     default: float | None = None
     for name, value in pairs:
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            raise CampaignError(
-                f"tolerance must be metric=REL or REL (e.g. rms=0.05), got '{name}={value}'"
-            ) from None
-        if not number >= 0:
-            raise CampaignError(f"tolerance {name}={value}: must be >= 0")
         name = str(name).strip()
+        scalar = isinstance(value, (str, int, float)) and not isinstance(value, bool)
+        pair = f"{name}={value if scalar else _shown(value)}"
+        try:
+            number = float(value) if scalar else None
+        except ValueError:
+            number = None
+        if number is None:
+            raise CampaignError(f"tolerance must be metric=REL or REL (e.g. rms=0.05), got {_shown(pair)}")
+        if not number >= 0:
+            raise CampaignError(f"tolerance {_shown(pair)}: must be >= 0")
         if name == "default":
             default = number
         elif name in METRIC_KEYS:
@@ -135,47 +174,67 @@ def parse_entries(items: Sequence[Any], base: Path | None = None) -> tuple[Entry
     for item in items:
         if isinstance(item, str):
             entries.append(Entry(label=item, preset=item))
-            continue
-        if not isinstance(item, Mapping):
-            raise CampaignError(f"a controller entry must be a preset name or a mapping, got {item!r}")
-        _refuse_unknown_keys(item, ENTRY_KEYS, f"controller entry {dict(item)!r}")
-        preset = item.get("preset") or item.get("name")
-        if not preset:
-            raise CampaignError(f"controller entry {dict(item)!r} names no preset")
-        files = item.get("params_files") or ([item["params_file"]] if item.get("params_file") else [])
-        params = item.get("params") or {}
-        if not isinstance(params, Mapping):
-            raise CampaignError(f"controller entry '{preset}': params must be a mapping, got {params!r}")
-        command = item.get("command") or ()
-        command = (command,) if isinstance(command, str) else tuple(str(word) for word in command)
-        determinism = item.get("determinism")
-        if determinism is not None and not isinstance(determinism, bool):
-            raise CampaignError(f"controller entry '{preset}': determinism must be true or false")
-        entries.append(
-            Entry(
-                label=str(item.get("name") or preset),
-                preset=str(preset),
-                params_files=tuple(_resolve(Path(f), base) for f in files),
-                params=tuple(sorted((str(k), v) for k, v in params.items())),
-                command=command,
-                determinism=determinism,
-            )
-        )
+        elif isinstance(item, Mapping):
+            entries.append(_entry(item, base))
+        else:
+            raise CampaignError(f"a controller entry must be a preset name or a mapping, got {_shown(item)}")
     labels = [entry.label for entry in entries]
     for label in labels:
         if not _LABEL.match(label):
-            raise CampaignError(f"controller name '{label}': use letters, digits, '_', '.', '-' only")
+            raise CampaignError(f"controller name {_shown(label)}: use letters, digits, '_', '.', '-' only")
     if len(set(labels)) != len(labels):
         raise CampaignError(f"controller names must be distinct, got {', '.join(labels)}")
     return tuple(entries)
 
 
-def _refuse_unknown_keys(mapping: Mapping[str, Any], valid: set[str], where: str) -> None:
+def _entry(item: Mapping[Any, Any], base: Path | None) -> Entry:
+    """One controller entry from its mapping, every key's type checked."""
+    where = f"controller entry {_shown(dict(item))}"
+    _refuse_unknown_keys(item, ENTRY_KEYS, where)
+    for key in ("name", "preset", "params_file"):
+        if key in item and not isinstance(item[key], str):
+            raise CampaignError(f"{where}: {key} must be a string, got {_shown(item[key])}")
+    preset = item.get("preset") or item.get("name")
+    if not preset:
+        raise CampaignError(f"{where} names no preset")
+    files_key = "params_files" if item.get("params_files") else "params_file"
+    files = _paths(item[files_key], f"{where}: {files_key}") if item.get(files_key) else ()
+    params = item.get("params") or {}
+    if not isinstance(params, Mapping) or not all(
+        isinstance(k, str) and isinstance(v, (str, int, float)) for k, v in params.items()
+    ):
+        raise CampaignError(f"{where}: params must map parameter names to values, got {_shown(params)}")
+    command = item.get("command") or []
+    command = [command] if isinstance(command, str) else command
+    if not isinstance(command, list) or not all(isinstance(word, (str, int, float)) for word in command):
+        raise CampaignError(f"{where}: command must be a string or a list of words, got {_shown(command)}")
+    determinism = item.get("determinism")
+    if determinism is not None and not isinstance(determinism, bool):
+        raise CampaignError(f"controller entry '{preset}': determinism must be true or false")
+    return Entry(
+        label=item.get("name") or preset,
+        preset=preset,
+        params_files=tuple(_resolve(path, base) for path in files),
+        params=tuple(sorted(params.items())),
+        command=tuple(str(word) for word in command),
+        determinism=determinism,
+    )
+
+
+def _paths(value: Any, where: str) -> tuple[Path, ...]:
+    """One path or a list of them (strings), as written in a campaign file."""
+    paths = [value] if isinstance(value, str) else value
+    if not isinstance(paths, list) or not all(isinstance(path, str) for path in paths):
+        raise CampaignError(f"{where} must be a path or a list of paths, got {_shown(value)}")
+    return tuple(Path(path) for path in paths)
+
+
+def _refuse_unknown_keys(mapping: Mapping[Any, Any], valid: set[str], where: str) -> None:
     """Raise naming every key of ``mapping`` not in ``valid`` (``where``: what the mapping is)."""
-    unknown = set(mapping) - valid
+    unknown = sorted(_shown(key) if not isinstance(key, str) else key for key in mapping if key not in valid)
     if unknown:
         raise CampaignError(
-            f"{where}: unknown key(s) {', '.join(sorted(unknown))}; valid: {', '.join(sorted(valid))}"
+            f"{where}: unknown key(s) {', '.join(unknown)}; valid: {', '.join(sorted(valid))}"
         )
 
 
@@ -186,9 +245,7 @@ def _resolve(path: Path, base: Path | None) -> Path:
 def load_campaign_file(path: Path) -> dict[str, Any]:
     """The campaign file as Plan fields (paths resolved against its directory); refuses unknown keys."""
     try:
-        data = load_yaml(path.read_text())
-    except OSError as error:
-        raise CampaignError(f"{path}: cannot read the campaign file ({error.strerror})") from None
+        data = load_yaml(read_text(path, "campaign file"))
     except yaml.YAMLError as error:
         raise CampaignError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
     if not isinstance(data, Mapping):
@@ -204,29 +261,38 @@ def load_campaign_file(path: Path) -> dict[str, Any]:
         elif key == "seeds":
             fields["seeds"] = parse_seeds(value)
         elif key == "params_files":
-            fields["params_files"] = tuple(_resolve(Path(p), base) for p in value)
+            fields["params_files"] = tuple(_resolve(p, base) for p in _paths(value, f"{path}: params_files"))
         elif key in ("config_dir", "baseline"):
+            if not isinstance(value, str):
+                raise CampaignError(f"{path}: {key} must be a path, got {_shown(value)}")
             fields[key] = _resolve(Path(value), base)
         elif key == "require":
-            fields["require"] = tuple(str(r) for r in (value if isinstance(value, list) else [value]))
+            require = [value] if isinstance(value, str) else value
+            if not isinstance(require, list) or not all(isinstance(gate, str) for gate in require):
+                raise CampaignError(f"{path}: require must be a gate or a list of gates, got {_shown(value)}")
+            fields["require"] = tuple(require)
         elif key == "tolerance":
+            if isinstance(value, bool) or not isinstance(value, (Mapping, int, float, str)):
+                raise CampaignError(
+                    f"{path}: tolerance must be REL or {{metric: REL, …}}, got {_shown(value)}"
+                )
             tolerances, default = parse_tolerances(value if isinstance(value, Mapping) else [value])
             fields["tolerances"] = tuple(sorted(tolerances.items()))
             if default is not None:
                 fields["default_tolerance"] = default
         else:
-            fields[key] = value
+            types, kind, convert = _PLAIN_KEYS[key]
+            if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+                raise CampaignError(f"{path}: {key} must be {kind}, got {_shown(value)}")
+            fields[key] = convert(value)
     return fields
 
 
 def _texts(paths: Sequence[Path]) -> tuple[tuple[str, str], ...]:
-    out = []
-    for index, path in enumerate(paths):
-        try:
-            out.append((f"{index:02d}_{path.name}", path.read_text()))
-        except OSError as error:
-            raise CampaignError(f"{path}: cannot read the parameter file ({error.strerror})") from None
-    return tuple(out)
+    """(name, text) of each parameter file, in load order (a run's worker writes them out again)."""
+    return tuple(
+        (f"{index:02d}_{path.name}", read_text(path, "parameter file")) for index, path in enumerate(paths)
+    )
 
 
 def _inline_file(entry: Entry) -> tuple[str, str]:
@@ -237,11 +303,16 @@ def _inline_file(entry: Entry) -> tuple[str, str]:
     return f"entry_{entry.label}.yaml", text
 
 
+def _base_files(plan: Plan) -> list[Path]:
+    """The plant/scenarios/controllers files every run loads first."""
+    return [plan.config_dir / name for name in CONFIG_FILES] if plan.config_dir else default_config_files()
+
+
 def entry_config(plan: Plan, entry: Entry) -> tuple[SilConfig, tuple[tuple[str, str], ...], int]:
     """The entry's configuration (validated: names exist, its preset designs) and its files' texts."""
     from surge_sil.core.controllers import validate_spec
 
-    base = [plan.config_dir / name for name in CONFIG_FILES] if plan.config_dir else default_config_files()
+    base = _base_files(plan)
     files = _texts([*base, *plan.params_files, *entry.params_files])
     if entry.params:
         files += (_inline_file(entry),)
@@ -270,10 +341,9 @@ def expand_all(plan: Plan) -> Plan:
     """``all`` among the controllers or scenarios -> every configured preset / scenario."""
     if not any(e.label == "all" for e in plan.entries) and "all" not in plan.scenarios:
         return plan
-    config = load_config(
-        [plan.config_dir / n for n in CONFIG_FILES] if plan.config_dir else None,
-        extra=plan.params_files,
-    )
+    base = _base_files(plan)
+    _texts([*base, *plan.params_files])  # refuses a FIFO, a device or an oversized file before it is read
+    config = load_config(base, extra=plan.params_files)
     entries: list[Entry] = []
     for entry in plan.entries:
         entries += [Entry(p, p) for p in config.controllers] if entry.label == "all" else [entry]
@@ -286,18 +356,39 @@ def expand_all(plan: Plan) -> Plan:
     return replace(plan, entries=tuple(entries), scenarios=tuple(dict.fromkeys(scenarios)))
 
 
+def _check_range(name: str, value: float, bounds: tuple[float, float], *, above_low: bool = False) -> None:
+    """Refuse ``value`` outside ``bounds`` (the low end itself too when ``above_low``), NaN and infinity."""
+    low, high = bounds
+    if not (math.isfinite(value) and (value > low if above_low else value >= low) and value <= high):
+        low_side = f"> {low:g}" if above_low else f">= {low:g}"
+        high_side = f" and <= {high:g}" if math.isfinite(high) else ""
+        raise CampaignError(f"{name} must be a finite number {low_side}{high_side}, got {value:g}")
+
+
 def build_jobs(plan: Plan) -> list[RunJob]:
     """One job per cell of the matrix, in matrix order; every name and design is checked first."""
+    from surge_sil.core.laws import DISCRETIZATION_METHODS
     from surge_sil.graph.launcher import CPU_AFFINITIES, MODES
 
     if plan.mode not in MODES:
         raise UnknownNameError("mode", plan.mode, MODES)
     if plan.cpu_affinity not in CPU_AFFINITIES:
         raise UnknownNameError("CPU affinity", plan.cpu_affinity, CPU_AFFINITIES)
-    if plan.duration is not None and not plan.duration > 0:
-        raise CampaignError(f"duration must be > 0, got {plan.duration}")
+    if plan.discretization not in DISCRETIZATION_METHODS:
+        raise UnknownNameError("discretization", plan.discretization, DISCRETIZATION_METHODS)
+    if plan.duration is not None:
+        _check_range("duration", plan.duration, PLANT_RANGES["duration"], above_low=True)
+    for name in ("real_time_factor", "step_timeout", "connect_timeout"):
+        _check_range(name, getattr(plan, name), PLANT_RANGES[name])
+    if plan.run_timeout is not None:
+        _check_range("run_timeout", plan.run_timeout, (0.0, math.inf), above_low=True)
     if plan.retries < 0:
         raise CampaignError(f"retries must be >= 0, got {plan.retries}")
+    runs = len(plan.scenarios) * len(plan.entries) * len(plan.seeds)
+    if runs > MAX_RUNS:
+        raise CampaignError(
+            f"{runs} runs (scenarios x controllers x seeds); a campaign holds at most {MAX_RUNS}"
+        )
     if plan.compose and any(entry.command for entry in plan.entries):
         raise CampaignError("--compose runs our nodes in one process: it cannot start an external controller")
     jobs: list[RunJob] = []
@@ -309,8 +400,10 @@ def build_jobs(plan: Plan) -> list[RunJob]:
         samples = round(duration / config.plant.dt) + 1
         pace = duration / plan.real_time_factor if plan.real_time_factor > 0 else 0.0
         simulated_wall = duration if plan.mode == "realtime" else pace
-        timeout = plan.run_timeout or RUN_TIMEOUT_MARGIN_S + plan.connect_timeout + 2 * max(
-            duration, simulated_wall
+        timeout = (
+            plan.run_timeout
+            if plan.run_timeout is not None
+            else RUN_TIMEOUT_MARGIN_S + plan.connect_timeout + 2 * max(duration, simulated_wall)
         )
         determinism = entry.determinism if entry.determinism is not None else not entry.command
         jobs.append(

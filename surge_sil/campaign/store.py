@@ -17,6 +17,8 @@ from typing import Any
 
 import yaml
 
+from surge_sil.campaign.files import read_text
+from surge_sil.campaign.matrix import MAX_RUNS
 from surge_sil.campaign.model import CampaignError, RunJob, RunKey, RunResult
 from surge_sil.interface import TOPIC_CLOCK, TOPICS
 
@@ -32,6 +34,8 @@ __all__ = [
 
 RUNS_DIR = "_runs"
 CAMPAIGN_FILE = "campaign.json"
+#: A campaign.json holds 1-2 KB a run (its metrics, attempts and summary cell): room for MAX_RUNS of them.
+MAX_CAMPAIGN_JSON_BYTES = MAX_RUNS * 4096
 #: Topics a lockstep bag holds exactly one message per sample of.
 SAMPLE_TOPICS = tuple(topic.name for topic in TOPICS if topic.name != TOPIC_CLOCK)
 
@@ -104,13 +108,14 @@ def read_campaign(directory: Path) -> dict[str, Any]:
     """An earlier campaign's ``campaign.json`` (for --baseline)."""
     path = directory / CAMPAIGN_FILE if directory.is_dir() else directory
     try:
-        data = json.loads(path.read_text())
-    except OSError as error:
-        raise CampaignError(
-            f"{path}: cannot read the baseline ({error.strerror}); give an earlier --out"
-        ) from None
-    except ValueError:
-        raise CampaignError(f"{path}: not a campaign.json") from None
+        text = read_text(path, "baseline", MAX_CAMPAIGN_JSON_BYTES)
+    except CampaignError as error:
+        raise CampaignError(f"{error}; give an earlier --out") from None
+    try:
+        data = json.loads(text)
+    except (ValueError, RecursionError) as error:
+        reason = "nested too deeply" if isinstance(error, RecursionError) else str(error).splitlines()[0]
+        raise CampaignError(f"{path}: not a campaign.json ({reason}); give an earlier --out") from None
     if not isinstance(data, dict) or "runs" not in data or "summary" not in data:
         raise CampaignError(f"{path}: not a campaign.json (no runs/summary)")
     return data

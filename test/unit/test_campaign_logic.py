@@ -2,18 +2,24 @@
 
 from __future__ import annotations
 
+import contextlib
+import json
+import os
+import signal
 import threading
 import xml.etree.ElementTree as ET
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from surge_sil.campaign import CampaignError, Plan, RunKey, RunResult, parse_entries, parse_seeds
 from surge_sil.campaign.domains import DomainRange, claim_domain, parse_domains, try_claim
+from surge_sil.campaign.files import MAX_INPUT_BYTES
 from surge_sil.campaign.gates import baseline_failures, parse_threshold, run_failures, threshold_failures
-from surge_sil.campaign.matrix import build_jobs, load_campaign_file
+from surge_sil.campaign.matrix import MAX_RUNS, build_jobs, load_campaign_file
 from surge_sil.campaign.reports import summarize_runs, write_junit
-from surge_sil.campaign.store import completed_run, save_record
+from surge_sil.campaign.store import completed_run, read_campaign, save_record
 from surge_sil.core.metrics import METRIC_KEYS
 
 
@@ -171,3 +177,140 @@ def test_resume_keeps_complete_runs_only_and_refuses_another_campaigns_out(tmp_p
     save_record(tmp_path, RunResult(job.key, "ok", metrics(), fingerprint="another"))
     with pytest.raises(CampaignError, match="made with other parameters"):
         completed_run(tmp_path, job)
+
+
+def alias_bomb(levels: int) -> str:
+    """A YAML flow list whose aliases expand to 9**levels strings (a few hundred bytes of text)."""
+    anchors = ["&a0 [x, x, x, x, x, x, x, x, x]"]
+    anchors += [f"&a{n} [{', '.join([f'*a{n - 1}'] * 9)}]" for n in range(1, levels)]
+    return f"[{', '.join(anchors)}]"
+
+
+@contextlib.contextmanager
+def deadline(seconds: float):
+    """Fail (TimeoutError) instead of hanging when the body blocks, as on a FIFO without a writer."""
+
+    def expire(*_: object) -> None:
+        raise TimeoutError(f"still blocked after {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def test_a_seed_range_beyond_the_run_limit_is_refused_before_it_is_expanded() -> None:
+    with pytest.raises(CampaignError, match=f"at most {MAX_RUNS} runs"):
+        parse_seeds(f"0:{MAX_RUNS + 1}")
+    with pytest.raises(CampaignError, match="whole numbers"):
+        parse_seeds([1.5, 2.7])  # never truncated to 1, 2
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "1: 2\nfoo: 3\n",
+        "controllers:\n  - {name: x, preset: mrc, 5: 1}\n",
+        "controllers:\n  - {name: x, preset: mrc, params: {wn: {a: 1}}}\n",
+        "duration: abc\n",
+        "params_files: 5\n",
+        "config_dir: 5\n",
+        "seeds: [1.5, 2.7]\n",
+        "scenarios: 5\n",
+        "require: 5\n",
+        "retries: lots\n",
+        "step_timeout: nonsense\n",
+        "compose: 1\n",
+    ],
+)
+def test_a_campaign_file_value_of_the_wrong_type_is_refused(tmp_path: Path, text: str) -> None:
+    campaign = tmp_path / "c.yaml"
+    campaign.write_text(text)
+    with pytest.raises(CampaignError):
+        load_campaign_file(campaign)
+
+
+@pytest.mark.parametrize("key", ["scenarios", "require", "seeds", "tolerance"])
+def test_an_alias_bomb_in_a_campaign_file_is_refused_in_a_short_message(tmp_path: Path, key: str) -> None:
+    campaign = tmp_path / "c.yaml"
+    campaign.write_text(f"{key}: {alias_bomb(6)}\n")
+    with pytest.raises(CampaignError) as refused:
+        load_campaign_file(campaign)
+    assert len(str(refused.value)) < 500
+
+
+@pytest.mark.parametrize(
+    ("make", "reason"),
+    [
+        (lambda path: os.mkfifo(path), "a FIFO"),
+        (lambda path: path.symlink_to("/dev/null"), "a character device"),
+        (lambda path: path.mkdir(), "a directory"),
+        (lambda path: path.write_bytes(b"\xff\xfe\x00garbage"), "not UTF-8"),
+        (lambda path: path.write_text("#" * (MAX_INPUT_BYTES + 1)), "larger than"),
+    ],
+    ids=["fifo", "device", "directory", "binary", "oversized"],
+)
+def test_campaign_and_parameter_files_must_be_bounded_utf8_regular_files(
+    tmp_path: Path, make, reason: str
+) -> None:
+    odd = tmp_path / "odd.yaml"
+    make(odd)
+    campaign = tmp_path / "c.yaml"
+    campaign.write_text(
+        "scenarios: [nominal]\nseeds: 0\ncontrollers: [{name: x, preset: mrc, params_file: odd.yaml}]\n"
+    )
+    with deadline(5.0):
+        with pytest.raises(CampaignError, match=reason):
+            load_campaign_file(odd)
+        plan = Plan(out=tmp_path / "out", **load_campaign_file(campaign))
+        with pytest.raises(CampaignError, match=reason):
+            build_jobs(plan)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("duration", float("inf")),
+        ("real_time_factor", float("nan")),
+        ("run_timeout", -1.0),
+        ("step_timeout", 0.0),
+        ("connect_timeout", float("inf")),
+        ("discretization", "bogus"),
+    ],
+)
+def test_run_settings_out_of_range_are_refused_before_any_run(tmp_path: Path, field: str, value) -> None:
+    plan = Plan(entries=parse_entries(["mrc"]), scenarios=("nominal",), seeds=(0,), out=tmp_path / "out")
+    with pytest.raises(CampaignError.__mro__[1], match=field if field != "discretization" else "bogus"):
+        build_jobs(replace(plan, **{field: value}))
+    assert not plan.out.exists()
+
+
+def test_a_matrix_beyond_the_run_limit_is_refused(tmp_path: Path) -> None:
+    seeds = tuple(range(MAX_RUNS // 2 + 1))
+    plan = Plan(entries=parse_entries(["mrc", "imc"]), scenarios=("nominal",), seeds=seeds, out=tmp_path)
+    with pytest.raises(CampaignError, match=f"at most {MAX_RUNS}"):
+        build_jobs(plan)
+
+
+@pytest.mark.parametrize(
+    ("make", "reason"),
+    [
+        (lambda path: path.write_text("[" * 100_000 + "]" * 100_000), "nested too deeply"),
+        (lambda path: path.symlink_to("/dev/zero"), "a character device"),
+        (lambda path: os.mkfifo(path), "a FIFO"),
+        (lambda path: path.write_bytes(b"\xff{}"), "not UTF-8"),
+    ],
+    ids=["deep", "dev-zero", "fifo", "binary"],
+)
+def test_a_baseline_that_is_no_campaign_json_is_refused_in_one_line(
+    tmp_path: Path, make, reason: str
+) -> None:
+    baseline = tmp_path / "campaign.json"
+    make(baseline)
+    with deadline(5.0), pytest.raises(CampaignError, match=reason):
+        read_campaign(baseline)
+    (tmp_path / "ok.json").write_text(json.dumps({"runs": [], "summary": {}}))
+    assert read_campaign(tmp_path / "ok.json") == {"runs": [], "summary": {}}
