@@ -297,7 +297,7 @@ class Bag:
     def _open_rosbags(self, path: Path) -> None:
         from rosbags.rosbag2 import Reader
 
-        if path.is_file():
+        if not path.is_dir():  # a directory's listed files were checked by _listed_mcaps
             open_regular(path)[0].close()  # FIFO, device: refused before sqlite can block on it
         try:
             with Reader(path) as reader:

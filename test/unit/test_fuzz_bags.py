@@ -14,6 +14,8 @@ import os
 import shutil
 import signal
 import struct
+import subprocess
+import sys
 import time
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
@@ -225,3 +227,25 @@ def test_a_fifo_given_directly_is_refused(tmp_path: Path) -> None:
     fifo = tmp_path / "x.mcap"
     os.mkfifo(fifo)
     assert _analyze([str(fifo)]) == ExitCode.NOT_A_BAG
+
+
+def _analyze_in_a_subprocess(path: Path) -> subprocess.CompletedProcess:
+    """`surge-sil analyze PATH` in a child killed after CASE_SECONDS (sqlite retries opens SIGALRM cuts)."""
+    return subprocess.run(
+        [sys.executable, "-m", "surge_sil.cli", "analyze", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=CASE_SECONDS,
+        check=False,
+    )
+
+
+def test_a_fifo_named_db3_given_directly_or_inside_a_bag_is_refused_without_hanging(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    os.mkfifo(bag / "x.db3")
+    for path in (bag / "x.db3", bag):
+        done = _analyze_in_a_subprocess(path)
+        assert done.returncode == ExitCode.NOT_A_BAG, done.stderr
+        assert done.stderr.count("\n") == 1 and "x.db3: is a FIFO, not a bag file" in done.stderr
+
