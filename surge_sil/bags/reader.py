@@ -54,6 +54,7 @@ __all__ = [
     "open_bag",
 ]
 
+SQLITE_MAGIC = b"SQLite format 3\x00"
 BATCH_MESSAGES = 65536  # decode in batches so a one-hour bag never holds all payloads at once
 _NUMERIC = {
     "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64",
@@ -170,6 +171,34 @@ def _metadata_info(path: Path, notes: list[str]) -> dict[str, Any] | None:
     return info
 
 
+def _storage_of(path: Path) -> str:
+    """'mcap' or 'sqlite3', from the first bytes of a regular file (FIFOs and devices are refused unread)."""
+    stream, _ = open_regular(path)
+    with stream:
+        head = stream.read(len(SQLITE_MAGIC))
+    if head.startswith(MCAP_MAGIC):
+        return "mcap"
+    if head == SQLITE_MAGIC:
+        return "sqlite3"
+    raise NotABagError(f"{path}: listed in metadata.yaml, but neither an MCAP nor a SQLite file")
+
+
+def _listed_mcaps(path: Path, names: list[str], mcaps: set[Path]) -> list[Path]:
+    """The MCAP files of ``names`` (listed in metadata.yaml), whatever they are called, in listed order.
+
+    Each listed file not named *.mcap is checked here, so that only SQLite files ever reach rosbags'
+    reader (which trusts MCAP chunks and opens FIFOs); anything else is a ``NotABagError``.
+    """
+    ordered = []
+    for name in names:
+        listed = path / name
+        if listed in mcaps or (
+            not name.endswith(".mcap") and os.path.lexists(listed) and _storage_of(listed) == "mcap"
+        ):
+            ordered.append(listed)
+    return ordered
+
+
 def _string_dict(value: object) -> dict[str, str]:
     return {str(k): str(v) for k, v in value.items()} if isinstance(value, dict) else {}
 
@@ -245,11 +274,16 @@ class Bag:
                 self.integrity.declared = _declared_counts(info)
                 listed = info.get("relative_file_paths")
                 if isinstance(listed, list) and all(isinstance(n, str) and "/" not in n for n in listed):
-                    ordered = [path / n for n in listed if path / n in mcaps]
-                    missing = [n for n in listed if n.endswith(".mcap") and path / n not in mcaps]
+                    names = list(dict.fromkeys(listed))  # a file listed many times is read once
+                    ordered = _listed_mcaps(path, names, set(mcaps))
+                    missing = [n for n in names if n.endswith(".mcap") and path / n not in mcaps]
                     if missing:
                         self.notes.append(f"{path}: metadata.yaml lists {', '.join(missing)[:200]}: absent")
                     mcaps = ordered + [m for m in mcaps if m not in ordered]
+                elif not mcaps:  # rosbags would open whatever the listing names, unchecked
+                    raise NotABagError(
+                        f"{path}: metadata.yaml's relative_file_paths is not a list of file names in the bag"
+                    )
             if not mcaps:
                 self._open_rosbags(path if info is not None else db3s[0])
                 return

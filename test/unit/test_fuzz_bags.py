@@ -249,3 +249,13 @@ def test_a_fifo_named_db3_given_directly_or_inside_a_bag_is_refused_without_hang
         assert done.returncode == ExitCode.NOT_A_BAG, done.stderr
         assert done.stderr.count("\n") == 1 and "x.db3: is a FIFO, not a bag file" in done.stderr
 
+
+def test_a_fifo_listed_in_metadata_yaml_under_another_name_is_refused_without_hanging(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    text = (COMMITTED / "metadata.yaml").read_text()
+    (bag / "metadata.yaml").write_text(text.replace("mrc.mcap", "data.bin"))
+    os.mkfifo(bag / "data.bin")
+    done = _analyze_in_a_subprocess(bag)
+    assert done.returncode == ExitCode.NOT_A_BAG, done.stderr
+    assert done.stderr.count("\n") == 1 and "data.bin: is a FIFO, not a bag file" in done.stderr

@@ -13,7 +13,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from surge_sil.analysis.synthetic import write_signal_bag
-from surge_sil.bags.errors import EmptyBagError, MissingTopicError, NotABagError
+from surge_sil.bags.errors import CorruptBagError, EmptyBagError, MissingTopicError, NotABagError
 from surge_sil.bags.reader import TruncatedBagWarning, open_bag
 from surge_sil.bags.writer import BagWriter
 from surge_sil.interface import decode_fixed
@@ -224,3 +224,51 @@ def test_sqlite3_bags_open_as_a_directory_and_as_a_bare_db3(tmp_path: Path) -> N
     for path in (tmp_path / "sq", tmp_path / "sq" / "sq.db3"):
         series = open_bag(path).series({"u": ("/x", None)})["u"]
         np.testing.assert_array_equal(series.values, np.arange(5.0))
+
+
+def _renamed_data_file(tmp_path: Path, compression: str = "zstd") -> Path:
+    """A bag whose metadata.yaml lists its MCAP file as 'data.bin'; returns that file."""
+    stamps = np.arange(200, dtype=np.int64) * 5_000_000
+    bag = write_signal_bag(
+        tmp_path / "renamed", stamps, {"/surge/true_speed": np.arange(200.0)}, compression=compression
+    )
+    (bag / "renamed.mcap").rename(bag / "data.bin")
+    metadata = bag / "metadata.yaml"
+    metadata.write_text(metadata.read_text().replace("renamed.mcap", "data.bin"))
+    return bag / "data.bin"
+
+
+def test_an_mcap_file_listed_under_another_name_is_read_by_the_checking_scanner(tmp_path: Path) -> None:
+    data = _renamed_data_file(tmp_path, compression="none")
+    series = open_bag(data.parent).series({"y": ("/surge/true_speed", None)})["y"]
+    np.testing.assert_array_equal(series.values, np.arange(200.0))
+    mutated = bytearray(data.read_bytes())
+    chunk = mutated.index(b"\x06", 8)  # the first chunk record (after the header record)
+    mutated[chunk + 25 : chunk + 33] = (1000).to_bytes(8, "little")  # uncompressed_size, far too small
+    data.write_bytes(bytes(mutated))
+    with pytest.raises(CorruptBagError, match="inflates past its declared uncompressed_size of 1000"):
+        open_bag(data.parent).series({"y": ("/surge/true_speed", None)})
+
+
+def test_a_listed_file_that_is_neither_mcap_nor_sqlite_is_not_a_bag(tmp_path: Path) -> None:
+    data = _renamed_data_file(tmp_path)
+    data.write_bytes(b"not a bag at all")
+    with pytest.raises(
+        NotABagError, match="data.bin: listed in metadata.yaml, but neither an MCAP nor a SQLite"
+    ):
+        open_bag(data.parent)
+
+
+def test_a_file_listed_many_times_in_metadata_yaml_is_read_once(tmp_path: Path) -> None:
+    data = _renamed_data_file(tmp_path)
+    metadata = data.parent / "metadata.yaml"
+    text = metadata.read_text()
+    metadata.write_text(
+        text.replace(
+            "  relative_file_paths:\n  - data.bin\n", "  relative_file_paths:\n" + "  - data.bin\n" * 3
+        )
+    )
+    assert metadata.read_text().count("- data.bin") == 3
+    bag = open_bag(data.parent)
+    assert bag.topics["/surge/true_speed"].count == 200
+    assert bag.series({"y": ("/surge/true_speed", None)})["y"].values.size == 200
