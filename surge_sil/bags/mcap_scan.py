@@ -31,6 +31,7 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 FOOTER_LENGTH = 37  # opcode (1) + length (8) + summary_start, summary_offset_start (16) + crc (4) + magic (8)
 MAX_CHUNK_BYTES = 256 * 2**20  # rosbag2 writes 4 MiB chunks, this project 1 MiB; larger ones are refused
 MAX_SUMMARY_BYTES = 64 * 2**20
+MAX_LOG_TIME = 2**63 - 1  # MCAP's log time is a uint64; ROS time (and every array of stamps) is an int64
 _BLOCK = 2**20
 
 _HEADER = struct.Struct("<BQ")
@@ -483,6 +484,8 @@ class McapFile:
                     raise _MalformedError(f"message record of {length} bytes is shorter than its header")
                 if channel_id not in channels:
                     raise _MalformedError(f"message on channel {channel_id}, which no channel record defines")
+                if log_time > MAX_LOG_TIME:
+                    raise _MalformedError(f"message log time {log_time} ns is past the int64 ns clock")
                 messages += 1
                 if count_all:
                     counts[channel_id] = counts.get(channel_id, 0) + 1

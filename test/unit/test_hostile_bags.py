@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from mcap.stream_reader import StreamReader
 
 from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
 from surge_sil.analysis.synthetic import payloads, write_signal_bag
+from surge_sil.bags._compat import write_data_section_crc
 from surge_sil.bags.reader import open_bag
 from surge_sil.bags.writer import BagWriter
 from surge_sil.cli import main
@@ -336,3 +338,23 @@ def test_simulate_save_onto_an_existing_file_exits_6_and_a_failed_run_leaves_not
         [*base, "--window", "80", "--save", str(failed)], capture_output=True, text=True, check=False
     )
     assert done.returncode == ExitCode.USAGE and not failed.exists() and os.listdir(tmp_path) == ["run.npz"]
+
+
+def test_a_log_time_past_the_int64_clock_is_a_corrupt_bag_not_a_traceback(tmp_path: Path, capsys) -> None:
+    stamps = np.arange(100, dtype=np.int64) * 5_000_000
+    signals = {"/surge/true_speed": np.ones(100), "/surge/thrust_cmd": np.ones(100)}
+    write_signal_bag(tmp_path / "b", stamps, signals, compression="none")
+    path = tmp_path / "b" / "b.mcap"
+    data = bytearray(path.read_bytes())
+    chunk = _chunk_offsets(bytes(data))[0]
+    records, stop = chunk + 9 + 40, chunk + 9 + int.from_bytes(data[chunk + 1 : chunk + 9], "little")
+    offset = records
+    while data[offset] != 0x05:
+        offset += 9 + int.from_bytes(data[offset + 1 : offset + 9], "little")
+    data[offset + 15 : offset + 23] = (2**64 - 1).to_bytes(8, "little")  # after channel id, sequence
+    data[chunk + 33 : chunk + 37] = zlib.crc32(data[records:stop]).to_bytes(4, "little")  # CRCs still hold
+    path.write_bytes(bytes(data))
+    write_data_section_crc(path)
+    assert main(["analyze", str(tmp_path / "b"), "--reference", "1"]) == ExitCode.CORRUPT_BAG
+    err = capsys.readouterr().err
+    assert f"log time {2**64 - 1} ns is past the int64 ns clock" in err and err.count("\n") == 1
