@@ -236,6 +236,8 @@ def analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
 def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
     if options.gaps not in GAP_MODES:
         raise AnalysisError(f"--gaps must be one of {', '.join(GAP_MODES)}, got '{options.gaps}'")
+    if not (math.isfinite(options.step_time) and options.step_time >= 0):  # the grid divides by it
+        raise AnalysisError(f"--step-time must be a finite number of seconds >= 0, got {options.step_time:g}")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", TruncatedBagWarning)
         bag = open_bag(path, damaged=options.damaged)

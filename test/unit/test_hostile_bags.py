@@ -358,3 +358,11 @@ def test_a_log_time_past_the_int64_clock_is_a_corrupt_bag_not_a_traceback(tmp_pa
     assert main(["analyze", str(tmp_path / "b"), "--reference", "1"]) == ExitCode.CORRUPT_BAG
     err = capsys.readouterr().err
     assert f"log time {2**64 - 1} ns is past the int64 ns clock" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("step_time", ["nan", "inf", "-inf"])
+def test_a_step_time_that_is_not_a_finite_number_is_a_usage_error(step_time: str, capsys) -> None:
+    assert main(["analyze", str(COMMITTED), f"--step-time={step_time}"]) == ExitCode.USAGE
+    err = capsys.readouterr().err
+    assert f"--step-time must be a finite number of seconds >= 0, got {step_time}" in err
+    assert err.count("\n") == 1
