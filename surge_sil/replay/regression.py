@@ -11,12 +11,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import struct
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from surge_sil.bags.errors import CorruptBagError
 from surge_sil.bags.reader import Bag, open_bag
 from surge_sil.bags.writer import BagWriter
 from surge_sil.core.config import default_config_files, load_config
@@ -47,8 +49,14 @@ def _inputs_by_stamp(bag: Bag) -> dict[str, dict[int, bytes]]:
     for topic in (*CONTROLLER_INPUTS, COMMAND_TOPIC):
         bag.require_topic(topic)
     inputs: dict[str, dict[int, bytes]] = {topic: {} for topic in CONTROLLER_INPUTS}
-    for topic, _, payload in bag.raw_messages(CONTROLLER_INPUTS):
-        inputs[topic][cdr_stamp_ns(payload)] = payload
+    for topic, log_time, payload in bag.raw_messages(CONTROLLER_INPUTS):
+        try:
+            inputs[topic][cdr_stamp_ns(payload)] = payload
+        except (IndexError, struct.error):  # shorter than its encapsulation header and stamp
+            raise CorruptBagError(
+                f"{bag.path}: topic '{topic}': a message of {len(payload)} bytes (log time {log_time} ns) "
+                "is too short to hold its header stamp"
+            ) from None
     return inputs
 
 

@@ -366,3 +366,31 @@ def test_a_step_time_that_is_not_a_finite_number_is_a_usage_error(step_time: str
     err = capsys.readouterr().err
     assert f"--step-time must be a finite number of seconds >= 0, got {step_time}" in err
     assert err.count("\n") == 1
+
+
+def _controller_inputs_bag(path: Path, measured_speed_payload: bytes) -> Path:
+    """A bag with the regression's inputs whose every /surge/measured_speed payload is the one given."""
+    stamps = np.arange(20, dtype=np.int64) * 5_000_000
+    rows = payloads("geometry_msgs/msg/TwistStamped", stamps, np.ones(20))
+    commands = payloads("geometry_msgs/msg/WrenchStamped", stamps, np.ones(20))
+    with BagWriter(path) as writer:
+        reference = writer.add_topic("/surge/reference", "geometry_msgs/msg/TwistStamped")
+        measured = writer.add_topic("/surge/measured_speed", "geometry_msgs/msg/TwistStamped")
+        command = writer.add_topic("/surge/thrust_cmd", "geometry_msgs/msg/WrenchStamped")
+        for k, stamp in enumerate(stamps.tolist()):
+            writer.write(reference, stamp, rows[k].tobytes())
+            writer.write(measured, stamp, measured_speed_payload)
+            writer.write(command, stamp, commands[k].tobytes())
+    return path
+
+
+@pytest.mark.parametrize("payload", [b"", b"\x00\x01\x00\x00\x00\x00\x00\x00"], ids=["empty", "8-bytes"])
+def test_replay_regression_of_a_payload_too_short_for_its_stamp_is_a_corrupt_bag(
+    tmp_path: Path, payload: bytes, capsys
+) -> None:
+    bag = _controller_inputs_bag(tmp_path / "short", payload)
+    argv = ["replay", str(bag), "--controller", "mrc", "--bag", str(tmp_path / "out")]
+    assert main(argv) == ExitCode.CORRUPT_BAG
+    err = capsys.readouterr().err
+    assert f"topic '/surge/measured_speed': a message of {len(payload)} bytes" in err and err.count("\n") == 1
+    assert not (tmp_path / "out").exists()
