@@ -288,7 +288,8 @@ class McapFile:
         if self.policy == "refuse" and damage:
             more = f" (and {len(damage) - 1} more damaged region(s))" if len(damage) > 1 else ""
             raise CorruptBagError(
-                f"{damage[0].describe(self.path)}{more}; pass --damaged skip to analyse the rest of the bag"
+                f"{damage[0].describe(self.path)}{more}; "
+                "`surge-sil analyze --damaged skip` reads the rest of the bag"
             )
 
     # --- the data section --------------------------------------------------------------------------

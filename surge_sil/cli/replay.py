@@ -21,6 +21,7 @@ EXIT_CODES = (
     ExitCode.EMPTY,
     ExitCode.MISSING_TOPIC,
     ExitCode.OUTPUT_EXISTS,
+    ExitCode.CORRUPT_BAG,
     ExitCode.INTERRUPTED,
 )
 

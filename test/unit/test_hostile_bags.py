@@ -394,3 +394,21 @@ def test_replay_regression_of_a_payload_too_short_for_its_stamp_is_a_corrupt_bag
     err = capsys.readouterr().err
     assert f"topic '/surge/measured_speed': a message of {len(payload)} bytes" in err and err.count("\n") == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_replay_of_a_damaged_bag_exits_9_with_a_hint_it_can_follow(tmp_path: Path, capsys) -> None:
+    bag = _controller_inputs_bag(
+        tmp_path / "b", payloads("geometry_msgs/msg/TwistStamped", [0], [1.0])[0].tobytes()
+    )
+    path = bag / "b.mcap"
+    data = bytearray(path.read_bytes())
+    chunk = _chunk_offsets(bytes(data))[0]
+    data[chunk + 33] ^= 0xFF  # the chunk's uncompressed_crc no longer holds
+    path.write_bytes(bytes(data))
+    argv = ["replay", str(bag), "--controller", "mrc", "--bag", str(tmp_path / "out")]
+    assert main(argv) == ExitCode.CORRUPT_BAG
+    err = capsys.readouterr().err
+    assert "uncompressed_crc does not match" in err and "`surge-sil analyze --damaged skip`" in err
+    with pytest.raises(SystemExit):
+        main(["replay", "--help"])
+    assert "\n  9    a damaged bag" in capsys.readouterr().out  # the exit-code list of --help
