@@ -33,7 +33,7 @@ class BagExistsError(BagError, OutputExistsError):
 
 
 class UnknownMessageTypeError(BagError):
-    """A topic's message type is not known, so its ros2msg schema cannot be written."""
+    """A topic's message type is not known: no ros2msg schema to write, or no message class installed."""
 
 
 class BagWriteError(BagError):

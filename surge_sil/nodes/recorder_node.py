@@ -59,14 +59,6 @@ class RecorderParameterError(BagError):
     """A recorder parameter is missing or invalid."""
 
 
-def _message_class(msgtype: str) -> type:
-    """The rclpy message class of ``msgtype`` (needed to create a subscription, even a raw one)."""
-    try:
-        return message_class(msgtype)
-    except LookupError as error:
-        raise RecorderParameterError(str(error)) from None
-
-
 class RecorderNode(Node):
     """Subscribes to the bench topics and writes each message, unchanged, to a rosbag2 MCAP bag.
 
@@ -111,7 +103,7 @@ class RecorderNode(Node):
         custom_data = self._custom_data(metadata)
         self.final_stamp_ns = self._final_stamp_ns(int(expected_samples), metadata["dt"])
         self.level_tolerance_ns = self._sample_period_ns(metadata["dt"]) or 0
-        classes = {topic: _message_class(msgtype) for topic, msgtype in types.items()}
+        classes = {topic: message_class(msgtype) for topic, msgtype in types.items()}
         stamped = {topic: is_stamped(msgtype) for topic, msgtype in types.items()}  # unknown types fail here
 
         self.writer = BagWriter(

@@ -9,6 +9,8 @@ import importlib
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from surge_sil.bags.errors import UnknownMessageTypeError
+
 __all__ = ["BENCH_QOS", "RECORDER_QOS", "REPLAY_QOS", "message_class"]
 
 #: Lockstep needs every message: reliable, keep-all, volatile (nodes wait for matching instead of latching).
@@ -37,9 +39,13 @@ REPLAY_QOS = QoSProfile(
 
 
 def message_class(msgtype: str) -> type:
-    """The rclpy message class of ``pkg/msg/Name``; LookupError naming the type when it is not installed."""
-    package, _, name = msgtype.partition("/msg/")
-    try:
-        return getattr(importlib.import_module(f"{package}.msg"), name)
-    except (ImportError, AttributeError, ValueError):
-        raise LookupError(f"message type '{msgtype}' is not installed (expected pkg/msg/Name)") from None
+    """The rclpy message class of ``pkg/msg/Name``; a one-line UnknownMessageTypeError if not installed."""
+    package, separator, name = msgtype.partition("/msg/")
+    if separator and package.isidentifier() and name.isidentifier():  # a bag's type may be any text
+        try:
+            found = getattr(importlib.import_module(f"{package}.msg"), name)
+        except (ImportError, AttributeError):
+            found = None
+        if isinstance(found, type):
+            return found
+    raise UnknownMessageTypeError(f"message type '{msgtype[:200]}' is not installed (expected pkg/msg/Name)")

@@ -18,6 +18,7 @@ from mcap.stream_reader import StreamReader
 from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
 from surge_sil.analysis.synthetic import payloads, write_signal_bag
 from surge_sil.bags._compat import write_data_section_crc
+from surge_sil.bags.errors import UnknownMessageTypeError
 from surge_sil.bags.reader import open_bag
 from surge_sil.bags.writer import BagWriter
 from surge_sil.cli import main
@@ -412,3 +413,14 @@ def test_replay_of_a_damaged_bag_exits_9_with_a_hint_it_can_follow(tmp_path: Pat
     with pytest.raises(SystemExit):
         main(["replay", "--help"])
     assert "\n  9    a damaged bag" in capsys.readouterr().out  # the exit-code list of --help
+
+
+@pytest.mark.parametrize(
+    "msgtype", ["vendor_msgs/msg/Wave", "/msg/X", "std_msgs/msg/__name__", "std_msgs", "x/msg/" + "y" * 10**5]
+)
+def test_a_recorded_message_type_that_is_not_installed_is_a_one_line_usage_error(msgtype: str) -> None:
+    from surge_sil.nodes.wire import message_class
+
+    with pytest.raises(UnknownMessageTypeError, match="is not installed") as caught:
+        message_class(msgtype)
+    assert caught.value.exit_code == ExitCode.USAGE and len(str(caught.value)) < 300
