@@ -11,6 +11,7 @@ __all__, __getattr__, __dir__ = lazy_face(
     {
         "codecs": (
             "FIXED_LAYOUTS",
+            "MAX_STAMP_NS",
             "NS_PER_S",
             "StampedCodec",
             "cdr_frame_id",

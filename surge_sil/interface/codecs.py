@@ -17,6 +17,7 @@ from surge_sil.interface.topics import FLOAT64, FRAME_ID, ODOMETRY, TWIST_STAMPE
 
 __all__ = [
     "FIXED_LAYOUTS",
+    "MAX_STAMP_NS",
     "NS_PER_S",
     "StampedCodec",
     "cdr_frame_id",
@@ -27,6 +28,7 @@ __all__ = [
 ]
 
 NS_PER_S = 1_000_000_000
+MAX_STAMP_NS = 2**31 * NS_PER_S - 1  # a builtin_interfaces/Time's seconds are an int32 (until 2038-01-19)
 
 _CDR_LE = b"\x00\x01\x00\x00"  # CDR little-endian encapsulation header, options 0
 _ENCAPSULATION_SIZE = 4

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from surge_sil.bags.reader import Bag
 from surge_sil.core.errors import SurgeSilError
-from surge_sil.interface import TOPIC_CLOCK
+from surge_sil.interface import MAX_STAMP_NS, TOPIC_CLOCK
 
 DEFAULT_DELAY_S = 2.0  # longest wait for subscribers to match before playing
 
@@ -73,6 +73,11 @@ def playback(bag: Bag, options: PlaybackOptions) -> Iterator[Item]:
             skipped = (log_time - first) / 1e9 - options.start_offset
             if skipped < 0:
                 continue
+            if options.clock and log_time > MAX_STAMP_NS:
+                raise ReplayError(
+                    f"{bag.path}: --clock: bag time {log_time} ns on {topic} is past the last time a ROS "
+                    "Clock can hold (int32 seconds: 2038-01-19); replay this bag without --clock"
+                )
             last_offset = loop_start + skipped / options.rate
             yield Item(log_time, last_offset, topic, payload)
         if not options.loop or first is None:

@@ -67,3 +67,15 @@ def test_clock_payload_is_a_valid_clock_message() -> None:
         encode_clock(3_000_000_123), "rosgraph_msgs/msg/Clock"
     )
     assert (clock.clock.sec, clock.clock.nanosec) == (3, 123)
+
+
+def test_clock_past_what_a_ros_time_holds_is_refused_in_one_line(tmp_path) -> None:
+    stamps = (2**31 - 1) * 1_000_000_000 + np.arange(3, dtype=np.int64) * 500_000_000  # crosses 2038
+    write_signal_bag(tmp_path / "late", stamps, {"/surge/true_speed": np.zeros(3)})
+    late = open_bag(tmp_path / "late")
+    assert len(list(playback(late, PlaybackOptions()))) == 6  # without --clock the times are only paced
+    with pytest.raises(
+        ReplayError, match=r"--clock: bag time 2147483648000000000 ns on /surge/true_speed"
+    ) as caught:
+        list(playback(late, PlaybackOptions(clock=True)))
+    assert "\n" not in str(caught.value)
