@@ -22,6 +22,9 @@ __all__ = ["FIGURE_NAMES", "make_figures", "preload"]
 MAX_POINTS = 20000  # full-run panels are decimated to at most this many points per line
 ZOOM_SECONDS = 3.0
 LINE_STYLES = ("-", "--", "-.")
+#: Longest label or title drawn: wider than the figure anyway, and matplotlib's layout of a 30,000-character
+#: label read from a bag took 18 s (3 MB: over a minute and 868 MB).
+MAX_TEXT_CHARS = 120
 FIGURE_NAMES = ("speed", "error", "command", "disturbance")
 #: Panel heights and margins (fractions of the figure). Fixed, not constrained layout, which measured every
 #: label of every figure again and cost ~0.15 s a figure: a third of a campaign report's figures.
@@ -57,7 +60,9 @@ def _zoom_seconds(runs: Sequence[Run]) -> float:
 
 
 def _text(label: str) -> str:
-    """A bag-supplied label shown literally: '$' would start matplotlib mathtext (and can fail to parse)."""
+    """A bag-supplied label shown literally ('$' would start mathtext), cut to ``MAX_TEXT_CHARS`` with '…'."""
+    if len(label) > MAX_TEXT_CHARS:
+        label = label[: MAX_TEXT_CHARS - 1] + "…"
     return label.replace("$", r"\$")
 
 

@@ -424,3 +424,11 @@ def test_a_recorded_message_type_that_is_not_installed_is_a_one_line_usage_error
     with pytest.raises(UnknownMessageTypeError, match="is not installed") as caught:
         message_class(msgtype)
     assert caught.value.exit_code == ExitCode.USAGE and len(str(caught.value)) < 300
+
+
+def test_a_label_from_the_bag_is_drawn_cut_short_and_literally() -> None:
+    from surge_sil.analysis.plots import MAX_TEXT_CHARS, _text
+
+    assert _text("mrc $x$") == r"mrc \$x\$"
+    drawn = _text("$" + "A" * 3_000_000)
+    assert drawn.startswith(r"\$AAA") and drawn.endswith("A…") and len(drawn) == MAX_TEXT_CHARS + 1
