@@ -5,7 +5,8 @@ Why not the ``mcap`` package or ``rosbags``' reader: both trust the file. A decl
 or only on request (``mcap``, which also never bounds decompression), and damage surfaces as
 ``struct.error``, ``OverflowError`` or ``ZstdError`` mid-iteration. Here every length is checked against
 the bytes that remain before anything is read, a chunk may not inflate past its declared
-``uncompressed_size`` (itself capped at ``MAX_CHUNK_BYTES``), chunk and data-section CRCs are verified
+``uncompressed_size`` (itself capped at ``MAX_CHUNK_BYTES``), nor all of them past
+``MAX_INFLATION_RATIO`` times the file's size, chunk and data-section CRCs are verified
 when written (0 means "not computed" in MCAP), and every failure becomes a ``Damage`` with its file
 offset. It is also the fastest pure-Python path we measured (one ``struct.unpack_from`` per message;
 see bench/bench_analyze.py), so intact, cut-short and damaged files all take this one path.
@@ -31,6 +32,12 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 FOOTER_LENGTH = 37  # opcode (1) + length (8) + summary_start, summary_offset_start (16) + crc (4) + magic (8)
 MAX_CHUNK_BYTES = 256 * 2**20  # rosbag2 writes 4 MiB chunks, this project 1 MiB; larger ones are refused
 MAX_SUMMARY_BYTES = 64 * 2**20
+#: All the chunks of one pass may inflate to at most this many bytes per byte of the file (and at least
+#: ``MIN_INFLATION_BUDGET``). Our bags inflate to 3.5 times their size, a bag of constant signals to 4.3 (the
+#: message indexes are not compressed); 100 leaves room for far more compressible payloads, while a file of
+#: a few KB whose chunks each declare 256 MiB is refused before anything is inflated.
+MAX_INFLATION_RATIO = 100
+MIN_INFLATION_BUDGET = 64 * 2**20  # a small file may still hold an ordinary chunk (rosbag2 writes 4 MiB)
 MAX_LOG_TIME = 2**63 - 1  # MCAP's log time is a uint64; ROS time (and every array of stamps) is an int64
 _BLOCK = 2**20
 
@@ -147,6 +154,8 @@ class _Pass:
 
     wanted: set[int] | None
     count_all: bool
+    inflation_budget: int
+    inflated: int = 0
     messages: int = 0
     complete_messages: int = 0
     tail_messages: int = 0
@@ -301,7 +310,7 @@ class McapFile:
         Damaged chunks are recorded in ``integrity`` and their messages left out; a cut-short tail sets
         ``truncation``. ``wanted=None`` keeps every channel.
         """
-        state = _Pass(wanted, count_all)
+        state = _Pass(wanted, count_all, max(MIN_INFLATION_BUDGET, MAX_INFLATION_RATIO * self.size))
         integrity = self.integrity
         integrity.chunks = integrity.chunks_crc_checked = 0
         integrity.damage[:] = [d for d in integrity.damage if d.what.startswith(("summary", "footer"))]
@@ -405,7 +414,7 @@ class McapFile:
         self.integrity.chunks += 1
         state.last_damage = None
         try:
-            records = self._inflate(body, partial=False)
+            records = self._inflate(body, state, partial=False)
         except _MalformedError as error:
             state.last_damage = self._damage(position, f"chunk: {error}")
             return
@@ -420,7 +429,7 @@ class McapFile:
     def _partial_chunk(self, body: bytes, state: _Pass, position: int) -> Iterator[tuple[int, int, bytes]]:
         """The cut-short last chunk of a file: the complete messages that its readable part holds."""
         try:
-            records = self._inflate(body, partial=True)
+            records = self._inflate(body, state, partial=True)
         except _MalformedError:
             return
         before = state.messages
@@ -432,10 +441,16 @@ class McapFile:
         state.tail_messages += state.messages - before
         yield from found
 
-    def _inflate(self, body: bytes, *, partial: bool) -> bytes:
+    def _inflate(self, body: bytes, state: _Pass, *, partial: bool) -> bytes:
         if len(body) < 32:
             raise _MalformedError("chunk header too short")
         _, _, size, declared_crc = _CHUNK_HEAD.unpack_from(body, 0)
+        if state.inflated + size > state.inflation_budget:
+            raise _MalformedError(
+                f"chunk declares {size} uncompressed bytes, past the {state.inflation_budget} bytes that the "
+                f"chunks of a {self.size}-byte file may inflate to (a decompression bomb?)"
+            )
+        state.inflated += size
         compression, offset = _string(body, 28, len(body))
         if offset + 8 > len(body):
             raise _MalformedError("chunk header too short")

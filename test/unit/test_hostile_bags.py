@@ -17,6 +17,7 @@ from mcap.stream_reader import StreamReader
 
 from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
 from surge_sil.analysis.synthetic import payloads, write_signal_bag
+from surge_sil.bags import mcap_scan
 from surge_sil.bags._compat import write_data_section_crc
 from surge_sil.bags.errors import UnknownMessageTypeError
 from surge_sil.bags.reader import open_bag
@@ -432,3 +433,17 @@ def test_a_label_from_the_bag_is_drawn_cut_short_and_literally() -> None:
     assert _text("mrc $x$") == r"mrc \$x\$"
     drawn = _text("$" + "A" * 3_000_000)
     assert drawn.startswith(r"\$AAA") and drawn.endswith("A…") and len(drawn) == MAX_TEXT_CHARS + 1
+
+
+def test_chunks_inflating_past_the_budget_for_the_file_size_are_refused_before_inflating(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    stamps = np.arange(2000, dtype=np.int64) * 5_000_000
+    signals = {"/surge/true_speed": np.ones(2000), "/surge/thrust_cmd": np.ones(2000)}
+    write_signal_bag(tmp_path / "b", stamps, signals)  # zstd: inflates to about 3.5 times the file
+    monkeypatch.setattr(mcap_scan, "MIN_INFLATION_BUDGET", 0)
+    monkeypatch.setattr(mcap_scan, "MAX_INFLATION_RATIO", 1)  # the real 100 takes a 256 MiB bomb to show
+    assert main(["analyze", str(tmp_path / "b"), "--reference", "1"]) == ExitCode.CORRUPT_BAG
+    assert "(a decompression bomb?)" in capsys.readouterr().err
+    monkeypatch.setattr(mcap_scan, "MAX_INFLATION_RATIO", 5)
+    assert main(["analyze", str(tmp_path / "b"), "--reference", "1"]) == 0
