@@ -56,6 +56,11 @@ __all__ = [
 
 SQLITE_MAGIC = b"SQLite format 3\x00"
 BATCH_MESSAGES = 65536  # decode in batches so a one-hour bag never holds all payloads at once
+#: A bag's own ros2msg schema reaches rosbags, which generates decoder code per element of a fixed array of
+#: strings or messages (20,000 one-byte structs: 4.6 s, 262 MB; 5e7: 10 GB). Real types are far below these.
+MAX_SCHEMA_CHARS = 2**20
+MAX_SCHEMA_FIELDS = 1000  # fields of one message once fixed arrays are unrolled (numeric arrays count once)
+MAX_SCHEMA_DEPTH = 32
 _NUMERIC = {
     "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64",
     "float32", "float64",
@@ -101,7 +106,15 @@ class _GenericDecoder:
 
             store = get_typestore(Stores.ROS2_JAZZY)  # a private store: a foreign schema never leaks out
             if schema_text:
-                store.register(get_types_from_msg(schema_text, msgtype))
+                if len(schema_text) > MAX_SCHEMA_CHARS:
+                    raise CorruptBagError(f"its {msgtype} schema of {len(schema_text)} characters is refused")
+                types = get_types_from_msg(schema_text, msgtype)
+                fields = _unrolled_fields(msgtype, {**store.fielddefs, **types}, {}, 0)
+                if fields > MAX_SCHEMA_FIELDS:
+                    raise CorruptBagError(
+                        f"its {msgtype} schema unrolls to more than {MAX_SCHEMA_FIELDS} fields: refused"
+                    )
+                store.register(types)
         self.typestore = store
         self.msgtype = msgtype
 
@@ -152,6 +165,39 @@ class _GenericDecoder:
             elif detail[0] not in _NUMERIC:
                 return f"field '{field_path}' is a {detail[0]}, not a number"
         return None
+
+
+def _unrolled_fields(msgtype: str, fielddefs: dict[str, Any], known: dict[str, int], depth: int) -> int:
+    """Fields of ``msgtype``, fixed arrays of strings and messages unrolled (rosbags generates code for each).
+
+    Capped just past ``MAX_SCHEMA_FIELDS``; a type nested deeper than ``MAX_SCHEMA_DEPTH`` (or in itself)
+    counts as too many. ``known`` memoises the types counted so far.
+    """
+    if msgtype in known:
+        return known[msgtype]
+    if depth > MAX_SCHEMA_DEPTH:
+        return MAX_SCHEMA_FIELDS + 1
+    total = 0
+    for _, node in fielddefs.get(msgtype, ((), ()))[1]:
+        total += _unrolled_node(node, fielddefs, known, depth)
+        if total > MAX_SCHEMA_FIELDS:
+            break
+    known[msgtype] = total = min(total, MAX_SCHEMA_FIELDS + 1)
+    return total
+
+
+def _unrolled_node(node: tuple, fielddefs: dict[str, Any], known: dict[str, int], depth: int) -> int:
+    kind, detail = node
+    if kind == 2:  # nested message (rosbags Nodetype.NAME)
+        return _unrolled_fields(detail, fielddefs, known, depth + 1)
+    if kind == 3:  # fixed array (Nodetype.ARRAY): numbers are read at once, anything else element by element
+        element, count = detail
+        if element[0] == 1 and element[1][0] in _NUMERIC:
+            return 1
+        return count * _unrolled_node(element, fielddefs, known, depth)
+    if kind == 4:  # sequence (Nodetype.SEQUENCE): its length is the payload's, so bounded by the bytes read
+        return _unrolled_node(detail[0], fielddefs, known, depth)
+    return 1
 
 
 def _metadata_info(path: Path, notes: list[str]) -> dict[str, Any] | None:
@@ -425,14 +471,21 @@ class Bag:
             return default
         if (info.msgtype, field_path) not in FIXED_LAYOUTS:
             try:
-                problem = _GenericDecoder(info.msgtype, self._schemas.get(info.msgtype, "")).field_problem(
-                    field_path
-                )
+                problem = self._generic_decoder(info).field_problem(field_path)
+            except CorruptBagError:
+                raise
             except Exception:  # noqa: BLE001 - unknown or unparsable type definition
                 problem = f"has no field '{field_path}' (its type definition cannot be read)"
             if problem:
                 raise MissingTopicError(f"{self.path}: topic '{info.name}' ({info.msgtype}) {problem}")
         return field_path
+
+    def _generic_decoder(self, info: TopicInfo) -> _GenericDecoder:
+        """The rosbags decoder of a topic's type; a schema refused as hostile: CorruptBagError naming it."""
+        try:
+            return _GenericDecoder(info.msgtype, self._schemas.get(info.msgtype, ""))
+        except CorruptBagError as error:
+            raise CorruptBagError(f"{self.path}: topic '{info.name}': {error}") from None
 
     def series(self, requests: dict[str, tuple[str, str | None]]) -> dict[str, Series]:
         """Extract several series in one pass: ``{key: (topic, field or None)}`` -> ``{key: Series}``."""
@@ -460,9 +513,9 @@ class Bag:
                 if decoded is None:
                     if topic not in decoders:
                         try:
-                            decoders[topic] = _GenericDecoder(
-                                info.msgtype, self._schemas.get(info.msgtype, "")
-                            )
+                            decoders[topic] = self._generic_decoder(info)
+                        except CorruptBagError:
+                            raise
                         except Exception as error:  # noqa: BLE001 - a schema that does not parse
                             raise CorruptBagError(
                                 f"{self.path}: topic '{topic}': its {info.msgtype} schema does not parse: "

@@ -272,3 +272,44 @@ def test_a_file_listed_many_times_in_metadata_yaml_is_read_once(tmp_path: Path) 
     bag = open_bag(data.parent)
     assert bag.topics["/surge/true_speed"].count == 200
     assert bag.series({"y": ("/surge/true_speed", None)})["y"].values.size == 200
+
+
+def _vendor_bag(path: Path, schema: str, payload: bytes) -> Path:
+    """Three /vendor/speed messages of vendor_msgs/msg/Speed, a type that only the bag's schema defines."""
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection(
+            "/vendor/speed", "vendor_msgs/msg/Speed", msgdef=schema, rihs01="RIHS01_" + "0" * 64
+        )
+        for index in range(3):
+            writer.write(connection, 1_000 + index, payload)
+    return path
+
+
+def _with_types(schema: str, **types: str) -> str:
+    return schema + "".join(f"{'=' * 80}\nMSG: vendor_msgs/{name}\n{text}" for name, text in types.items())
+
+
+@pytest.mark.parametrize(
+    "schema",
+    [
+        _with_types("Sub[20000] pad\nfloat64 x\n", Sub="uint8 a\n"),
+        _with_types("Sub[40] pad\nfloat64 x\n", Sub="Leaf[40] leaves\n", Leaf="uint8 a\n"),
+        "string[5000] names\nfloat64 x\n",
+        _with_types("Loop pad\nfloat64 x\n", Loop="Loop inner\n"),
+    ],
+    ids=["20000-structs", "40-by-40", "5000-strings", "a-type-inside-itself"],
+)
+def test_a_bag_schema_that_unrolls_to_thousands_of_fields_is_refused_before_rosbags_compiles_it(
+    tmp_path: Path, schema: str
+) -> None:
+    bag = open_bag(_vendor_bag(tmp_path / "v", schema, b"\x00\x01\x00\x00" + bytes(16)))
+    with pytest.raises(
+        CorruptBagError, match="topic '/vendor/speed': its vendor_msgs/msg/Speed schema unrolls"
+    ):
+        bag.series({"y": ("/vendor/speed", "x")})
+
+
+def test_a_bag_schema_with_a_large_numeric_array_is_still_decoded(tmp_path: Path) -> None:
+    payload = b"\x00\x01\x00\x00" + np.arange(4097, dtype="<f8").tobytes()  # samples 0..4095, then x
+    bag = open_bag(_vendor_bag(tmp_path / "v", "float64[4096] samples\nfloat64 x\n", payload))
+    np.testing.assert_array_equal(bag.series({"y": ("/vendor/speed", "x")})["y"].values, [4096.0] * 3)
