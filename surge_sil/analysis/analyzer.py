@@ -263,7 +263,19 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
     notes += _integrity_notes(bag, {topic for topic, _ in requests.values()})
     if series["y"].stamps_ns.size < 2:
         raise AnalysisError(f"{bag.path}: topic '{speed_topic}' has fewer than 2 messages")
-    timed = {key: clean(s.stamps_ns, s.values, f"{bag.path}: '{s.topic}'") for key, s in series.items()}
+    timed: dict[str, Timed] = {}
+    for key, signal in series.items():
+        name = f"{bag.path}: '{signal.topic}'"
+        if key == "r" and signal.stamps_ns.size == 1:  # published once (latched): a level, held
+            timed[key] = Timed(signal.stamps_ns, signal.values, 0.0)
+            notes.append(f"{name}: one message (latched); its value {signal.values[0]:g} is held throughout")
+            continue
+        try:
+            timed[key] = clean(signal.stamps_ns, signal.values, name)
+        except TimingError as error:
+            if key != "d":
+                raise
+            notes.append(f"{error}: the disturbance is left out (no metric uses it; it is only plotted)")
     for key in timed:
         notes += timed[key].findings
     speed, command = timed["y"], timed["u"]

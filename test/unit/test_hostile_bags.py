@@ -447,3 +447,43 @@ def test_chunks_inflating_past_the_budget_for_the_file_size_are_refused_before_i
     assert "(a decompression bomb?)" in capsys.readouterr().err
     monkeypatch.setattr(mcap_scan, "MAX_INFLATION_RATIO", 5)
     assert main(["analyze", str(tmp_path / "b"), "--reference", "1"]) == 0
+
+
+def _bench_bag(path: Path, reference_messages: int, disturbance_messages: int) -> Path:
+    """Speed and command on a 5 ms grid, with the reference and disturbance on their first N samples only."""
+    stamps = np.arange(400, dtype=np.int64) * 5_000_000
+    twist, wrench = "geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/WrenchStamped"
+    speed = payloads(twist, stamps, _step_response(stamps / 1e9))
+    reference = payloads(twist, stamps, np.ones(400))
+    force = payloads(wrench, stamps, np.linspace(0, 1, 400))
+    with BagWriter(path) as writer:
+        topics = {
+            name: writer.add_topic(name, msgtype)
+            for name, msgtype in (
+                ("/surge/true_speed", twist),
+                ("/surge/thrust_cmd", wrench),
+                ("/surge/reference", twist),
+                ("/surge/disturbance", wrench),
+            )
+        }
+        for k, stamp in enumerate(stamps.tolist()):
+            writer.write(topics["/surge/true_speed"], stamp, speed[k].tobytes())
+            writer.write(topics["/surge/thrust_cmd"], stamp, force[k].tobytes())
+            if k < reference_messages:
+                writer.write(topics["/surge/reference"], stamp, reference[k].tobytes())
+            if k < disturbance_messages:
+                writer.write(topics["/surge/disturbance"], stamp, force[k].tobytes())
+    return path
+
+
+def test_a_latched_reference_is_held_and_a_lone_disturbance_sample_left_out(tmp_path: Path) -> None:
+    options = AnalysisOptions(window=1.5)
+    full = analyze_bag(_bench_bag(tmp_path / "full", 400, 400), options)
+    latched = analyze_bag(_bench_bag(tmp_path / "latched", 1, 400), options)
+    assert latched.metrics == full.metrics
+    assert any("one message (latched); its value 1 is held throughout" in note for note in latched.warnings)
+    lone = analyze_bag(_bench_bag(tmp_path / "lone", 400, 1), options)
+    assert lone.metrics == full.metrics and lone.d is None and full.d is not None
+    assert any("the disturbance is left out" in note for note in lone.warnings)
+    two = analyze_bag(_bench_bag(tmp_path / "two", 2, 2), options)  # two samples: cleaned as before
+    assert two.metrics == full.metrics and two.d is not None
