@@ -31,7 +31,7 @@ from surge_sil.campaign.files import read_text
 from surge_sil.campaign.model import CampaignError, Entry, Plan, RunJob
 from surge_sil.core.config import CONFIG_FILES, SilConfig, default_config_files, load_config, load_yaml
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
-from surge_sil.nodes.registry import PLANT_RANGES
+from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, TIMEOUT_RANGE_S
 
 __all__ = ["build_jobs", "load_campaign_file", "parse_entries", "parse_seeds", "parse_tolerances"]
 
@@ -377,9 +377,10 @@ def build_jobs(plan: Plan) -> list[RunJob]:
     if plan.discretization not in DISCRETIZATION_METHODS:
         raise UnknownNameError("discretization", plan.discretization, DISCRETIZATION_METHODS)
     if plan.duration is not None:
-        _check_range("duration", plan.duration, PLANT_RANGES["duration"], above_low=True)
-    for name in ("real_time_factor", "step_timeout", "connect_timeout"):
-        _check_range(name, getattr(plan, name), PLANT_RANGES[name])
+        _check_range("duration", plan.duration, DURATION_RANGE_S, above_low=True)
+    _check_range("real_time_factor", plan.real_time_factor, REAL_TIME_FACTOR_RANGE)
+    for name in ("step_timeout", "connect_timeout"):
+        _check_range(name, getattr(plan, name), TIMEOUT_RANGE_S)
     if plan.run_timeout is not None:
         _check_range("run_timeout", plan.run_timeout, (0.0, math.inf), above_low=True)
     if plan.retries < 0:

@@ -30,6 +30,7 @@ from surge_sil.graph.launcher import (
     node_parameters,
 )
 from surge_sil.interface import TOPIC_CLOCK
+from surge_sil.interface.ranges import DURATION_RANGE_S, SEED_RANGE
 
 __all__ = [
     "LAUNCH_ARGUMENTS",
@@ -45,8 +46,6 @@ __all__ = [
 
 #: Terminal colour codes (emulate_tty makes rcutils colour its lines), stripped from a quoted reason.
 ANSI_ESCAPE = re.compile(r"\x1b\[[0-9;]*m")
-#: Longest simulated run a launch accepts [s] (the plant's own ``duration`` range).
-MAX_DURATION_S = 1e7
 
 
 @dataclass(frozen=True)
@@ -102,7 +101,8 @@ def _seed(text: str) -> int | str:
         seed = int(text)
     except ValueError:
         return "not an integer"
-    return seed if 0 <= seed < 2**63 else "must be an integer >= 0 (and < 2**63)"
+    low, high = SEED_RANGE
+    return seed if low <= seed <= high else f"must be an integer >= {low} (and < 2**63)"
 
 
 def _duration(text: str) -> float | None | str:
@@ -113,8 +113,9 @@ def _duration(text: str) -> float | None | str:
         duration = float(text)
     except ValueError:
         return "not a number"
-    if not math.isfinite(duration) or not 0 < duration <= MAX_DURATION_S:
-        return f"must be a number of seconds > 0 and <= {MAX_DURATION_S:g}"
+    low, high = DURATION_RANGE_S
+    if not math.isfinite(duration) or not low < duration <= high:
+        return f"must be a number of seconds > {low:g} and <= {high:g}"
     return duration
 
 

@@ -24,6 +24,7 @@ from rosgraph_msgs.msg import Clock
 from surge_sil.core.config import SilConfig
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS, StampedCodec, decode_clock
+from surge_sil.interface.ranges import DURATION_RANGE_S
 from surge_sil.nodes._rclpy_compat import remove_time_source_clock_reader
 from surge_sil.nodes.parameters import NodeFailure, declare
 from surge_sil.nodes.spinning import Spinner, arm_stop_watchdog, exit_process, init_ros
@@ -271,7 +272,7 @@ class ClockDrivenSource(BenchNode):
             0.0,
             "simulated time [s] of the run, where lookahead stops; 0 = the scenario's",
             read_only=True,
-            floating=(0.0, 1e7),
+            floating=DURATION_RANGE_S,
         )
         self.start_when_acked = declare(
             self,

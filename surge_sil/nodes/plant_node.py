@@ -49,10 +49,10 @@ from surge_sil.interface import (
     StampedCodec,
     encode_clock,
 )
+from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, TIMEOUT_RANGE_S
 from surge_sil.interface.report import PlantReport
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, guarded_check, refuse
-from surge_sil.nodes.registry import PLANT_RANGES
 from surge_sil.nodes.scheduling import (
     FIFO_PRIORITY,
     SCHEDULING_CHOICES,
@@ -108,28 +108,28 @@ class PlantNode(BenchNode):
             0.0,
             "simulated time [s]; 0 = the scenario's",
             read_only=True,
-            floating=PLANT_RANGES["duration"],
+            floating=DURATION_RANGE_S,
         )
         self.step_timeout = declare(
             self,
             "step_timeout",
             5.0,
             "wall seconds to wait for u_k and d_k before giving up",
-            floating=PLANT_RANGES["step_timeout"],
+            floating=TIMEOUT_RANGE_S,
         )
         self.connect_timeout = declare(
             self,
             "connect_timeout",
             30.0,
             "wall seconds to wait for the graph to connect before k = 0",
-            floating=PLANT_RANGES["connect_timeout"],
+            floating=TIMEOUT_RANGE_S,
         )
         self.real_time_factor = declare(
             self,
             "real_time_factor",
             0.0,
             "lockstep pacing: simulated s per wall s; 0 = as fast as possible",
-            floating=PLANT_RANGES["real_time_factor"],
+            floating=REAL_TIME_FACTOR_RANGE,
         )
         self.expected_subscribers = declare(
             self,
@@ -224,9 +224,9 @@ class PlantNode(BenchNode):
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         for parameter in parameters:
             if parameter.name == "step_timeout":
-                reason = check_finite(parameter, minimum=PLANT_RANGES["step_timeout"][0])
+                reason = check_finite(parameter, minimum=TIMEOUT_RANGE_S[0])
             elif parameter.name == "real_time_factor":
-                reason = check_finite(parameter, minimum=PLANT_RANGES["real_time_factor"][0])
+                reason = check_finite(parameter, minimum=REAL_TIME_FACTOR_RANGE[0])
             else:
                 continue
             if reason:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-__all__ = ["NODE_EXECUTABLES", "PLANT_RANGES", "NodeEntry", "node_entry"]
+__all__ = ["NODE_EXECUTABLES", "NodeEntry", "node_entry"]
 
 
 class NodeEntry(NamedTuple):
@@ -28,14 +28,6 @@ NODE_EXECUTABLES: tuple[NodeEntry, ...] = (
     NodeEntry("recorder_node", "surge_sil.nodes.recorder_node", "RecorderNode"),
     NodeEntry("replay_node", "surge_sil.nodes.replay_node", "ReplayNode"),
 )
-#: plant_node's ranges of the run settings a launcher hands it (its parameter descriptors'), so a launcher
-#: can refuse a value before it starts a graph that would refuse it.
-PLANT_RANGES: dict[str, tuple[float, float]] = {
-    "duration": (0.0, 1e7),
-    "step_timeout": (1e-3, 3600.0),
-    "connect_timeout": (1e-3, 3600.0),
-    "real_time_factor": (0.0, 1e6),
-}
 
 
 def node_entry(name: str) -> NodeEntry:

@@ -22,6 +22,7 @@ from surge_sil.core.disturbances import SensorNoise
 from surge_sil.core.errors import ConfigError
 from surge_sil.core.faults import FAULT_PARAMETERS, SensorFaults
 from surge_sil.interface import TOPIC_MEASURED_SPEED, TOPIC_TRUE_SPEED, StampedCodec
+from surge_sil.interface.ranges import SEED_RANGE
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.parameters import NodeFailure, declare, declare_config
 from surge_sil.nodes.wire import BENCH_QOS
@@ -42,7 +43,7 @@ class SensorNode(BenchNode):
             0,
             "noise seed: numpy.random.default_rng(seed)",
             read_only=True,
-            integer=(0, 2**63 - 1),
+            integer=SEED_RANGE,
         )
         expected = declare(
             self,

@@ -15,6 +15,7 @@ from geometry_msgs.msg import WrenchStamped
 
 from surge_sil.core.disturbances import Wave
 from surge_sil.interface import TOPIC_DISTURBANCE
+from surge_sil.interface.ranges import SEED_RANGE
 from surge_sil.nodes.base import ClockDrivenSource, run_node
 from surge_sil.nodes.parameters import declare, declare_config
 
@@ -34,7 +35,7 @@ class WaveNode(ClockDrivenSource):
             0,
             "seed of an irregular (JONSWAP) sea's phases",
             read_only=True,
-            integer=(0, 2**63 - 1),
+            integer=SEED_RANGE,
         )
         expected = declare(
             self,
