@@ -17,10 +17,21 @@ from surge_sil.core.metrics import summarize
 from surge_sil.core.simulate import simulate
 from surge_sil.parallel import ParallelMap
 
-__all__ = ["SEED_CHUNK", "MetricsJob", "batched_metrics", "monte_carlo", "seed_slices", "summarise_runs"]
+__all__ = [
+    "MAX_RUNS",
+    "SEED_CHUNK",
+    "MetricsJob",
+    "batched_metrics",
+    "monte_carlo",
+    "seed_slices",
+    "summarise_runs",
+]
 
 #: Seeds per work item: fixed, so results never depend on how many workers share the items.
 SEED_CHUNK = 25
+#: Most runs one command takes: its seeds and each run's metrics stay in memory, and a million runs of a
+#: 50 s scenario already take hours.
+MAX_RUNS = 1_000_000
 
 
 @dataclass(frozen=True)

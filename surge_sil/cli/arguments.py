@@ -18,6 +18,7 @@ __all__ = [
     "add_config_arguments",
     "add_format_argument",
     "add_parallel_arguments",
+    "check_range",
     "load_from_args",
     "refuse_existing",
     "select",
@@ -85,6 +86,26 @@ def select(names: str, valid: list[str], kind: str) -> list[str]:
     if not chosen:
         raise SurgeSilError(f"no {kind} given")
     return chosen
+
+
+def check_range(
+    option: str, value: float, bounds: tuple[float, float], *, above_low: bool = False, unit: str = ""
+) -> None:
+    """Refuse a value outside ``bounds`` (NaN included) with the option and its range, never clamp it.
+
+    ``above_low``: the low end itself is refused too (a duration of 0 s).
+    """
+    low, high = bounds
+    if not ((low < value if above_low else low <= value) and value <= high):
+        relation = ">" if above_low else ">="
+        raise SurgeSilError(
+            f"{option} must be {relation} {_shown(low)} and <= {_shown(high)}{unit}, got {_shown(value)}"
+        )
+
+
+def _shown(number: float) -> str:
+    """An integer in full (a seed's bound), any other number as %g."""
+    return str(number) if isinstance(number, int) else f"{number:g}"
 
 
 def refuse_existing(path: Path | None, force: bool) -> None:

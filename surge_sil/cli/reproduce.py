@@ -10,12 +10,15 @@ from surge_sil.cli.arguments import (
     add_config_arguments,
     add_format_argument,
     add_parallel_arguments,
+    check_range,
     load_from_args,
 )
 from surge_sil.core.errors import SimulationError
 from surge_sil.core.metrics import METRIC_KEYS, METRIC_LABELS
 from surge_sil.errors import ExitCode
 from surge_sil.formatting import format_number, render_table, to_json
+from surge_sil.interface.ranges import SEED_RANGE
+from surge_sil.montecarlo import MAX_RUNS
 from surge_sil.parallel import ParallelMap
 from surge_sil.reproduction import findings, noise_wave_rows, nominal_rows, relative
 
@@ -124,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
     """Compute both tables and print them."""
     if args.runs < 2:
         raise SimulationError(f"--runs must be >= 2 for a Monte-Carlo spread, got {args.runs}")
+    check_range("--runs", args.runs, (2, MAX_RUNS))
+    check_range("--seed", args.seed, SEED_RANGE)
     config = load_from_args(args)
     nominal = nominal_rows(config, args.seed)
     with ParallelMap(args.workers, args.scheduler) as mapper:

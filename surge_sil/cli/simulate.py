@@ -14,14 +14,16 @@ from surge_sil.cli.arguments import (
     add_config_arguments,
     add_format_argument,
     add_parallel_arguments,
+    check_range,
     load_from_args,
     select,
 )
 from surge_sil.core.errors import SimulationError
-from surge_sil.core.simulate import MODES, simulate
+from surge_sil.core.simulate import MODES, sample_count, simulate
 from surge_sil.errors import ExitCode, OutputExistsError
 from surge_sil.formatting import render_results
-from surge_sil.montecarlo import monte_carlo, summarise_runs
+from surge_sil.interface.ranges import SEED_RANGE
+from surge_sil.montecarlo import MAX_RUNS, SEED_CHUNK, monte_carlo, summarise_runs
 from surge_sil.parallel import ParallelMap
 
 
@@ -81,27 +83,33 @@ def _save(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Simulate every requested scenario × preset and print the metrics."""
-    if args.runs < 1:
-        raise SimulationError(f"--runs must be >= 1, got {args.runs}")
-    if args.window is not None and args.window <= 0:
+    check_range("--runs", args.runs, (1, MAX_RUNS))
+    check_range("--seed", args.seed, SEED_RANGE)
+    if args.window is not None and not args.window > 0:
         raise SimulationError(f"--window must be > 0, got {args.window:g}")
     if args.save is not None:
         _refuse_existing_save(args.save)
     config = load_from_args(args)
     scenarios = select(args.scenario, list(config.scenarios), "scenario")
     presets = select(args.controller, list(config.controllers), "controller preset")
+    # Monte-Carlo metrics simulate SEED_CHUNK runs at once; --save simulates every run in one batch.
+    batch_runs = args.runs if args.save else min(args.runs, SEED_CHUNK)
+    windows: dict[str, float] = {}
+    for scenario in scenarios:
+        window = args.window if args.window is not None else config.scenarios[scenario].window
+        limit = args.duration if args.duration is not None else config.scenarios[scenario].duration
+        sample_count(limit, config.plant.dt, batch_runs)
+        if window > limit:
+            raise SimulationError(
+                f"--window {window:g} s is longer than the simulated {limit:g} s of '{scenario}'"
+                + ("" if args.duration is not None else "; pass --duration too")
+            )
+        windows[scenario] = window
     seeds = list(range(args.seed, args.seed + args.runs))
     results: dict[str, dict[str, Any]] = {}
     arrays: dict[str, np.ndarray] = {}
     with ParallelMap(args.workers, args.scheduler) as mapper:
-        for scenario in scenarios:
-            window = args.window if args.window is not None else config.scenarios[scenario].window
-            limit = args.duration if args.duration is not None else config.scenarios[scenario].duration
-            if window > limit:
-                raise SimulationError(
-                    f"--window {window:g} s is longer than the simulated {limit:g} s of '{scenario}'"
-                    + ("" if args.duration is not None else "; pass --duration too")
-                )
+        for scenario, window in windows.items():
             values = monte_carlo(
                 mapper,
                 config,

@@ -10,6 +10,7 @@ is stepped sample by sample with the very objects the nodes use.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -27,6 +28,9 @@ from surge_sil.core.scenarios import Exogenous, exogenous
 MODES = ("continuous", "sampled")
 #: Samples per block of the lifted simulation: large enough to amortise Python, small enough for the Toeplitz.
 BLOCK = 32
+#: Samples (runs × samples per run) one call simulates at once. It holds about 120 bytes a sample (inputs,
+#: states, outputs, signals), so this stays near 1.2 GB; the nodes' longest run, 1e7 s, would be 2e9 samples.
+MAX_BATCH_SAMPLES = 10_000_000
 
 
 @functools.cache
@@ -120,6 +124,21 @@ def cached_closed_loop(
     """
     ctrl = design(ControllerSpec(name=name, law=law, params=dict(params)), plant)
     return closed_loop(plant, ctrl, mode, method)
+
+
+def sample_count(duration: float, dt: float, runs: int = 1) -> int:
+    """N = round(T/dt) + 1 samples of a T s run; refuses T unless finite, > 0 and short enough for runs."""
+    if not (math.isfinite(duration) and duration > 0):
+        raise SimulationError(f"duration must be a finite number of seconds > 0, got {duration:g}")
+    samples = round(duration / dt) + 1
+    if runs * samples > MAX_BATCH_SAMPLES:
+        longest = (MAX_BATCH_SAMPLES // runs - 1) * dt
+        together = f" (runs × samples, {runs} runs together)" if runs > 1 else ""
+        raise SimulationError(
+            f"duration must be <= {longest:.10g} s, got {duration:g}: at most {MAX_BATCH_SAMPLES} samples "
+            f"of {dt:g} s{together} are simulated at once"
+        )
+    return samples
 
 
 def lifted_response(system: StateSpace, inputs: np.ndarray, block: int = BLOCK) -> np.ndarray:
@@ -235,7 +254,7 @@ def _simulate(
         raise SimulationError(f"runs must be >= 1, got {runs}")
     seed_list = tuple(int(s) for s in (seeds if seeds is not None else range(seed, seed + runs)))
     dt = config.plant.dt
-    samples = round((duration if duration is not None else scen.duration) / dt) + 1
+    samples = sample_count(duration if duration is not None else scen.duration, dt, len(seed_list))
     ex = exogenous(scen, dt, seed_list, samples)
     if config.plant.is_linear:
         system = cached_closed_loop(

@@ -94,6 +94,13 @@ def test_simulate_window_override_and_save(tmp_path, surge_sil):
         (["--scenario", "storm"], "unknown scenario 'storm'; valid: noise, noise_wave, nominal, wave"),
         (["--runs", "0"], "--runs must be >= 1"),
         (["--window", "80"], "longer than the simulated 50 s"),
+        (["--scenario", "noise", "--seed", "-1"], "--seed must be >= 0 and <= 9223372036854775807, got -1"),
+        (["--scenario", "nominal", "--duration", "inf"], "duration must be a finite number of seconds > 0"),
+        (["--scenario", "nominal", "--duration", "nan"], "duration must be a finite number of seconds > 0"),
+        (["--scenario", "nominal", "--duration", "-1"], "duration must be a finite number of seconds > 0"),
+        (["--scenario", "nominal", "--window", "nan"], "--window must be > 0, got nan"),
+        (["--scenario", "nominal", "--duration", "1e7", "--window", "1"], "duration must be <= 49999.995 s"),
+        (["--runs", "100000000"], "--runs must be >= 1 and <= 1000000, got 100000000"),
     ],
 )
 def test_user_errors_exit_2_in_one_line(args, fragment, surge_sil):
@@ -101,6 +108,12 @@ def test_user_errors_exit_2_in_one_line(args, fragment, surge_sil):
     assert done.returncode == 2
     assert fragment in done.stderr
     assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_reproduce_refuses_a_negative_seed_in_one_line(surge_sil):
+    done = surge_sil("reproduce", "--runs", "2", "--seed", "-1")
+    assert done.returncode == 2
+    assert done.stderr == "surge-sil reproduce: error: --seed must be >= 0 and <= 9223372036854775807, got -1\n"
 
 
 def test_bad_config_file_names_file_and_key(tmp_path, surge_sil):

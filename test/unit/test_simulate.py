@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -130,3 +131,18 @@ def test_bad_requests(config):
         simulate(config, "storm", "mrc")
     with pytest.raises(SimulationError, match="runs must be >= 1"):
         simulate(config, "nominal", "mrc", runs=0)
+
+
+@pytest.mark.parametrize(
+    ("duration", "runs", "message"),
+    [
+        (float("inf"), 1, "duration must be a finite number of seconds > 0, got inf"),
+        (float("nan"), 1, "duration must be a finite number of seconds > 0, got nan"),
+        (-1.0, 1, "duration must be a finite number of seconds > 0, got -1"),
+        (1e7, 1, "duration must be <= 49999.995 s, got 1e+07"),
+        (2000.0, 25, "duration must be <= 1999.995 s, got 2000"),
+    ],
+)
+def test_simulate_refuses_a_duration_not_finite_positive_or_too_long_to_hold(config, duration, runs, message):
+    with pytest.raises(SimulationError, match=re.escape(message)):
+        simulate(config, "nominal", "mrc", duration=duration, runs=runs)
