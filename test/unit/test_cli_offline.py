@@ -113,7 +113,9 @@ def test_user_errors_exit_2_in_one_line(args, fragment, surge_sil):
 def test_reproduce_refuses_a_negative_seed_in_one_line(surge_sil):
     done = surge_sil("reproduce", "--runs", "2", "--seed", "-1")
     assert done.returncode == 2
-    assert done.stderr == "surge-sil reproduce: error: --seed must be >= 0 and <= 9223372036854775807, got -1\n"
+    assert (
+        done.stderr == "surge-sil reproduce: error: --seed must be >= 0 and <= 9223372036854775807, got -1\n"
+    )
 
 
 def test_bad_config_file_names_file_and_key(tmp_path, surge_sil):
