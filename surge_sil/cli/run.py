@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from surge_sil.cli.arguments import add_config_arguments, add_format_argument, load_from_args
+from surge_sil.cli.arguments import add_config_arguments, add_format_argument, check_range, load_from_args
 from surge_sil.core.config import CONFIG_FILES, default_config_files
 from surge_sil.errors import ExitCode, SurgeSilError, exit_code_epilog
 from surge_sil.formatting import render_results, to_json
@@ -28,6 +28,7 @@ from surge_sil.graph.launcher import (
     start_fork_server,
 )
 from surge_sil.graph.processes import ForkServer, process_start_monotonic
+from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, SEED_RANGE, TIMEOUT_RANGE_S
 
 #: Top-level key of ``--format json``'s output that holds each run's timing (every other key is a scenario):
 #: ``{preset: {"samples", "wall_s", "startup_s", "t0_monotonic_s", "loop_s", "steps_per_s"}}``.
@@ -167,8 +168,19 @@ def _timing_line(outcome: RunOutcome) -> str:
     return line
 
 
+def _check_values(args: argparse.Namespace) -> None:
+    """Refuse a value the nodes would refuse, before any process starts or any bag directory is made."""
+    check_range("--seed", args.seed, SEED_RANGE)
+    if args.duration is not None:
+        check_range("--duration", args.duration, DURATION_RANGE_S, above_low=True, unit=" s")
+    check_range("--step-timeout", args.step_timeout, TIMEOUT_RANGE_S, unit=" s")
+    check_range("--connect-timeout", args.connect_timeout, TIMEOUT_RANGE_S, unit=" s")
+    check_range("--real-time-factor", args.real_time_factor, REAL_TIME_FACTOR_RANGE)
+
+
 def handle(args: argparse.Namespace) -> int:
     """Run every requested preset on the graph and print the metrics of each bag."""
+    _check_values(args)
     # The fork server imports the nodes' modules while this process loads the configuration; it serves
     # every run of the command.
     server = start_fork_server() if args.node_start == "fork" and not args.compose else None

@@ -26,6 +26,7 @@ import yaml
 import surge_sil
 from surge_sil.core.config import SilConfig, default_config_dir
 from surge_sil.core.errors import ConfigError
+from surge_sil.errors import SurgeSilError
 from surge_sil.graph.errors import BagExistsError, GraphError
 from surge_sil.graph.placement import LoopClaim, claim_loop_cpu, held_cpus, side_cpus
 from surge_sil.graph.processes import ForkServer, ProcessGroup, alive, group_members, node_command
@@ -296,7 +297,13 @@ def check_new_bag(bag: Path) -> None:
         raise BagExistsError(
             str(bag), f"{bag}: already exists; runs never overwrite a bag, choose another --bag"
         )
-    bag.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        bag.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        where = error.filename or bag.parent
+        raise SurgeSilError(
+            f"{bag}: cannot create the directory {where}: {error.strerror or error}"
+        ) from None
 
 
 def default_run_dir(scenario: str, controller: str, root: Path = Path("runs")) -> Path:

@@ -238,6 +238,52 @@ def test_existing_bag_is_never_overwritten(tmp_path: Path, ros_env, leftover_pro
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--step-timeout", "-1"], "--step-timeout must be >= 0.001 and <= 3600 s, got -1"),
+        (["--connect-timeout", "nan"], "--connect-timeout must be >= 0.001 and <= 3600 s, got nan"),
+        (["--real-time-factor", "-1"], "--real-time-factor must be >= 0 and <= 1e+06, got -1"),
+        (["--duration", "-1"], "--duration must be > 0 and <= 1e+07 s, got -1"),
+        (["--duration", "inf"], "--duration must be > 0 and <= 1e+07 s, got inf"),
+        (["--duration", "nan"], "--duration must be > 0 and <= 1e+07 s, got nan"),
+        (["--scenario", "noise", "--seed", "-1"], "--seed must be >= 0 and <= 9223372036854775807, got -1"),
+    ],
+)
+def test_a_value_the_nodes_would_refuse_is_refused_before_any_node_starts(
+    tmp_path: Path, ros_env, leftover_processes, surge_sil, options: list[str], message: str
+) -> None:
+    bag = tmp_path / "runs" / "bag"
+    result = surge_sil(
+        "run", "--scenario", "nominal", "--duration", "0.5", "--bag", str(bag), *options,
+        env=ros_env, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert result.stderr == f"surge-sil run: error: {message}\n"
+    assert not bag.parent.exists()
+    assert leftover_processes() == []
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("in_the_way", ["a file", "/proc"])
+def test_a_bag_whose_directory_cannot_be_created_is_refused_in_one_line(
+    tmp_path: Path, ros_env, leftover_processes, surge_sil, in_the_way: str
+) -> None:
+    if in_the_way == "a file":
+        blocking, reason = tmp_path / "a_file", "File exists"
+        blocking.write_text("not a directory")
+    else:
+        blocking, reason = Path("/proc/forbidden"), "No such file or directory"
+    bag = blocking / "bag"
+    result = surge_sil("run", "--scenario", "nominal", "--duration", "0.5", "--bag", str(bag), env=ros_env)
+    assert result.returncode == 2
+    assert result.stderr == (
+        f"surge-sil run: error: {bag}: cannot create the directory {blocking}: {reason}\n"
+    )
+    assert leftover_processes() == []
+
+
+@pytest.mark.timeout(60)
 def test_a_preset_that_cannot_be_designed_stops_the_run_and_leaves_no_bag(
     tmp_path: Path, ros_env, leftover_processes, surge_sil
 ) -> None:
