@@ -6,6 +6,7 @@ simulated as one batch; ∫u² and OS come from ``compute_metrics`` exactly as `
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,10 @@ from surge_sil.tuning.batch import stack
 from surge_sil.tuning.cost import Cost
 from surge_sil.tuning.errors import TuningError
 from surge_sil.tuning.settings import TuningSettings
+
+#: Most (ωn, τf) points one grid search designs and simulates, per axis and in all: every point is one design
+#: and one column of the batch (the paper's fine grid has 111 × 21 = 2331).
+MAX_GRID_POINTS = 100_000
 
 
 @dataclass(frozen=True)
@@ -43,8 +48,8 @@ def parse_linspace(text: str) -> tuple[float, float, int]:
     """'a:b:n' → (a, b, n) for numpy.linspace (ωn grids)."""
     parts = _split(text, "a:b:n")
     count = parts[2]
-    if count != int(count) or count < 1:
-        raise TuningError(f"grid '{text}': the count n must be a whole number >= 1")
+    if count != int(count) or not 1 <= count <= MAX_GRID_POINTS:
+        raise TuningError(f"grid '{text}': the count n must be a whole number >= 1 and <= {MAX_GRID_POINTS}")
     return parts[0], parts[1], int(count)
 
 
@@ -58,6 +63,8 @@ def _split(text: str, shape: str) -> tuple[float, float, float]:
         a, b, c = (float(part) for part in text.split(":"))
     except ValueError:
         raise TuningError(f"grid '{text}': expected {shape} with three numbers") from None
+    if not all(math.isfinite(part) for part in (a, b, c)):
+        raise TuningError(f"grid '{text}': expected {shape} with three finite numbers")
     return a, b, c
 
 
@@ -65,6 +72,8 @@ def linspace_grid(start: float, stop: float, count: int) -> np.ndarray:
     """numpy.linspace(start, stop, count) after checking the range."""
     if count < 1 or not 0 < start <= stop or (count > 1 and start == stop):
         raise TuningError(f"grid {start:g}:{stop:g}:{count}: need 0 < start < stop and count >= 1")
+    if count > MAX_GRID_POINTS:
+        raise TuningError(f"grid {start:g}:{stop:g}:{count}: at most {MAX_GRID_POINTS} points")
     return np.linspace(start, stop, count)
 
 
@@ -72,8 +81,10 @@ def step_grid(start: float, stop: float, step: float) -> np.ndarray:
     """start, start + step, … up to stop inclusive (rounded to 12 decimals so 0.09 is 0.09)."""
     if not (0 < start <= stop and step > 0):
         raise TuningError(f"grid {start:g}:{stop:g}:{step:g}: need 0 < start <= stop and step > 0")
-    count = int(np.floor((stop - start) / step + 1e-9)) + 1
-    return np.round(start + step * np.arange(count), 12)
+    points = np.floor((stop - start) / step + 1e-9) + 1
+    if not points <= MAX_GRID_POINTS:  # also an infinite stop
+        raise TuningError(f"grid {start:g}:{stop:g}:{step:g}: {points:g} points, at most {MAX_GRID_POINTS}")
+    return np.round(start + step * np.arange(int(points)), 12)
 
 
 def retune_mrc(
@@ -81,6 +92,11 @@ def retune_mrc(
 ) -> GridResult:
     """Grid search of (ωn, τf) with ζ from the settings; refuses a grid with no feasible point."""
     retune = settings.retune
+    if wn.size * tau.size > MAX_GRID_POINTS:
+        raise TuningError(
+            f"grid of {wn.size} × {tau.size} = {wn.size * tau.size} points (wn × tau_f): "
+            f"at most {MAX_GRID_POINTS}"
+        )
     cost = Cost(config, settings, mode=mode, scenarios=(retune.scenario,))
     pairs = [(w, t) for w in wn for t in tau]
     u2 = np.full(len(pairs), np.nan)

@@ -11,12 +11,19 @@ from typing import Any
 from surge_sil.core.config import ParameterTable, default_config_dir, read_parameter_files
 from surge_sil.core.errors import ConfigError
 from surge_sil.core.simulate import MODES
+from surge_sil.interface.ranges import SEED_RANGE
 from surge_sil.tuning.errors import TuningError, TuningNameError
 
 SETTINGS_FILE = "tuning.yaml"
 METHODS = ("pso", "de", "woa")
 PARAMETER_NAMES = ("kp", "ki", "kd", "tf")
 WEIGHT_KEYS = ("itae", "iae", "u2", "du2")
+#: Most candidates per generation: the optimisers hold a few (members × 4) arrays of them, and a
+#: generation is one batched J of them all (the paper's populations are 30).
+MAX_POPULATION = 10_000
+#: Most cost evaluations of one search: days of J at a few milliseconds each (and the search keeps one
+#: best-cost entry per generation).
+MAX_BUDGET = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -121,6 +128,13 @@ class _Table:
         return {k[len(prefix) :]: entry.value for k, entry in self.table.items() if k.startswith(prefix)}
 
 
+def _count(read: _Table, key: str, count: float) -> int:
+    """A linspace grid's point count (its third number), refused unless whole: never truncated."""
+    if count != int(count):
+        raise read.error(key, f"the count n (third number) must be a whole number, got {count:g}")
+    return int(count)
+
+
 def load_settings(
     paths: Sequence[Path | str] | None = None, *, extra: Sequence[Path | str] = ()
 ) -> TuningSettings:
@@ -140,9 +154,9 @@ def load_settings(
         scenario=str(read.raw("retune.scenario")),
         zeta=read.number("retune.zeta"),
         overshoot_max=read.number("retune.overshoot_max"),
-        grid_wn=(wn[0], wn[1], int(wn[2])),
+        grid_wn=(wn[0], wn[1], _count(read, "retune.grid_wn", wn[2])),
         grid_tau=tau,
-        fine_grid_wn=(fine_wn[0], fine_wn[1], int(fine_wn[2])),
+        fine_grid_wn=(fine_wn[0], fine_wn[1], _count(read, "retune.fine_grid_wn", fine_wn[2])),
         fine_grid_tau=fine_tau,
     )
     settings = TuningSettings(
@@ -193,7 +207,17 @@ def validate(settings: TuningSettings) -> None:
             raise TuningError(f"{label} = {value:g} must be a finite number >= 0")
     if settings.budget <= 0:
         raise TuningError(f"budget must be > 0 evaluations, got {settings.budget}")
-    if settings.population < 4:
-        raise TuningError(f"population must be >= 4, got {settings.population}")
+    if settings.budget > MAX_BUDGET:
+        raise TuningError(f"budget must be <= {MAX_BUDGET} evaluations, got {settings.budget}")
+    if not 4 <= settings.population <= MAX_POPULATION:
+        raise TuningError(f"population must be >= 4 and <= {MAX_POPULATION}, got {settings.population}")
+    low, high = SEED_RANGE
+    for label, seed in (("seed", settings.seed), ("noise_seed", settings.noise_seed)):
+        if not low <= seed <= high:
+            raise TuningError(f"{label} must be >= {low} and <= {high}, got {seed}")
+    from surge_sil.tuning.methods import check_options  # methods imports this module
+
+    for method, options in settings.method_options.items():
+        check_options(method, options)
     if not settings.scenarios:
         raise TuningError("scenarios: at least one scenario is needed")

@@ -136,6 +136,15 @@ def weights_file(tmp_path, **tuning) -> str:
         (["--retune", "imc"], "unknown retune law 'imc'"),
         (["--retune", "mrc", "--grid-wn", "3:2:4"], "need 0 < start < stop"),
         (["--method", "pso", "--workers", "0"], "workers must be a whole number >= 1"),
+        (["--method", "pso", "--seed", "-1"], "seed must be >= 0 and <= 9223372036854775807, got -1"),
+        (["--method", "de", "--seed", "-1"], "seed must be >= 0 and <= 9223372036854775807, got -1"),
+        (["--method", "pso", "--budget", "100000000000"], "budget must be <= 10000000 evaluations"),
+        (["--method", "pso", "--population", "100000000"], "population must be >= 4 and <= 10000"),
+        (["--retune", "mrc", "--grid-wn", "1:2:nan"], "grid '1:2:nan': expected a:b:n with three finite"),
+        (["--retune", "mrc", "--grid-wn", "1:2:inf"], "grid '1:2:inf': expected a:b:n with three finite"),
+        (["--retune", "mrc", "--grid-tau", "0.05:inf:0.01"], "expected a:b:step with three finite numbers"),
+        (["--retune", "mrc", "--grid-tau", "0.05:0.15:1e-12"], "1e+11 points, at most 100000"),
+        (["--retune", "mrc", "--grid-wn", "1:8:1000000000"], "whole number >= 1 and <= 100000"),
         ([], "give --method"),
     ],
 )
@@ -159,10 +168,21 @@ def test_bad_input_exits_2_with_one_line(capsys, extra, message):
         ),
         ({"weights": {"du2": -1.0e-8}}, "weights: du2 = -1e-08 must be a finite number >= 0"),
         ({"overshoot_weight": -1.0}, "overshoot_weight (rho) = -1 must be a finite number >= 0"),
+        ({"pso": {"inertia": float("nan")}}, "tuning.pso.inertia: expected a number in [0, 1], got nan"),
+        ({"pso": {"inertia": "abc"}}, "tuning.pso.inertia: expected a number in [0, 1], got 'abc'"),
+        ({"woa": {"spiral": 1e300}}, "tuning.woa.spiral: expected a number in (0, 10], got 1e+300"),
+        ({"de": {"strategy": "nonsense"}}, "unknown tuning.de.strategy 'nonsense'; valid: best1bin"),
+        ({"de": {"mutation": [1.5, 0.5]}}, "tuning.de.mutation: expected a number or a pair min <= max"),
+        ({"noise_seed": -1}, "noise_seed must be >= 0 and <= 9223372036854775807, got -1"),
+        (
+            {"retune": {"grid_wn": [2.75, 8.25, 10.7]}},
+            "key 'tuning.retune.grid_wn': the count n (third number) must be a whole number, got 10.7",
+        ),
     ],
 )
 def test_bad_weights_file_exits_2(capsys, tmp_path, tuning, message):
-    code, _, err = run_cli(capsys, "tune", "--method", "pso", "--weights", weights_file(tmp_path, **tuning))
+    path = weights_file(tmp_path, **tuning)
+    code, _, err = run_cli(capsys, "tune", "--method", "pso", *QUICK, "--weights", path)
     assert code == 2 and message in err and "Traceback" not in err
 
 

@@ -8,7 +8,15 @@ import pytest
 from surge_sil.core.config import ControllerSpec, load_config
 from surge_sil.core.simulate import simulate
 from surge_sil.tuning.errors import TuningError
-from surge_sil.tuning.retune import explain, linspace_grid, parse_linspace, parse_steps, retune_mrc, step_grid
+from surge_sil.tuning.retune import (
+    MAX_GRID_POINTS,
+    explain,
+    linspace_grid,
+    parse_linspace,
+    parse_steps,
+    retune_mrc,
+    step_grid,
+)
 from surge_sil.tuning.settings import load_settings
 
 
@@ -64,3 +72,19 @@ def test_grid_parsing_and_refusals(config, settings):
         linspace_grid(5.0, 2.0, 3)
     with pytest.raises(TuningError, match="no grid point meets OS"):
         retune_mrc(config, settings, linspace_grid(1.0, 1.5, 2), step_grid(0.14, 0.15, 0.01))
+
+
+def test_grids_refuse_non_finite_numbers_and_more_points_than_the_cap(config, settings):
+    for text in ("1:2:nan", "1:inf:3", "nan:2:3"):
+        with pytest.raises(TuningError, match="three finite numbers"):
+            parse_linspace(text)
+    with pytest.raises(TuningError, match=f"<= {MAX_GRID_POINTS}"):
+        parse_linspace(f"1:8:{MAX_GRID_POINTS + 1}")
+    with pytest.raises(TuningError, match=f"at most {MAX_GRID_POINTS} points"):
+        linspace_grid(1.0, 8.0, MAX_GRID_POINTS + 1)
+    with pytest.raises(TuningError, match=f"inf points, at most {MAX_GRID_POINTS}"):
+        step_grid(0.05, float("inf"), 0.01)
+    with pytest.raises(TuningError, match=f"1e\\+11 points, at most {MAX_GRID_POINTS}"):
+        step_grid(0.05, 0.15, 1e-12)
+    with pytest.raises(TuningError, match=f"= 100001 points \\(wn × tau_f\\): at most {MAX_GRID_POINTS}"):
+        retune_mrc(config, settings, linspace_grid(1.0, 8.0, 100001 // 11), step_grid(0.05, 0.15, 0.01))
