@@ -2,15 +2,14 @@
 
 Every byte the reader looks at comes through here first: ``open_regular`` refuses FIFOs, devices,
 directories and symlink loops before a read can block; ``load_yaml`` refuses aliases (a 3 KB alias bomb
-expands to gigabytes) and oversized documents. ``Integrity`` collects what the checks found — chunk CRCs
-held, absent or failed, the data-section CRC, damaged records skipped, messages read against the counts
-the bag declares — so the analyzer can say it in one line per finding and never stay silent.
+expands to gigabytes) and oversized documents (both from ``surge_sil.core.safe_yaml``, the bounds every
+YAML file of the package shares). ``Integrity`` collects what the checks found — chunk CRCs held, absent
+or failed, the data-section CRC, damaged records skipped, messages read against the counts the bag
+declares — so the analyzer can say it in one line per finding and never stay silent.
 """
 
 from __future__ import annotations
 
-import os
-import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO, Literal
@@ -18,95 +17,50 @@ from typing import BinaryIO, Literal
 import yaml
 
 from surge_sil.bags.errors import NotABagError
+from surge_sil.core import safe_yaml
+from surge_sil.core.safe_yaml import MAX_YAML_BYTES, FileTooLargeError, NotRegularFileError
 
 __all__ = [
     "MAX_YAML_BYTES",
     "Damage",
     "DamagePolicy",
     "Integrity",
-    "file_kind",
     "load_yaml",
     "open_regular",
     "read_regular",
 ]
 
-#: metadata.yaml and the embedded rosbag2 metadata are a few KB; anything this large is not one.
-MAX_YAML_BYTES = 4 * 2**20
-MAX_YAML_DEPTH = 32  # metadata.yaml nests 5 levels deep
-
 DamagePolicy = Literal["refuse", "skip"]
-
-
-def file_kind(mode: int) -> str:
-    """What a file that is not regular is (``mode``: its ``st_mode``), for a refusal."""
-    for test, name in (
-        (stat.S_ISDIR, "a directory"),
-        (stat.S_ISFIFO, "a FIFO"),
-        (stat.S_ISCHR, "a character device"),
-        (stat.S_ISBLK, "a block device"),
-        (stat.S_ISSOCK, "a socket"),
-    ):
-        if test(mode):
-            return name
-    return "not a regular file"
 
 
 def open_regular(path: Path) -> tuple[BinaryIO, int]:
     """Open ``path`` for reading if it is a regular file (never blocks on a FIFO); returns (file, size)."""
     try:
-        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+        return safe_yaml.open_regular(path)
+    except NotRegularFileError as error:
+        raise NotABagError(f"{path}: is {error.kind}, not a bag file") from None
     except OSError as error:
         raise NotABagError(f"{path}: cannot open: {error.strerror or error}") from None
-    try:
-        status = os.fstat(descriptor)
-        if not stat.S_ISREG(status.st_mode):
-            raise NotABagError(f"{path}: is {file_kind(status.st_mode)}, not a bag file")
-        os.set_blocking(descriptor, True)
-        return os.fdopen(descriptor, "rb"), status.st_size
-    except BaseException:
-        os.close(descriptor)
-        raise
 
 
 def read_regular(path: Path, limit: int) -> bytes:
     """The whole of a regular file of at most ``limit`` bytes (metadata.yaml)."""
-    stream, size = open_regular(path)
-    with stream:
-        if size > limit:
-            raise NotABagError(f"{path}: {size} bytes is too large for bag metadata (limit {limit})")
-        try:
-            return stream.read(limit + 1)[:limit]
-        except OSError as error:
-            raise NotABagError(f"{path}: cannot read: {error.strerror or error}") from None
-
-
-_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 30x faster
-_OPEN = (yaml.SequenceStartEvent, yaml.MappingStartEvent)
-_CLOSE = (yaml.SequenceEndEvent, yaml.MappingEndEvent)
-
-
-def _check_events(text: str | bytes) -> None:
-    """Refuse aliases and deep nesting from the event stream, before anything is constructed."""
-    depth = 0
-    for event in yaml.parse(text, Loader=_SAFE_LOADER):
-        if isinstance(event, yaml.AliasEvent):
-            raise yaml.YAMLError(f"alias '*{event.anchor}' refused (bag metadata never needs one)")
-        if isinstance(event, _OPEN):
-            depth += 1
-            if depth > MAX_YAML_DEPTH:
-                raise yaml.YAMLError(f"nested deeper than {MAX_YAML_DEPTH} levels: refused")
-        elif isinstance(event, _CLOSE):
-            depth -= 1
+    try:
+        return safe_yaml.read_regular(path, limit)
+    except NotRegularFileError as error:
+        raise NotABagError(f"{path}: is {error.kind}, not a bag file") from None
+    except FileTooLargeError as error:
+        too_large = f"{error.size} bytes is too large for bag metadata (limit {limit})"
+        raise NotABagError(f"{path}: {too_large}") from None
+    except OSError as error:
+        raise NotABagError(f"{path}: cannot read: {error.strerror or error}") from None
 
 
 def load_yaml(text: str | bytes, source: str) -> object:
     """Parse bag metadata YAML safely and in bounded time/memory; ValueError names ``source`` and why."""
-    if len(text) > MAX_YAML_BYTES:
-        raise ValueError(f"{source}: {len(text)} bytes of YAML is too large for bag metadata")
     try:
-        _check_events(text)  # without aliases the document's tree is never larger than its text
-        return yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
-    except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as error:
+        return safe_yaml.load_yaml(text)
+    except yaml.YAMLError as error:
         first = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise ValueError(f"{source}: unreadable YAML: {first}") from None
 

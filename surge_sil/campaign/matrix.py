@@ -27,10 +27,16 @@ from typing import Any
 
 import yaml
 
-from surge_sil.campaign.files import read_text
 from surge_sil.campaign.model import CampaignError, Entry, Plan, RunJob
-from surge_sil.core.config import CONFIG_FILES, SilConfig, default_config_files, load_config, load_yaml
-from surge_sil.core.errors import SurgeSilError, UnknownNameError
+from surge_sil.core.config import (
+    CONFIG_FILES,
+    SilConfig,
+    default_config_files,
+    load_config,
+    load_yaml_file,
+    read_yaml_text,
+)
+from surge_sil.core.errors import ConfigError, SurgeSilError, UnknownNameError
 from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, TIMEOUT_RANGE_S
 
 __all__ = ["build_jobs", "load_campaign_file", "parse_entries", "parse_seeds", "parse_tolerances"]
@@ -245,9 +251,9 @@ def _resolve(path: Path, base: Path | None) -> Path:
 def load_campaign_file(path: Path) -> dict[str, Any]:
     """The campaign file as Plan fields (paths resolved against its directory); refuses unknown keys."""
     try:
-        data = load_yaml(read_text(path, "campaign file"))
-    except yaml.YAMLError as error:
-        raise CampaignError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+        data = load_yaml_file(path)
+    except ConfigError as error:
+        raise CampaignError(f"{error} (the campaign file)") from None
     if not isinstance(data, Mapping):
         raise CampaignError(f"{path}: a campaign file is a mapping (scenarios:, controllers:, seeds:, …)")
     _refuse_unknown_keys(data, FILE_KEYS, str(path))
@@ -290,9 +296,10 @@ def load_campaign_file(path: Path) -> dict[str, Any]:
 
 def _texts(paths: Sequence[Path]) -> tuple[tuple[str, str], ...]:
     """(name, text) of each parameter file, in load order (a run's worker writes them out again)."""
-    return tuple(
-        (f"{index:02d}_{path.name}", read_text(path, "parameter file")) for index, path in enumerate(paths)
-    )
+    try:
+        return tuple((f"{index:02d}_{path.name}", read_yaml_text(path)) for index, path in enumerate(paths))
+    except ConfigError as error:
+        raise CampaignError(f"{error} (a parameter file)") from None
 
 
 def _inline_file(entry: Entry) -> tuple[str, str]:

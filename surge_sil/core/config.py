@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import reprlib
 import sys
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -20,16 +21,67 @@ import yaml
 
 from surge_sil.core.errors import ConfigError, DesignError, UnknownNameError
 from surge_sil.core.laws import check_parameter_names
+from surge_sil.core.safe_yaml import (
+    MAX_YAML_BYTES,
+    FileTooLargeError,
+    NotRegularFileError,
+    decode_text,
+    load_yaml,
+    read_regular,
+)
+from surge_sil.interface.ranges import DURATION_RANGE_S
 
 CONFIG_FILES = ("plant.yaml", "scenarios.yaml", "controllers.yaml")
 PACKAGE_NAME = "surge_sil"
-#: libyaml's parser where PyYAML has it (10x faster: every node reads the package config at start-up).
-_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+#: The plant steps at 200 Hz in the study; 50x that is beyond any ROS 2 loop, and an offline run holds every
+#: sample in memory (a 50 s scenario at 1e4 Hz is already 5e5 samples).
+MAX_RATE_HZ = 1e4
+#: The longest run plant_node accepts (its ``duration`` parameter's range): about 116 days.
+MAX_DURATION_S = DURATION_RANGE_S[1]
+#: A JONSWAP sea is sampled well by 64-256 harmonics; offline, d(t) is a samples x components array.
+MAX_JONSWAP_COMPONENTS = 1024
+#: Values in refusals are shown cut short, so a message never grows with the input.
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxdict, _SHORT.maxstring, _SHORT.maxlong = 2, 4, 4, 40, 40
 
 
-def load_yaml(text: str) -> Any:
-    """``yaml.safe_load`` with libyaml's parser when available (same values, a tenth of the time)."""
-    return yaml.load(text, Loader=_SAFE_LOADER)
+def short_repr(value: Any) -> str:
+    """``repr(value)`` cut to a few dozen characters (bounded time, whatever the value holds)."""
+    return _SHORT.repr(value)
+
+
+def finite_float(value: Any) -> float | None:
+    """``value`` as a finite float; None for a bool, a non-number, inf, nan or an int beyond float range."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
+def read_yaml_text(path: Path | str) -> str:
+    """The text of a regular UTF-8 file of at most MAX_YAML_BYTES; a ConfigError naming it if not."""
+    source = str(path)
+    try:
+        return decode_text(read_regular(path, MAX_YAML_BYTES))
+    except FileNotFoundError:
+        raise ConfigError("file not found", source=source) from None
+    except OSError as error:
+        raise ConfigError(f"not a readable YAML file ({error.strerror or error})", source=source) from None
+    except (NotRegularFileError, FileTooLargeError, yaml.YAMLError) as error:
+        raise ConfigError(f"not a readable YAML file ({error})", source=source) from None
+
+
+def load_yaml_file(path: Path | str) -> Any:
+    """The document of a YAML file, read in bounded time and memory; a ConfigError naming the file if not."""
+    text = read_yaml_text(path)
+    try:
+        return load_yaml(text)
+    except yaml.YAMLError as error:
+        first = str(error).splitlines()[0]
+        raise ConfigError(f"not a readable YAML file ({first})", source=str(path)) from None
 
 
 @dataclass(frozen=True)
@@ -86,14 +138,8 @@ def _flatten(prefix: str, node: Any, source: str, out: ParameterTable) -> None:
 
 def read_parameter_file(path: Path | str, node_name: str | None = None) -> ParameterTable:
     """Flatten one ROS 2 parameter file: the ``/**`` section, then ``node_name``'s, as dotted names."""
-    path = Path(path)
     source = str(path)
-    try:
-        document = load_yaml(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError("file not found", source=source) from None
-    except (OSError, yaml.YAMLError) as error:
-        raise ConfigError(f"not a readable YAML file ({str(error).splitlines()[0]})", source=source) from None
+    document = load_yaml_file(path)
     if not isinstance(document, Mapping):
         raise ConfigError("expected a ROS 2 parameter file: a mapping of node names", source=source)
     table: ParameterTable = {}
@@ -117,10 +163,11 @@ def read_parameter_files(paths: Iterable[Path | str], node_name: str | None = No
 
 
 class _Reader:
-    """Typed, validated access to a flattened parameter table."""
+    """Typed, validated access to a flattened parameter table; remembers every key asked for."""
 
     def __init__(self, table: ParameterTable) -> None:
         self.table = table
+        self.asked: set[str] = set()
 
     def has(self, key: str) -> bool:
         return key in self.table
@@ -130,6 +177,7 @@ class _Reader:
         return entry.source if entry else None
 
     def raw(self, key: str, default: Any = ...) -> Any:
+        self.asked.add(key)
         if key in self.table:
             return self.table[key].value
         if default is ...:
@@ -140,45 +188,62 @@ class _Reader:
     def error(self, key: str, message: str) -> ConfigError:
         return ConfigError(message, source=self.source(key), key=key)
 
+    def refuse_unknown(self, prefix: str) -> None:
+        """Refuse a key under ``prefix`` that nothing asked for: a typo would silently leave the default."""
+        unknown = sorted(k for k in self.table if k.startswith(prefix) and k not in self.asked)
+        if unknown:
+            also = f" (also unknown: {', '.join(unknown[1:])})" if unknown[1:] else ""
+            valid = sorted(k for k in self.asked if k.startswith(prefix))
+            raise self.error(unknown[0], f"unknown parameter{also}; valid: {', '.join(valid)}")
+
     def number(
-        self, key: str, default: Any = ..., *, positive: bool = False, non_negative: bool = False
+        self,
+        key: str,
+        default: Any = ...,
+        *,
+        positive: bool = False,
+        non_negative: bool = False,
+        maximum: float | None = None,
     ) -> float:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key, f"expected a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.error(key, f"must be finite, got {value}")
-        if positive and value <= 0:
-            raise self.error(key, f"must be > 0, got {value:g}")
-        if non_negative and value < 0:
-            raise self.error(key, f"must be >= 0, got {value:g}")
-        return value
+            raise self.error(key, f"expected a number, got {short_repr(value)}")
+        number = finite_float(value)
+        if number is None:
+            raise self.error(key, f"must be a finite float, got {short_repr(value)}")
+        if positive and number <= 0:
+            raise self.error(key, f"must be > 0, got {number:g}")
+        if non_negative and number < 0:
+            raise self.error(key, f"must be >= 0, got {number:g}")
+        if maximum is not None and number > maximum:
+            raise self.error(key, f"must be <= {maximum:g}, got {number:g}")
+        return number
 
     def boolean(self, key: str, default: Any = ...) -> bool:
         value = self.raw(key, default)
         if not isinstance(value, bool):
-            raise self.error(key, f"expected true or false, got {value!r}")
+            raise self.error(key, f"expected true or false, got {short_repr(value)}")
         return value
 
     def string(self, key: str, default: Any = ...) -> str:
         value = self.raw(key, default)
         if not isinstance(value, str):
-            raise self.error(key, f"expected a string, got {value!r}")
+            raise self.error(key, f"expected a string, got {short_repr(value)}")
         return value
 
     def numbers(self, key: str) -> tuple[float, ...]:
         value = self.raw(key)
         if not isinstance(value, (list, tuple)) or not value:
-            raise self.error(key, f"expected a non-empty list of numbers, got {value!r}")
-        if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value):
-            raise self.error(key, f"expected finite numbers, got {value!r}")
-        return tuple(float(v) for v in value)
+            raise self.error(key, f"expected a non-empty list of numbers, got {short_repr(value)}")
+        numbers = tuple(finite_float(v) for v in value)
+        if None in numbers:
+            raise self.error(key, f"expected finite numbers, got {short_repr(value)}")
+        return numbers
 
     def strings(self, key: str) -> tuple[str, ...]:
         value = self.raw(key)
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
-            raise self.error(key, f"expected a list of names, got {value!r}")
+            raise self.error(key, f"expected a list of names, got {short_repr(value)}")
         return tuple(value)
 
 
@@ -321,23 +386,33 @@ def plant_from_table(table: ParameterTable) -> PlantConfig:
     )
     if actuator.min_force >= actuator.max_force:
         raise read.error("plant.actuator.min_force", "must be below plant.actuator.max_force")
-    return PlantConfig(
+    plant = PlantConfig(
         mass=read.number("plant.mass", positive=True),
         thruster_num=num,
         thruster_den=den,
-        rate_hz=read.number("plant.rate_hz", 200.0, positive=True),
+        rate_hz=read.number("plant.rate_hz", 200.0, positive=True, maximum=MAX_RATE_HZ),
         nonlinear=nonlinear,
         actuator=actuator,
     )
+    read.refuse_unknown("plant.")
+    return plant
 
 
 def wave_from_table(table: ParameterTable, prefix: str = "wave") -> WaveConfig:
-    """Build and validate the wave settings under ``prefix``."""
+    """Build and validate the wave settings under ``prefix``; a key there that is not one is refused."""
     read = _Reader(table)
+    wave = _wave(read, prefix)
+    read.refuse_unknown(f"{prefix}.")
+    return wave
+
+
+def _wave(read: _Reader, prefix: str) -> WaveConfig:
     model = read.string(f"{prefix}.model", "regular")
     if model not in ("regular", "jonswap"):
         raise read.error(f"{prefix}.model", f"unknown wave model '{model}'; valid: jonswap, regular")
-    components = read.number(f"{prefix}.jonswap_components", 64, positive=True)
+    components = read.number(
+        f"{prefix}.jonswap_components", 64, positive=True, maximum=MAX_JONSWAP_COMPONENTS
+    )
     if components != int(components):
         raise read.error(f"{prefix}.jonswap_components", "must be a whole number")
     return WaveConfig(
@@ -353,11 +428,11 @@ def wave_from_table(table: ParameterTable, prefix: str = "wave") -> WaveConfig:
 
 
 def scenarios_from_table(table: ParameterTable) -> dict[str, ScenarioConfig]:
-    """Build every scenario listed in ``scenario_names``."""
+    """Build every scenario listed in ``scenario_names``; a key no scenario reads is refused."""
     read = _Reader(table)
     names = read.strings("scenario_names")
     reference = read.number("reference.step")
-    wave = wave_from_table(table)
+    wave = _wave(read, "wave")
     noise_std = read.number("noise.std", non_negative=True)
     scenarios: dict[str, ScenarioConfig] = {}
     for name in names:
@@ -366,27 +441,32 @@ def scenarios_from_table(table: ParameterTable) -> dict[str, ScenarioConfig]:
             raise ConfigError(
                 "listed in scenario_names but not defined", source=read.source("scenario_names"), key=key
             )
-        duration = read.number(f"{key}.duration", positive=True)
+        duration = read.number(f"{key}.duration", positive=True, maximum=MAX_DURATION_S)
         window = read.number(f"{key}.window", duration, positive=True)
         if window > duration + 1e-12:
             raise read.error(
                 f"{key}.window", f"evaluation window {window:g} s exceeds the duration {duration:g} s"
             )
-        scenario_wave = (
-            wave_from_table(table, f"{key}.wave")
-            if any(k.startswith(f"{key}.wave.") for k in table)
-            else wave
-        )
+        overrides_wave = any(k.startswith(f"{key}.wave.") for k in table)
+        scenario_wave = _wave(read, f"{key}.wave") if overrides_wave else wave
+        scenario_noise_std = read.number(f"{key}.noise_std", noise_std, non_negative=True)
         scenarios[name] = ScenarioConfig(
             name=name,
             reference=read.number(f"{key}.reference", reference),
             duration=duration,
             window=window,
             wave=scenario_wave if read.boolean(f"{key}.wave_enabled") else None,
-            noise_std=read.number(f"{key}.noise_std", noise_std, non_negative=True)
-            if read.boolean(f"{key}.noise_enabled")
-            else 0.0,
+            noise_std=scenario_noise_std if read.boolean(f"{key}.noise_enabled") else 0.0,
         )
+    unlisted = sorted(k for k in table if k.startswith("scenarios.") and k.split(".")[1] not in names)
+    if unlisted:
+        raise ConfigError(
+            f"defined but not in scenario_names; listed: {', '.join(names)}",
+            source=read.source(unlisted[0]),
+            key=".".join(unlisted[0].split(".")[:2]),
+        )
+    for prefix in ("reference.", "wave.", "noise.", *(f"scenarios.{name}." for name in names)):
+        read.refuse_unknown(prefix)
     return scenarios
 
 

@@ -17,7 +17,13 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from surge_sil.core.config import SilConfig, config_from_mapping, default_config_files, read_parameter_files
+from surge_sil.core.config import (
+    MAX_RATE_HZ,
+    SilConfig,
+    config_from_mapping,
+    default_config_files,
+    read_parameter_files,
+)
 from surge_sil.core.errors import ConfigError, SurgeSilError
 from surge_sil.core.laws import law_parameters
 from surge_sil.errors import ExitCode
@@ -99,7 +105,8 @@ _SCENARIO_KEYS = {
     "noise_std": "noise sigma [m/s] (overrides noise.std)",
     **{f"wave.{key}": f"{_CONFIG_DESCRIPTIONS['wave.' + key]} (overrides wave.{key})" for key in _WAVE_KEYS},
 }
-_POSITIVE = {"plant.mass", "plant.rate_hz"}
+#: Descriptor ranges of the positive plant values (the core refuses the same values, naming the key).
+_POSITIVE_RANGES = {"plant.mass": (1e-9, 1e9), "plant.rate_hz": (1e-9, MAX_RATE_HZ)}
 
 
 def float_range(low: float, high: float) -> FloatingPointRange:
@@ -139,8 +146,8 @@ def _descriptor(name: str, description: str, *, read_only: bool = False) -> Para
     descriptor = ParameterDescriptor(
         name=name, description=description, read_only=read_only, dynamic_typing=True
     )
-    if name in _POSITIVE:
-        descriptor.floating_point_range = [float_range(1e-9, 1e9)]
+    if name in _POSITIVE_RANGES:
+        descriptor.floating_point_range = [float_range(*_POSITIVE_RANGES[name])]
     return descriptor
 
 

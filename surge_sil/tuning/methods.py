@@ -26,72 +26,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from scipy.optimize import differential_evolution
-from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
 
 from surge_sil.tuning.errors import TuningError, TuningNameError
 from surge_sil.tuning.settings import METHODS
 
 Objective = Callable[[np.ndarray], np.ndarray]
 Progress = Callable[[int, float], None]
-
-
-class Span(NamedTuple):
-    """The interval a method option must lie in; an open end refuses the end value itself."""
-
-    low: float
-    high: float
-    open_low: bool = False
-    open_high: bool = False
-
-    def __contains__(self, value: object) -> bool:
-        """Whether ``value`` is a number (not a bool) inside the interval; NaN never is."""
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return False
-        above = self.low < value if self.open_low else self.low <= value
-        below = value < self.high if self.open_high else value <= self.high
-        return above and below
-
-    def __str__(self) -> str:
-        return f"{'(' if self.open_low else '['}{self.low:g}, {self.high:g}{')' if self.open_high else ']'}"
-
-
-#: The numeric options of each method (``tuning.<method>.<name>``) and where each must lie: PSO's inertia and
-#: accelerations within the classical convergent settings (w <= 1, c <= 4), its velocity cap within the unit
-#: cube it searches; WOA's spiral constant b small enough for e^b (the papers use b = 1); DE's as scipy needs.
-OPTION_SPANS: dict[str, dict[str, Span]] = {
-    "pso": {
-        "inertia": Span(0.0, 1.0),
-        "cognitive": Span(0.0, 4.0),
-        "social": Span(0.0, 4.0),
-        "max_velocity": Span(0.0, 1.0, open_low=True),
-    },
-    "woa": {"spiral": Span(0.0, 10.0, open_low=True)},
-    "de": {"mutation": Span(0.0, 2.0, open_high=True), "recombination": Span(0.0, 1.0)},
-}
-#: DE's strategy names, as scipy lists them (it has no public list).
-DE_STRATEGIES = (*DifferentialEvolutionSolver._binomial, *DifferentialEvolutionSolver._exponential)
-
-
-def check_options(method: str, options: Mapping[str, Any]) -> None:
-    """Refuse an option of the wrong type or outside its span (a NaN inertia would reach the cost)."""
-    for name, span in OPTION_SPANS[method].items():
-        if name not in options:
-            continue
-        value = options[name]
-        if name == "mutation" and isinstance(value, (list, tuple)):  # (min, max): dithering
-            if not (len(value) == 2 and all(v in span for v in value) and value[0] <= value[1]):
-                raise TuningError(
-                    f"tuning.{method}.{name}: expected a number or a pair min <= max, each in {span}, "
-                    f"got {value!r}"
-                )
-        elif value not in span:
-            raise TuningError(f"tuning.{method}.{name}: expected a number in {span}, got {value!r}")
-    if method == "de" and "strategy" in options and options["strategy"] not in DE_STRATEGIES:
-        raise TuningNameError("tuning.de.strategy", str(options["strategy"]), DE_STRATEGIES)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from surge_sil.core.config import SilConfig, load_yaml
+from surge_sil.core.config import SilConfig, load_yaml_file
 from surge_sil.core.simulate import simulate
 from surge_sil.parallel import ParallelMap, chunked
 from surge_sil.tuning.cost import COST_METRICS, Cost, scenario_cost
@@ -146,10 +146,10 @@ def write_preset(path: Path | str, result: TuneResult) -> Path:
 
 def preset_names_in(path: Path | str) -> list[str]:
     """The ``controller_names`` a preset file defines (what ``--evaluate FILE`` evaluates)."""
+    document = load_yaml_file(path)
     try:
-        document = load_yaml(Path(path).read_text())
         names = document["/**"]["ros__parameters"]["controller_names"]
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as error:
+    except (KeyError, TypeError) as error:
         raise TuningError(f"{path}: not a controller preset file ({type(error).__name__}: {error})") from None
     if not isinstance(names, list) or not names:
         raise TuningError(f"{path}: controller_names must be a non-empty list")

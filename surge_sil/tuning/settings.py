@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
-from surge_sil.core.config import ParameterTable, default_config_dir, read_parameter_files
+from surge_sil.core.config import (
+    ParameterTable,
+    default_config_dir,
+    finite_float,
+    read_parameter_files,
+    short_repr,
+)
 from surge_sil.core.errors import ConfigError
 from surge_sil.core.simulate import MODES
 from surge_sil.interface.ranges import SEED_RANGE
@@ -24,6 +30,73 @@ MAX_POPULATION = 10_000
 #: Most cost evaluations of one search: days of J at a few milliseconds each (and the search keeps one
 #: best-cost entry per generation).
 MAX_BUDGET = 10_000_000
+
+
+class Span(NamedTuple):
+    """The interval a method option must lie in; an open end refuses the end value itself."""
+
+    low: float
+    high: float
+    open_low: bool = False
+    open_high: bool = False
+
+    def __contains__(self, value: object) -> bool:
+        """Whether ``value`` is a number (not a bool) inside the interval; NaN never is."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        above = self.low < value if self.open_low else self.low <= value
+        below = value < self.high if self.open_high else value <= self.high
+        return above and below
+
+    def __str__(self) -> str:
+        return f"{'(' if self.open_low else '['}{self.low:g}, {self.high:g}{')' if self.open_high else ']'}"
+
+
+#: The numeric options of each method (``tuning.<method>.<name>``) and where each must lie: PSO's inertia and
+#: accelerations within the classical convergent settings (w <= 1, c <= 4), its velocity cap within the unit
+#: cube it searches; WOA's spiral constant b small enough for e^b (the papers use b = 1); DE's as scipy needs.
+OPTION_SPANS: dict[str, dict[str, Span]] = {
+    "pso": {
+        "inertia": Span(0.0, 1.0),
+        "cognitive": Span(0.0, 4.0),
+        "social": Span(0.0, 4.0),
+        "max_velocity": Span(0.0, 1.0, open_low=True),
+    },
+    "woa": {"spiral": Span(0.0, 10.0, open_low=True)},
+    "de": {"mutation": Span(0.0, 2.0, open_high=True), "recombination": Span(0.0, 1.0)},
+}
+#: DE's strategy names: the values scipy.optimize.differential_evolution documents (scipy has no public
+#: list; test_tuning_methods pins these against its solver's own tables).
+DE_STRATEGIES = (
+    "best1bin", "best1exp", "rand1bin", "rand1exp", "rand2bin", "rand2exp", "randtobest1bin",
+    "randtobest1exp", "currenttobest1bin", "currenttobest1exp", "best2bin", "best2exp",
+)  # fmt: skip
+
+
+def check_options(method: str, options: Mapping[str, Any]) -> None:
+    """Refuse an option of the wrong type or outside its span (a NaN inertia would reach the cost)."""
+    for name, span in OPTION_SPANS[method].items():
+        if name not in options:
+            continue
+        value = options[name]
+        if name == "mutation" and isinstance(value, (list, tuple)):  # (min, max): dithering
+            if not (len(value) == 2 and all(v in span for v in value) and value[0] <= value[1]):
+                raise TuningError(
+                    f"tuning.{method}.{name}: expected a number or a pair min <= max, each in {span}, "
+                    f"got {short_repr(value)}"
+                )
+        elif value not in span:
+            raise TuningError(f"tuning.{method}.{name}: expected a number in {span}, got {short_repr(value)}")
+    if method == "de" and "strategy" in options and options["strategy"] not in DE_STRATEGIES:
+        raise TuningNameError("tuning.de.strategy", str(options["strategy"]), DE_STRATEGIES)
+
+
+#: The options each method of ``tuning.methods`` reads from ``tuning.<method>.*`` (any other is refused).
+METHOD_OPTIONS = {
+    "pso": tuple(OPTION_SPANS["pso"]),
+    "de": ("strategy", *OPTION_SPANS["de"]),
+    "woa": tuple(OPTION_SPANS["woa"]),
+}
 
 
 @dataclass(frozen=True)
@@ -82,13 +155,15 @@ def default_settings_file() -> Path:
 
 
 class _Table:
-    """Typed access to ``tuning.*`` entries of a flattened parameter table."""
+    """Typed access to ``tuning.*`` entries of a flattened parameter table; remembers every key asked for."""
 
     def __init__(self, table: ParameterTable) -> None:
         self.table = table
+        self.asked: set[str] = set()
 
     def raw(self, key: str) -> Any:
         full = f"tuning.{key}"
+        self.asked.add(full)
         if full not in self.table:
             raise ConfigError("missing tuning parameter", source=", ".join(self.sources()) or None, key=full)
         return self.table[full].value
@@ -103,9 +178,10 @@ class _Table:
 
     def number(self, key: str) -> float:
         value = self.raw(key)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.error(key, f"expected a finite number, got {value!r}")
-        return float(value)
+        number = finite_float(value)
+        if number is None:
+            raise self.error(key, f"expected a finite number, got {short_repr(value)}")
+        return number
 
     def integer(self, key: str) -> int:
         value = self.number(key)
@@ -115,17 +191,29 @@ class _Table:
 
     def numbers(self, key: str, length: int | None = None) -> tuple[float, ...]:
         value = self.raw(key)
-        if not isinstance(value, (list, tuple)) or any(
-            isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value
-        ):
-            raise self.error(key, f"expected a list of finite numbers, got {value!r}")
-        if length is not None and len(value) != length:
-            raise self.error(key, f"expected {length} numbers, got {len(value)}")
-        return tuple(float(v) for v in value)
+        numbers = tuple(finite_float(v) for v in value) if isinstance(value, (list, tuple)) else (None,)
+        if None in numbers:
+            raise self.error(key, f"expected a list of finite numbers, got {short_repr(value)}")
+        if length is not None and len(numbers) != length:
+            raise self.error(key, f"expected {length} numbers, got {len(numbers)}")
+        return numbers
 
-    def options(self, key: str) -> dict[str, Any]:
-        prefix = f"tuning.{key}."
+    def options(self, method: str) -> dict[str, Any]:
+        """The ``tuning.<method>.*`` options given (each one ``METHOD_OPTIONS`` names)."""
+        prefix = f"tuning.{method}."
+        self.asked.update(prefix + name for name in METHOD_OPTIONS[method])
         return {k[len(prefix) :]: entry.value for k, entry in self.table.items() if k.startswith(prefix)}
+
+    def refuse_unknown(self) -> None:
+        """Refuse a ``tuning.*`` key nothing asked for: a typo would silently leave the default."""
+        unknown = sorted(k for k in self.table if k.startswith("tuning.") and k not in self.asked)
+        if unknown:
+            also = f" (also unknown: {', '.join(unknown[1:])})" if unknown[1:] else ""
+            group = unknown[0].rpartition(".")[0] + "."
+            valid = sorted(k for k in self.asked if k.startswith(group))
+            raise self.error(
+                unknown[0].removeprefix("tuning."), f"unknown parameter{also}; valid: {', '.join(valid)}"
+            )
 
 
 def _count(read: _Table, key: str, count: float) -> int:
@@ -176,6 +264,7 @@ def load_settings(
         retune=retune,
         sources=tuple(str(f) for f in files),
     )
+    read.refuse_unknown()
     validate(settings)
     return settings
 
@@ -215,8 +304,6 @@ def validate(settings: TuningSettings) -> None:
     for label, seed in (("seed", settings.seed), ("noise_seed", settings.noise_seed)):
         if not low <= seed <= high:
             raise TuningError(f"{label} must be >= {low} and <= {high}, got {seed}")
-    from surge_sil.tuning.methods import check_options  # methods imports this module
-
     for method, options in settings.method_options.items():
         check_options(method, options)
     if not settings.scenarios:

@@ -15,12 +15,12 @@ import pytest
 
 from surge_sil.campaign import CampaignError, Plan, RunKey, RunResult, parse_entries, parse_seeds
 from surge_sil.campaign.domains import DomainRange, claim_domain, parse_domains, try_claim
-from surge_sil.campaign.files import MAX_INPUT_BYTES
 from surge_sil.campaign.gates import baseline_failures, parse_threshold, run_failures, threshold_failures
 from surge_sil.campaign.matrix import MAX_RUNS, build_jobs, load_campaign_file
 from surge_sil.campaign.reports import summarize_runs, write_junit
 from surge_sil.campaign.store import completed_run, read_campaign, save_record
 from surge_sil.core.metrics import METRIC_KEYS
+from surge_sil.core.safe_yaml import MAX_YAML_BYTES
 
 
 def metrics(**values: float) -> dict[str, float]:
@@ -249,7 +249,7 @@ def test_an_alias_bomb_in_a_campaign_file_is_refused_in_a_short_message(tmp_path
         (lambda path: path.symlink_to("/dev/null"), "a character device"),
         (lambda path: path.mkdir(), "a directory"),
         (lambda path: path.write_bytes(b"\xff\xfe\x00garbage"), "not UTF-8"),
-        (lambda path: path.write_text("#" * (MAX_INPUT_BYTES + 1)), "larger than"),
+        (lambda path: path.write_text("#" * (MAX_YAML_BYTES + 1)), "too large"),
     ],
     ids=["fifo", "device", "directory", "binary", "oversized"],
 )

@@ -7,7 +7,7 @@ import pytest
 
 from surge_sil.tuning.errors import TuningError
 from surge_sil.tuning.methods import minimise, population_size
-from surge_sil.tuning.settings import METHODS
+from surge_sil.tuning.settings import DE_STRATEGIES, METHODS
 
 SHIFT = np.array([0.3, -1.2, 2.0, 0.7])
 # WOA's step |C·X* − X| only shrinks as a → 0, so on a shifted optimum it ends ~1e-2 away (a known
@@ -79,3 +79,11 @@ def test_refusals():
         minimise("pso", shifted_sphere, upper, lower, budget=100, seed=0, population=10)
     with pytest.raises(TuningError, match="budget 15 is too small for de"):
         minimise("de", shifted_sphere, lower, upper, budget=15, seed=0, population=10)
+
+
+def test_the_de_strategy_names_refused_against_are_scipys_own() -> None:
+    """DE_STRATEGIES spells scipy's documented strategies; pinned against its solver's (private) tables."""
+    from scipy.optimize._differentialevolution import DifferentialEvolutionSolver
+
+    scipy_names = {*DifferentialEvolutionSolver._binomial, *DifferentialEvolutionSolver._exponential}
+    assert set(DE_STRATEGIES) == scipy_names
