@@ -71,11 +71,11 @@ LOCKSTEP_COUNTED = (TOPIC_TRUE_SPEED, TOPIC_THRUST_CMD)
 #: them; the controller is told, so that early references never look like time passing to its watchdog.
 LOCKSTEP_LOOKAHEAD = 400
 #: In lockstep the plant ticks the package's sources every this many samples on TOPIC_LOCKSTEP_TICKS
-#: instead of their reading every /clock message: a /clock delivery to each source and its wake-up every
-#: step cost the loop more than the sources' work (noise_wave 50 s, interleaved pairs on 2026-12-17:
-#: ~2400 → ~3300 steps/s). A tick moves a source's lookahead on by this many samples, in one burst that
-#: stays well inside a Fast DDS shared-memory port's 512 descriptors; half the lookahead, so a source
-#: always has a tick's worth of samples out before its consumer needs them.
+#: instead of their reading every /clock message, which spares the plant two deliveries a step and each
+#: source a wake-up a step (noise_wave 50 s, five interleaved pairs on the idle machine, 2026-12-17:
+#: median 2647 -> 2989 steps/s). A tick moves a source on by this many samples in one burst, well inside
+#: the 512 messages of a Fast DDS shared-memory port (a full port drops what is pushed to it); half the
+#: lookahead, so a tick's worth of samples is always out before the consumer needs it.
 LOCKSTEP_TICK_PERIOD = 200
 #: The sources that tick (the clock readers of the topic table: wave and reference).
 TICKED_SOURCES = next(topic.readers for topic in TOPICS if topic.name == TOPIC_CLOCK)
