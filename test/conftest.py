@@ -68,8 +68,13 @@ def module_ros_env() -> dict[str, str]:
     }
 
 
+#: multiprocessing's helper of this pytest process (a Dask LocalCluster test starts it): it lives until
+#: pytest exits with the domain of the test that started it, which the cycle of domains hands out again.
+_RESOURCE_TRACKER = b"from multiprocessing.resource_tracker import main"
+
+
 def processes_in_domain(domain: int) -> list[int]:
-    """PIDs of live processes (other than this one) whose environment has ROS_DOMAIN_ID=domain."""
+    """PIDs of live processes (other than this one and its resource tracker) with ROS_DOMAIN_ID=domain."""
     marker = f"ROS_DOMAIN_ID={domain}".encode()
     found = []
     for entry in Path("/proc").iterdir():
@@ -77,9 +82,12 @@ def processes_in_domain(domain: int) -> list[int]:
             continue
         try:
             stat = (entry / "stat").read_text()
-            if stat[stat.rfind(")") + 2 :].startswith("Z"):
+            state, parent = stat[stat.rfind(")") + 2 :].split()[:2]
+            if state == "Z":
                 continue
             environment = (entry / "environ").read_bytes().split(b"\0")
+            if int(parent) == os.getpid() and _RESOURCE_TRACKER in (entry / "cmdline").read_bytes():
+                continue
         except OSError:
             continue
         if marker in environment:
