@@ -1,9 +1,10 @@
-"""Lockstep lookahead: wave and reference publish ahead of /clock, and nothing else changes.
+"""Lockstep lookahead: wave and reference publish ahead of the plant's ticks, and nothing else changes.
 
-`surge-sil run` gives the sources LOCKSTEP_LOOKAHEAD (20 samples = 100 ms) in lockstep and tells the
-controller. Early references must never count as time passing for the controller's watchdog: with a
-measurement_timeout of 20 ms, far below the lookahead, the run must still equal the offline sampled
-simulation sample by sample, and the sources must stop at the run's last sample (exact counts).
+`surge-sil run` gives the sources LOCKSTEP_LOOKAHEAD (400 samples = 2 s, kept by the plant's sparse
+ticks) in lockstep and tells the controller. Early references must never count as time passing for
+the controller's watchdog: with a measurement_timeout of 20 ms, far below the lookahead, the run must
+still equal the offline sampled simulation sample by sample, and the sources must stop at the run's
+last sample (exact counts).
 """
 
 from __future__ import annotations
