@@ -37,7 +37,7 @@ from surge_sil.core.config import (
     read_yaml_text,
 )
 from surge_sil.core.errors import ConfigError, SurgeSilError, UnknownNameError
-from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, TIMEOUT_RANGE_S
+from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, TIMEOUT_RANGE_S, out_of_range
 
 __all__ = ["build_jobs", "load_campaign_file", "parse_entries", "parse_seeds", "parse_tolerances"]
 
@@ -364,12 +364,10 @@ def expand_all(plan: Plan) -> Plan:
 
 
 def _check_range(name: str, value: float, bounds: tuple[float, float], *, above_low: bool = False) -> None:
-    """Refuse ``value`` outside ``bounds`` (the low end itself too when ``above_low``), NaN and infinity."""
-    low, high = bounds
-    if not (math.isfinite(value) and (value > low if above_low else value >= low) and value <= high):
-        low_side = f"> {low:g}" if above_low else f">= {low:g}"
-        high_side = f" and <= {high:g}" if math.isfinite(high) else ""
-        raise CampaignError(f"{name} must be a finite number {low_side}{high_side}, got {value:g}")
+    """Refuse a run setting outside its range (the CLI's check, raised as a CampaignError)."""
+    reason = out_of_range(name, value, bounds, above_low=above_low)
+    if reason is not None:
+        raise CampaignError(reason)
 
 
 def build_jobs(plan: Plan) -> list[RunJob]:

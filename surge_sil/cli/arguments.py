@@ -10,6 +10,7 @@ from surge_sil.core.errors import UnknownNameError
 from surge_sil.core.laws import DISCRETIZATION_METHODS
 from surge_sil.errors import OutputExistsError, SurgeSilError
 from surge_sil.formatting import FORMATS
+from surge_sil.interface.ranges import out_of_range
 
 if TYPE_CHECKING:
     from surge_sil.core.config import SilConfig
@@ -95,17 +96,9 @@ def check_range(
 
     ``above_low``: the low end itself is refused too (a duration of 0 s).
     """
-    low, high = bounds
-    if not ((low < value if above_low else low <= value) and value <= high):
-        relation = ">" if above_low else ">="
-        raise SurgeSilError(
-            f"{option} must be {relation} {_shown(low)} and <= {_shown(high)}{unit}, got {_shown(value)}"
-        )
-
-
-def _shown(number: float) -> str:
-    """An integer in full (a seed's bound), any other number as %g."""
-    return str(number) if isinstance(number, int) else f"{number:g}"
+    reason = out_of_range(option, value, bounds, above_low=above_low, unit=unit)
+    if reason is not None:
+        raise SurgeSilError(reason)
 
 
 def refuse_existing(path: Path | None, force: bool) -> None:

@@ -1,11 +1,14 @@
 """Ranges of the run parameters the nodes declare: one home for their descriptors and for the CLI.
 
-``surge-sil run`` checks its options against them so that a bad value is refused before any node starts.
+``surge-sil run`` and ``campaign`` check their values against them (``out_of_range`` says why a value is
+not in one), so that a bad value is refused before any node starts.
 """
 
 from __future__ import annotations
 
-__all__ = ["DURATION_RANGE_S", "REAL_TIME_FACTOR_RANGE", "SEED_RANGE", "TIMEOUT_RANGE_S"]
+import math
+
+__all__ = ["DURATION_RANGE_S", "REAL_TIME_FACTOR_RANGE", "SEED_RANGE", "TIMEOUT_RANGE_S", "out_of_range"]
 
 #: Simulated time of a run [s]; a node's 0 stands for the scenario's own duration.
 DURATION_RANGE_S = (0.0, 1e7)
@@ -15,3 +18,26 @@ TIMEOUT_RANGE_S = (1e-3, 3600.0)
 REAL_TIME_FACTOR_RANGE = (0.0, 1e6)
 #: Noise seeds: numpy.random.default_rng takes any integer >= 0, a ROS integer parameter is an int64.
 SEED_RANGE = (0, 2**63 - 1)
+
+
+def out_of_range(
+    name: str, value: float, bounds: tuple[float, float], *, above_low: bool = False, unit: str = ""
+) -> str | None:
+    """Why ``value`` is not in ``bounds`` (NaN and infinity never are), naming it and the range, else None.
+
+    ``above_low``: the low end itself is out too (a duration of 0 s). An infinite high end is open.
+    """
+    low, high = bounds
+    if (low < value if above_low else low <= value) and value <= high and value != math.inf:
+        return None
+    relation = f"{'>' if above_low else '>='} {_shown(low)}"
+    if math.isfinite(high):
+        relation += f" and <= {_shown(high)}"
+    else:
+        relation = f"a finite number {relation}"
+    return f"{name} must be {relation}{unit}, got {_shown(value)}"
+
+
+def _shown(number: float) -> str:
+    """An integer in full (a seed's bound), any other number as %g."""
+    return str(number) if isinstance(number, int) else f"{number:g}"
