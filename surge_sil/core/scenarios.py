@@ -11,9 +11,10 @@ from surge_sil.core.config import ScenarioConfig
 from surge_sil.core.disturbances import SensorNoise, Wave
 from surge_sil.core.errors import SimulationError
 
-#: An offline run holds every sample of several signals in memory (8 bytes each): 1e7 samples is 80 MB a
-#: signal, 14 h at the study's 200 Hz. The nodes stream and are bound only by MAX_DURATION_S.
-MAX_OFFLINE_SAMPLES = 10_000_000
+#: Samples (runs × samples per run) one offline batch holds: every sample of every signal is in memory, about
+#: 120 bytes a sample with the simulation's states and outputs, so ~1.2 GB (one run: 14 h at the study's
+#: 200 Hz). The nodes stream and are bound only by MAX_DURATION_S (1e7 s would be 2e9 samples).
+MAX_BATCH_SAMPLES = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -36,10 +37,11 @@ def exogenous(
 ) -> Exogenous:
     """Reference step, wave force and sensor noise for each seed (noise n = σ·default_rng(seed) draws)."""
     samples = samples if samples is not None else scenario.samples(dt)
-    if samples > MAX_OFFLINE_SAMPLES:
+    if len(seeds) * samples > MAX_BATCH_SAMPLES:
+        runs = f" × {len(seeds)} runs" if len(seeds) > 1 else ""
         raise SimulationError(
-            f"scenario '{scenario.name}': {samples} samples (duration / dt + 1) is more than an offline run "
-            f"holds (at most {MAX_OFFLINE_SAMPLES}); shorten the duration or lower plant.rate_hz"
+            f"scenario '{scenario.name}': {samples} samples (duration / dt + 1){runs} is more than an "
+            f"offline run holds (at most {MAX_BATCH_SAMPLES}); shorten the duration or lower plant.rate_hz"
         )
     t = time_grid(samples, dt)
     r = np.full(samples, scenario.reference)

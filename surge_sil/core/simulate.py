@@ -23,14 +23,11 @@ from surge_sil.core.errors import SimulationError, UnknownNameError
 from surge_sil.core.lti import StateSpace, sample_system
 from surge_sil.core.metrics import compute_metrics
 from surge_sil.core.plant import Plant, plant_state_space
-from surge_sil.core.scenarios import Exogenous, exogenous
+from surge_sil.core.scenarios import MAX_BATCH_SAMPLES, Exogenous, exogenous
 
 MODES = ("continuous", "sampled")
 #: Samples per block of the lifted simulation: large enough to amortise Python, small enough for the Toeplitz.
 BLOCK = 32
-#: Samples (runs × samples per run) one call simulates at once. It holds about 120 bytes a sample (inputs,
-#: states, outputs, signals), so this stays near 1.2 GB; the nodes' longest run, 1e7 s, would be 2e9 samples.
-MAX_BATCH_SAMPLES = 10_000_000
 
 
 @functools.cache
