@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 import re
-import reprlib
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -36,6 +35,7 @@ from surge_sil.core.config import (
     load_yaml_file,
     read_yaml_text,
 )
+from surge_sil.core.config import short_repr as _shown  # a refusal quotes what it refuses, cut short
 from surge_sil.core.errors import ConfigError, SurgeSilError, UnknownNameError
 from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, TIMEOUT_RANGE_S, out_of_range
 
@@ -76,14 +76,6 @@ FILE_KEYS = {
 MAX_RUNS = 20_000
 #: Wall seconds a run may take beyond its connect timeout and twice its simulated time before it is hung.
 RUN_TIMEOUT_MARGIN_S = 60.0
-#: Inputs quoted in a refusal are cut to a few items and characters (a value may be an alias bomb).
-_SHOWN = reprlib.Repr()
-_SHOWN.maxlevel, _SHOWN.maxlist, _SHOWN.maxdict, _SHOWN.maxstring, _SHOWN.maxother = 2, 4, 4, 60, 60
-
-
-def _shown(value: Any) -> str:
-    """``value``'s repr, cut short: a refusal quotes what it refuses without expanding it."""
-    return _SHOWN.repr(value)
 
 
 def _is_whole(value: Any) -> bool:
