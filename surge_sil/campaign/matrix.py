@@ -37,7 +37,13 @@ from surge_sil.core.config import (
 )
 from surge_sil.core.config import short_repr as _shown  # a refusal quotes what it refuses, cut short
 from surge_sil.core.errors import ConfigError, SurgeSilError, UnknownNameError
-from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, TIMEOUT_RANGE_S, out_of_range
+from surge_sil.interface.ranges import (
+    DURATION_RANGE_S,
+    REAL_TIME_FACTOR_RANGE,
+    SEED_RANGE,
+    TIMEOUT_RANGE_S,
+    out_of_range,
+)
 
 __all__ = ["build_jobs", "load_campaign_file", "parse_entries", "parse_seeds", "parse_tolerances"]
 
@@ -97,8 +103,11 @@ def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
         raise CampaignError(f"no seeds in {_shown(text)}")
     if len(seeds) > MAX_RUNS:
         raise CampaignError(f"{len(seeds)} seeds: a campaign holds at most {MAX_RUNS} runs")
-    if any(seed < 0 for seed in seeds) or len(set(seeds)) != len(seeds):
-        raise CampaignError(f"seeds must be distinct and >= 0, got {_shown(text)}")
+    if len(set(seeds)) != len(seeds):
+        raise CampaignError(f"seeds must be distinct, got {_shown(text)}")
+    for seed in seeds:  # the nodes' seed parameters are int64s: a bigger seed would fail inside a run
+        if reason := out_of_range("seed", seed, SEED_RANGE):
+            raise CampaignError(reason)
     return seeds
 
 

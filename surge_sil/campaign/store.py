@@ -20,6 +20,7 @@ import yaml
 from surge_sil.campaign.files import read_text
 from surge_sil.campaign.matrix import MAX_RUNS
 from surge_sil.campaign.model import CampaignError, RunJob, RunKey, RunResult
+from surge_sil.core.safe_yaml import load_yaml, read_regular
 from surge_sil.interface import TOPIC_CLOCK, TOPICS
 
 __all__ = [
@@ -62,12 +63,13 @@ def save_record(out: Path, result: RunResult) -> None:
 def message_counts(bag: Path) -> dict[str, int] | None:
     """Message count per topic from a finalised bag's metadata.yaml; None if it was never finalised."""
     try:
-        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        # an --out may hold anything by the time it is resumed: the same bounds as any bag's metadata
+        info = load_yaml(read_regular(bag / "metadata.yaml"))["rosbag2_bagfile_information"]
         return {
             entry["topic_metadata"]["name"]: int(entry["message_count"])
             for entry in info["topics_with_message_count"]
         }
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):  # safe_yaml refuses with ValueErrors
         return None
 
 

@@ -18,7 +18,7 @@ from surge_sil.campaign.domains import DomainRange, claim_domain, parse_domains,
 from surge_sil.campaign.gates import baseline_failures, parse_threshold, run_failures, threshold_failures
 from surge_sil.campaign.matrix import MAX_RUNS, build_jobs, load_campaign_file
 from surge_sil.campaign.reports import summarize_runs, write_junit
-from surge_sil.campaign.store import completed_run, read_campaign, save_record
+from surge_sil.campaign.store import completed_run, message_counts, read_campaign, save_record
 from surge_sil.core.metrics import METRIC_KEYS
 from surge_sil.core.safe_yaml import MAX_YAML_BYTES
 
@@ -209,6 +209,13 @@ def test_a_seed_range_beyond_the_run_limit_is_refused_before_it_is_expanded() ->
         parse_seeds([1.5, 2.7])  # never truncated to 1, 2
 
 
+def test_a_seed_beyond_the_nodes_int64_parameter_is_refused_up_front() -> None:
+    assert parse_seeds(str(2**63 - 1)) == (2**63 - 1,)
+    for bad in (str(2**63), f"{2**64}:{2**64 + 2}", [0, 2**63]):
+        with pytest.raises(CampaignError, match=r"seed must be >= 0 and <= 9223372036854775807"):
+            parse_seeds(bad)
+
+
 @pytest.mark.parametrize(
     "text",
     [
@@ -314,3 +321,22 @@ def test_a_baseline_that_is_no_campaign_json_is_refused_in_one_line(
         read_campaign(baseline)
     (tmp_path / "ok.json").write_text(json.dumps({"runs": [], "summary": {}}))
     assert read_campaign(tmp_path / "ok.json") == {"runs": [], "summary": {}}
+
+
+@pytest.mark.timeout(20)
+def test_a_resumed_runs_metadata_is_read_with_the_bounds_of_any_bag(tmp_path: Path) -> None:
+    """A FIFO would block the resume forever, an alias bomb would build gigabytes: both read as unfinished."""
+    fifo_bag, bomb_bag, good_bag = (tmp_path / name for name in ("fifo", "bomb", "good"))
+    for bag in (fifo_bag, bomb_bag, good_bag):
+        bag.mkdir()
+    os.mkfifo(fifo_bag / "metadata.yaml")
+    layers = ["a: &a [x, x, x, x, x, x, x, x, x]"]
+    layers += [f"{chr(98 + i)}: &{chr(98 + i)} [{', '.join([f'*{chr(97 + i)}'] * 9)}]" for i in range(8)]
+    (bomb_bag / "metadata.yaml").write_text("\n".join(layers) + "\n")
+    (good_bag / "metadata.yaml").write_text(
+        "rosbag2_bagfile_information:\n  topics_with_message_count:\n"
+        "    - topic_metadata: {name: /surge/thrust}\n      message_count: 3\n"
+    )
+    assert message_counts(fifo_bag) is None
+    assert message_counts(bomb_bag) is None
+    assert message_counts(good_bag) == {"/surge/thrust": 3}
