@@ -19,6 +19,7 @@ from surge_sil.cli.arguments import (
     select,
 )
 from surge_sil.core.errors import SimulationError
+from surge_sil.core.scenarios import MAX_BATCH_SAMPLES
 from surge_sil.core.simulate import MODES, sample_count, simulate
 from surge_sil.errors import ExitCode, OutputExistsError
 from surge_sil.formatting import render_results
@@ -95,16 +96,22 @@ def run(args: argparse.Namespace) -> int:
     # Monte-Carlo metrics simulate SEED_CHUNK runs at once; --save simulates every run in one batch.
     batch_runs = args.runs if args.save else min(args.runs, SEED_CHUNK)
     windows: dict[str, float] = {}
+    saved_samples = 0
     for scenario in scenarios:
         window = args.window if args.window is not None else config.scenarios[scenario].window
         limit = args.duration if args.duration is not None else config.scenarios[scenario].duration
-        sample_count(limit, config.plant.dt, batch_runs)
+        saved_samples += sample_count(limit, config.plant.dt, batch_runs) * batch_runs * len(presets)
         if window > limit:
             raise SimulationError(
                 f"--window {window:g} s is longer than the simulated {limit:g} s of '{scenario}'"
                 + ("" if args.duration is not None else "; pass --duration too")
             )
         windows[scenario] = window
+    if args.save and saved_samples > MAX_BATCH_SAMPLES:  # --save holds every signal until it writes them
+        raise SimulationError(
+            f"--save would hold {saved_samples} samples of each signal (scenarios × presets × runs × "
+            f"samples), at most {MAX_BATCH_SAMPLES}: save fewer scenarios, presets or runs at once"
+        )
     seeds = list(range(args.seed, args.seed + args.runs))
     results: dict[str, dict[str, Any]] = {}
     arrays: dict[str, np.ndarray] = {}

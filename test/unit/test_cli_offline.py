@@ -110,6 +110,16 @@ def test_user_errors_exit_2_in_one_line(args, fragment, surge_sil):
     assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
 
 
+def test_a_save_larger_than_the_sample_cap_in_all_is_refused_before_any_run(tmp_path, surge_sil):
+    """Each batch is capped, and --save holds every batch until it writes: 4 x 6 x 50 x 10001 is 12 M."""
+    target = tmp_path / "all.npz"
+    args = ("--scenario", "all", "--controller", "all", "--runs", "50", "--save", str(target))
+    done = surge_sil("simulate", *args)
+    assert done.returncode == 2 and not target.exists()
+    assert "--save would hold 12001200 samples of each signal" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
 def test_reproduce_refuses_a_negative_seed_in_one_line(surge_sil):
     done = surge_sil("reproduce", "--runs", "2", "--seed", "-1")
     assert done.returncode == 2
