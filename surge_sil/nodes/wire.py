@@ -6,6 +6,8 @@ Names, types and codecs are surge_sil.interface's (no rclpy); this module turns 
 from __future__ import annotations
 
 import importlib
+import importlib.util
+from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -41,7 +43,8 @@ REPLAY_QOS = QoSProfile(
 def message_class(msgtype: str) -> type:
     """The rclpy message class of ``pkg/msg/Name``; a one-line UnknownMessageTypeError if not installed."""
     package, separator, name = msgtype.partition("/msg/")
-    if separator and package.isidentifier() and name.isidentifier():  # a bag's type may be any text
+    # a bag's type may be any text: only a ROS interface package is imported (importing runs its code)
+    if separator and package.isidentifier() and name.isidentifier() and _is_interface_package(package):
         try:
             found = getattr(importlib.import_module(f"{package}.msg"), name)
         except (ImportError, AttributeError):
@@ -49,3 +52,19 @@ def message_class(msgtype: str) -> type:
         if isinstance(found, type):
             return found
     raise UnknownMessageTypeError(f"message type '{msgtype[:200]}' is not installed (expected pkg/msg/Name)")
+
+
+def _is_interface_package(package: str) -> bool:
+    """Whether top-level ``package`` is a rosidl-generated one: its C type support beside a ``msg`` package.
+
+    Looked up without importing it (``find_spec`` of a top-level name runs none of its code).
+    """
+    try:
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError):
+        return False
+    for directory in (spec.submodule_search_locations or []) if spec is not None else []:
+        root = Path(directory)
+        if (root / "msg" / "__init__.py").is_file() and any(root.glob(f"{package}_s__rosidl_typesupport_c*")):
+            return True
+    return False

@@ -427,6 +427,27 @@ def test_a_recorded_message_type_that_is_not_installed_is_a_one_line_usage_error
     assert caught.value.exit_code == ExitCode.USAGE and len(str(caught.value)) < 300
 
 
+def test_a_recorded_message_type_never_imports_a_package_that_is_not_a_ros_interface_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Importing runs a package's code: a bag naming `hostile/msg/X` must not run hostile/__init__.py."""
+    import importlib
+
+    from surge_sil.nodes.wire import message_class
+
+    ran = tmp_path / "ran"
+    package = tmp_path / "site" / "hostile_pkg"
+    (package / "msg").mkdir(parents=True)
+    (package / "__init__.py").write_text(f"open({str(ran)!r}, 'w').close()\n")
+    (package / "msg" / "__init__.py").write_text("class X:\n    pass\n")
+    monkeypatch.syspath_prepend(str(tmp_path / "site"))
+    importlib.invalidate_caches()
+    with pytest.raises(UnknownMessageTypeError, match="is not installed"):
+        message_class("hostile_pkg/msg/X")
+    assert not ran.exists()
+    assert message_class("geometry_msgs/msg/TwistStamped").__name__ == "TwistStamped"
+
+
 def test_a_label_from_the_bag_is_drawn_cut_short_and_literally() -> None:
     from surge_sil.analysis.plots import MAX_TEXT_CHARS, _text
 
