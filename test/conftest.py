@@ -2,7 +2,8 @@
 
 Every test runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and its own ROS_DOMAIN_ID, drawn in turn
 from the range in $SURGE_SIL_TEST_DOMAINS ("lo-hi", default 10-39), starting at an offset taken from
-the process id so that two pytest runs side by side rarely share a domain.
+the process id so that two pytest runs side by side rarely share a domain. The nodes' cache of sampled
+systems is the session's own ($SURGE_SIL_CACHE_DIR in a temporary directory).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 import pytest
+
+from surge_sil.core.sampled_cache import CACHE_DIR_VARIABLE
 
 DOMAINS_VARIABLE = "SURGE_SIL_TEST_DOMAINS"
 DEFAULT_DOMAINS = (10, 39)
@@ -35,6 +38,15 @@ def next_domain_id() -> int:
     """The next ROS_DOMAIN_ID of the test range (cycling)."""
     low, high = _domain_range()
     return low + next(_next_domain) % (high - low + 1)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def sampled_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """The nodes' cache of sampled systems for this session (cold at its first run), not the user's."""
+    directory = tmp_path_factory.mktemp("sampled_cache")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(CACHE_DIR_VARIABLE, str(directory))
+        yield directory
 
 
 @pytest.fixture(autouse=True)

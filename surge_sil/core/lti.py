@@ -2,17 +2,28 @@
 
 A state-space realisation, its construction from a transfer function and its exact sampling. Only numpy
 and ``scipy.linalg`` (matrix exponential, linear solves): scipy.signal costs ~0.6 s of CPU to import, and
-the plant and controller nodes sample a system at their start. The results are those of
-``scipy.signal.tf2ss`` and ``cont2discrete`` bit for bit (the same operations; checked by a unit test).
+the plant and controller nodes sample a system at their start (served from ``core.sampled_cache`` when
+it holds the result). The results are those of ``scipy.signal.tf2ss`` and ``cont2discrete`` bit for bit
+(the same operations; checked by a unit test).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-__all__ = ["SAMPLING_METHODS", "StateSpace", "sample_system", "tf2ss"]
+__all__ = [
+    "SAMPLING_METHODS",
+    "SampledStore",
+    "Sampler",
+    "StateSpace",
+    "sample_system",
+    "tf2ss",
+    "use_sampled_cache",
+]
 
 #: Sampling methods of ``sample_system``: exact zero-order hold, or Tustin (the bilinear transform).
 SAMPLING_METHODS = ("zoh", "tustin")
@@ -63,9 +74,42 @@ def tf2ss(num: np.ndarray, den: np.ndarray) -> StateSpace:
     return StateSpace(a, np.eye(order, 1), c, d)
 
 
+#: What computes a sampled system: ``(system, dt, method) -> sampled``.
+Sampler = Callable[["StateSpace", float, str], "StateSpace"]
+
+
+class SampledStore(Protocol):
+    """Where ``sample_system`` may look first (``core.sampled_cache.SampledCache`` is one)."""
+
+    def sampled(self, system: StateSpace, dt: float, method: str, sample: Sampler) -> StateSpace:
+        """``sample(system, dt, method)``, or a result stored bit for bit from an earlier call of it."""
+        ...
+
+
+#: The store ``sample_system`` looks in first (``use_sampled_cache``); None: it always computes.
+_cache: SampledStore | None = None
+
+
+def use_sampled_cache(cache: SampledStore | None) -> None:
+    """From now on serve ``sample_system`` in this process from ``cache`` (None: compute every time).
+
+    The node processes do (``nodes.base.run_node``): a hit needs no scipy import at a node's start.
+    """
+    global _cache
+    _cache = cache
+
+
 def sample_system(system: StateSpace, dt: float, method: str = "zoh") -> StateSpace:
     """``system`` sampled at period ``dt``: exact ZOH (exponential of the augmented matrix) or Tustin."""
-    from scipy import linalg  # lazy: only the nodes that sample a system pay for it
+    if method not in SAMPLING_METHODS:
+        raise ValueError(f"unknown sampling method '{method}'; valid: {', '.join(SAMPLING_METHODS)}")
+    if _cache is not None:
+        return _cache.sampled(system, dt, method, _sample)
+    return _sample(system, dt, method)
+
+
+def _sample(system: StateSpace, dt: float, method: str) -> StateSpace:
+    from scipy import linalg  # lazy: only what samples a system pays for it, and not on a cache hit
 
     a, b, c, d = system.a, system.b, system.c, system.d
     n, inputs = a.shape[0], b.shape[1]
@@ -73,8 +117,6 @@ def sample_system(system: StateSpace, dt: float, method: str = "zoh") -> StateSp
         augmented = np.vstack([np.hstack([a, b]), np.zeros((inputs, n + inputs))])
         exponential = linalg.expm(dt * augmented)[:n, :]
         return StateSpace(exponential[:, :n], exponential[:, n:], c, d, dt)
-    if method != "tustin":
-        raise ValueError(f"unknown sampling method '{method}'; valid: {', '.join(SAMPLING_METHODS)}")
     left = np.eye(n) - 0.5 * dt * a
     ad = linalg.solve(left, np.eye(n) + (1.0 - 0.5) * dt * a)
     bd = linalg.solve(left, dt * b)

@@ -84,11 +84,10 @@ TICKED_SOURCES = next(topic.readers for topic in TOPICS if topic.name == TOPIC_C
 #: installed executable, importing everything anew. External executables (``RunSpec.executables``) are
 #: always started as they are. Either way every node is its own OS process in the run's process group.
 NODE_STARTS = ("fork", "exec")
-#: Modules the fork server imports before it forks its twin (what every node needs), and those it imports
-#: besides the nodes' own: scipy.linalg (~0.13 s of CPU), which plant and controller use at their start to
-#: sample their systems (core.lti).
+#: Modules the fork server imports before it forks its twin (what every node needs). Not scipy.linalg
+#: (~0.25 s of CPU): plant and controller take their sampled systems from core.sampled_cache, and only a
+#: miss (a system sampled for the first time on this machine) imports it, in that node.
 FORK_SERVER_SHARED = ("numpy", "rclpy", "surge_sil.nodes.base")
-FORK_SERVER_PRELOAD = ("scipy.linalg",)
 #: Nodes the fork server's twin imports and forks, in parallel with the server's own imports (each side
 #: ~0.2-0.3 s of CPU on top of the shared ~0.23 s), and what the twin imports besides: the Jazzy typestore
 #: the recorder takes its schemas from (~0.09 s that each recorder would spend after its fork).
@@ -476,7 +475,7 @@ def start_fork_server(nodes: Sequence[str] = NODES) -> ForkServer | None:
     own = [node_entry(name).module for name in nodes if name not in FORK_TWIN_NODES]
     twin = [node_entry(name).module for name in nodes if name in FORK_TWIN_NODES]
     return ForkServer.start(
-        [*own, *FORK_SERVER_PRELOAD] if own else [],
+        own,
         node_environment(os.environ, fastdds_profile()),
         shared=FORK_SERVER_SHARED,
         twin=[*twin, *FORK_TWIN_PRELOAD] if twin else [],

@@ -23,6 +23,8 @@ from rosgraph_msgs.msg import Clock
 
 from surge_sil.core.config import SilConfig
 from surge_sil.core.errors import SurgeSilError
+from surge_sil.core.lti import use_sampled_cache
+from surge_sil.core.sampled_cache import SampledCache
 from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS, StampedCodec, decode_clock
 from surge_sil.interface.ranges import DURATION_RANGE_S
 from surge_sil.nodes._rclpy_compat import remove_time_source_clock_reader
@@ -342,6 +344,7 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
     """
     try:
         stops = init_ros(args)
+        use_sampled_cache(SampledCache.from_environment())  # a node's systems without importing scipy
         with stops.interrupting():
             node = factory()
     except KeyboardInterrupt:  # a signal while it was being built: nothing ran, nothing to finalise
