@@ -29,11 +29,15 @@ __all__ = [
 RawTake = tuple[Any, dict[str, Any]] | None
 
 
-def new_wait_set(subscriptions: int, context: Context) -> Any:
-    """A wait set for n subscriptions: ``clear_entities``, ``add_subscription``, ``wait``."""
+def new_wait_set(subscriptions: int, context: Context, services: int = 0) -> Any:
+    """A wait set for n subscriptions and m services (``add_subscription``, ``add_service``, ``wait``).
+
+    ``clear_entities`` and add every entity again before each ``wait`` (rcl clears those not ready, and
+    waiting on a cleared set crashes); ``get_ready_entities("service")`` lists the ready services.
+    """
     from rclpy.impl.implementation_singleton import rclpy_implementation
 
-    return rclpy_implementation.WaitSet(subscriptions, 0, 0, 0, 0, 0, context.handle)
+    return rclpy_implementation.WaitSet(subscriptions, 0, 0, 0, services, 0, context.handle)
 
 
 def rcl_error() -> type[Exception]:

@@ -28,6 +28,7 @@ from surge_sil.interface import NS_PER_S
 from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take, rcl_error
 
 __all__ = [
+    "FULL_POLL_NS",
     "SLOW_POLL_NS",
     "STOP_WATCHDOG_S",
     "WAIT_LIMIT_NS",
@@ -40,8 +41,12 @@ __all__ = [
     "stop_requests",
 ]
 
-#: Period of the slow path (parameter services, QoS events) [ns].
+#: How often the slow path looks for a service request (parameters, lifecycle, arming): a request waits
+#: at most this long [ns].
 SLOW_POLL_NS = 50_000_000
+#: How often the slow path runs the executor even when no request is waiting (waitables such as QoS
+#: events) [ns]. A pass costs ~0.5-0.6 ms of CPU in a loop node, which paid one every 50 ms.
+FULL_POLL_NS = 1_000_000_000
 #: The longest single wait [ns]: a signal's Python handler runs only once the wait returns, so a stop
 #: request (SIGINT/SIGTERM) is acted on within this (the end of every run waits for its sources to stop).
 WAIT_LIMIT_NS = 10_000_000
@@ -96,12 +101,13 @@ class Spinner:
 
     Subscriptions are drained in a loop (take until nothing is left, on every node) before each wait, so
     a message published by one callback is handled in the same pass in a composed process. Services and
-    waitables (parameter services, QoS events) go through a SingleThreadedExecutor on the same nodes
-    every SLOW_POLL_NS (a parameter request is answered within 50 ms); keeping them out of the wait set
-    makes each wake-up cheaper. Nodes that define ``deadline_ns() -> int | None`` (monotonic) get
-    ``on_deadline(now_ns)`` when it is due; that is how timeouts, pacing and the real-time plant clock
-    work without rclpy timers. The list of subscriptions is re-read after deadlines and slow polls (where
-    nodes create them), not on every message.
+    waitables (parameter services, QoS events) go through a SingleThreadedExecutor on the same nodes,
+    off the wait set (each wake-up is cheaper): one wait every SLOW_POLL_NS watches the services too
+    and runs the executor if it finds a request (one is answered within ~50 ms); every FULL_POLL_NS the
+    executor runs anyway. Nodes that define ``deadline_ns() -> int | None``
+    (monotonic) get ``on_deadline(now_ns)`` when it is due; that is how timeouts, pacing and the
+    real-time plant clock work without rclpy timers. The list of subscriptions is re-read after
+    deadlines and executor passes (where nodes create them), not on every message.
     """
 
     def __init__(
@@ -119,18 +125,24 @@ class Spinner:
         self._subscriptions: list[tuple[Any, Callable[[], Any], Callable[[Any], None]]] = []
         self._signature: tuple[int, ...] | None = None
         self._wait_set: Any = None
+        self._services: list[Any] = []
         self._stale = True
         self._next_slow = 0
+        self._next_full = 0
+        self._look = False  # the next wait also watches the services
+        self._request_waiting = False
 
     def _refresh(self) -> None:
         self._stale = False
         subscriptions = [s for node in self.nodes for s in node.subscriptions]
-        signature = tuple(id(s) for s in subscriptions)
+        services = [s for node in self.nodes for s in node.services]
+        signature = tuple(id(s) for s in (*subscriptions, *services))
         if signature == self._signature:
             return
         self._signature = signature
         self._subscriptions = [(s.handle, raw_take(s), s.callback) for s in subscriptions]
-        self._wait_set = new_wait_set(len(self._subscriptions), self.context)
+        self._services = services
+        self._wait_set = new_wait_set(len(subscriptions), self.context, services=len(services))
 
     def drain(self) -> int:
         """Take and handle every message waiting on any subscription until none is left; returns the count."""
@@ -181,9 +193,13 @@ class Spinner:
         now = time.monotonic_ns()
         earliest = self._deadlines(now)
         if now >= self._next_slow:
-            self._slow_path(rounds=8)
+            self._look = True
             self._next_slow = now + SLOW_POLL_NS
-            self._stale = True
+        if self._request_waiting or now >= self._next_full:
+            self._request_waiting = False
+            self._slow_path(rounds=8)
+            self._next_full = now + FULL_POLL_NS
+            self._stale = True  # a service callback may have created subscriptions
         if self._stale:
             self._refresh()
             self.drain()
@@ -191,17 +207,31 @@ class Spinner:
             time.sleep(self.batch_ns / NS_PER_S)
             self.drain()
         now = time.monotonic_ns()
-        timeout = min(earliest, self._next_slow, now + WAIT_LIMIT_NS) - now
-        if timeout <= 0:
-            return
-        if not self._subscriptions:  # rcl refuses to wait on an empty wait set
-            time.sleep(timeout / NS_PER_S)
+        timeout = min(earliest, self._next_slow, self._next_full, now + WAIT_LIMIT_NS) - now
+        if timeout > 0:
+            self._wait(timeout)
+
+    def _wait(self, timeout_ns: int) -> None:
+        """Wait up to ``timeout_ns`` for a message; when a look is due, for a service request as well.
+
+        Watching the services in one wait per SLOW_POLL_NS costs a few µs where a wait of their own (even
+        with no timeout) costs ~0.1 ms; a request found there runs the executor on the next pass.
+        """
+        look = self._look and bool(self._services)
+        if not self._subscriptions and not look:  # rcl refuses to wait on an empty wait set
+            time.sleep(timeout_ns / NS_PER_S)
             return
         wait_set = self._wait_set
         wait_set.clear_entities()
         for handle, _, _ in self._subscriptions:
             wait_set.add_subscription(handle)
-        wait_set.wait(timeout)
+        if look:
+            for service in self._services:
+                wait_set.add_service(service.handle)
+        wait_set.wait(timeout_ns)
+        if look:
+            self._look = False
+            self._request_waiting = bool(wait_set.get_ready_entities("service"))
 
     def spin_until(self, done: Callable[[], bool]) -> bool:
         """Spin until ``done()`` or a stop request; True when ``done()`` ended it."""

@@ -72,6 +72,33 @@ def test_wait_set_returns_on_timeout_without_messages(context) -> None:
         node.destroy_node()
 
 
+def test_a_service_wait_set_lists_a_service_with_a_request_waiting(context) -> None:
+    """What Spinner's look for service requests relies on: add_service, wait(0), get_ready_entities."""
+    from std_srvs.srv import SetBool
+
+    node = rclpy.create_node("compat_service", context=context)
+    try:
+        service = node.create_service(SetBool, "/surge_sil_compat_service", lambda _, response: response)
+        client = node.create_client(SetBool, "/surge_sil_compat_service")
+        wait_set = new_wait_set(0, context, services=1)
+
+        def ready() -> list[int]:
+            wait_set.clear_entities()
+            wait_set.add_service(service.handle)
+            wait_set.wait(0)
+            return wait_set.get_ready_entities("service")
+
+        assert ready() == []
+        assert client.wait_for_service(timeout_sec=10)
+        client.call_async(SetBool.Request(data=True))
+        deadline = time.monotonic() + 10
+        while not ready() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert ready() == [service.handle.pointer]
+    finally:
+        node.destroy_node()
+
+
 def test_time_source_clock_reader_is_removed_and_the_clock_stays_ros_time(context) -> None:
     node = rclpy.create_node(
         "compat_clock", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)]

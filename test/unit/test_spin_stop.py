@@ -1,7 +1,8 @@
 """A stop request (SIGINT) ends a Spinner's loop within WAIT_LIMIT_NS, not at its next slow poll.
 
 A Python signal handler runs only once the wait set's wait returns; the wait used to last up to the
-slow path's 50 ms, which every run's end paid while its sources were being stopped.
+slow path's 50 ms, which every run's end paid while its sources were being stopped. A service request
+is answered within the slow poll, although the executor itself runs only every FULL_POLL_NS otherwise.
 """
 
 from __future__ import annotations
@@ -18,11 +19,19 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
 
 from surge_sil.interface import NS_PER_S  # noqa: E402
-from surge_sil.nodes.spinning import SLOW_POLL_NS, WAIT_LIMIT_NS, Spinner, stop_requests  # noqa: E402
+from surge_sil.nodes.spinning import (  # noqa: E402
+    FULL_POLL_NS,
+    SLOW_POLL_NS,
+    WAIT_LIMIT_NS,
+    Spinner,
+    stop_requests,
+)
 
 
 @pytest.fixture()
@@ -58,3 +67,44 @@ def test_a_stop_request_ends_the_spin_within_the_wait_limit(node: Node) -> None:
     assert WAIT_LIMIT_NS < SLOW_POLL_NS
     # the wait limit, with room for a loaded machine; a wait up to the slow poll gives a median near 25 ms
     assert statistics.median(latencies) < 1.5 * WAIT_LIMIT_NS / NS_PER_S, latencies
+
+
+def test_a_service_request_is_answered_within_the_slow_poll_not_the_full_pass(node: Node) -> None:
+    """The look at the services runs the executor when a request waits (arming, parameters, lifecycle)."""
+    answered: list[bool] = []
+    node.create_service(SetBool, "/spin_stop_enable", lambda request, response: _answer(request, response))
+    client_context = Context()
+    rclpy.init(args=[], context=client_context, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    client_node = Node("spin_stop_client", context=client_context)
+    client = client_node.create_client(SetBool, "/spin_stop_enable")
+    executor = SingleThreadedExecutor(context=client_context)
+    executor.add_node(client_node)
+    latencies = []
+    try:
+        with stop_requests() as stops:
+            spinner = Spinner([node], stops)
+            assert client.wait_for_service(timeout_sec=10)
+            for attempt in range(5):
+                phase = time.monotonic() + 0.013 * attempt  # requests at different phases of the polls
+                spinner.spin_until(lambda: time.monotonic() > phase)  # noqa: B023
+                started = time.monotonic()
+                future = client.call_async(SetBool.Request(data=True))
+                waiter = threading.Thread(target=executor.spin_until_future_complete, args=(future, 10.0))
+                waiter.start()
+                spinner.spin_until(lambda: future.done() or time.monotonic() - started > 5.0)  # noqa: B023
+                waiter.join()
+                latencies.append(time.monotonic() - started)
+                answered.append(future.done() and future.result().success)
+            spinner.shutdown()
+    finally:
+        executor.shutdown(timeout_sec=0.0)
+        client_node.destroy_node()
+        client_context.try_shutdown()
+    assert all(answered), answered
+    assert max(latencies) < (SLOW_POLL_NS + FULL_POLL_NS) / 2 / NS_PER_S, latencies  # never the full pass
+    assert statistics.median(latencies) < 3 * SLOW_POLL_NS / NS_PER_S, latencies
+
+
+def _answer(request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+    response.success = request.data
+    return response
