@@ -11,7 +11,9 @@ the same load:
   - real time at 200 Hz with the recorder (10 s): the plant's step-period jitter.
 Before the rounds the package's bytecode is compiled next to its sources, as a default Python does on
 the first run (an editable install under PYTHONDONTWRITEBYTECODE, as on this VM, would otherwise compile
-every module in every run; --no-compile measures the tree as it is); after them, once, the 13-hop ring
+every module in every run; --no-compile measures the tree as it is), and one nominal run starts with a
+new, cold sampled-system cache of the nodes (its start-up is printed; the rounds find the cache warm,
+as every run after a machine's first run of a preset does); after the rounds, once, the 13-hop ring
 (every delivery the graph makes per step). Each measurement is printed as soon as it is made; the table
 of figures against their goals comes last (ratios: medians of the per-round ratios; times: medians).
 Start-up is `t0_monotonic_s` of `surge-sil run --format json` minus the spawn
@@ -42,6 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import surge_sil
+from surge_sil.core.sampled_cache import CACHE_DIR_VARIABLE
 from surge_sil.graph.launcher import fastdds_profile, node_environment
 from surge_sil.graph.placement import plan_placement
 
@@ -420,7 +423,7 @@ class Bench:
         self.loop_cpu = placement[0] if placement is not None else None
         self.rings: dict[str, list[float | None]] = {"os": [], "pinned": []}
         self.runs: dict[str, list[RunFigures | None]] = {
-            name: [] for name in ("noise_wave", "nominal", "compose", "affinity_off", "realtime")
+            name: [] for name in ("cold", "noise_wave", "nominal", "compose", "affinity_off", "realtime")
         }
         self.long_ring: float | None = None
         self.bags = 0
@@ -464,6 +467,18 @@ class Bench:
         """Every round, then the once-only measurements."""
         args = self.args
         noise_wave = ["--scenario", "noise_wave", "--controller", "mrc"]
+        nominal = ["--scenario", "nominal", "--controller", "pid_pso", "--duration", f"{NOMINAL_S:g}"]
+        self.say(
+            f"sampled-system cache: a new one in {self.env[CACHE_DIR_VARIABLE]} (load average "
+            f"{os.getloadavg()[0]:.1f})"
+        )
+        self.run("cold", "surge-sil run nominal 10 s pid_pso, cache cold (a machine's first run)", nominal)
+        self.run(
+            "cold",
+            "surge-sil run noise_wave 1 s (fills the cache for mrc; not a figure)",
+            [*noise_wave, "--duration", "1"],
+        )
+        self.runs["cold"].pop()
         for number in range(1, args.runs + 1):
             self.say(f"round {number} of {args.runs} (load average {os.getloadavg()[0]:.1f})")
             self.rings["os"].append(
@@ -479,11 +494,7 @@ class Bench:
                     )
                 )
             self.run("noise_wave", "surge-sil run noise_wave 50 s, multi-process", noise_wave)
-            self.run(
-                "nominal",
-                "surge-sil run nominal 10 s pid_pso, multi-process",
-                ["--scenario", "nominal", "--controller", "pid_pso", "--duration", f"{NOMINAL_S:g}"],
-            )
+            self.run("nominal", "surge-sil run nominal 10 s pid_pso, multi-process", nominal)
             self.run("compose", "surge-sil run noise_wave 50 s --compose", [*noise_wave, "--compose"])
             self.run(
                 "affinity_off",
@@ -617,6 +628,10 @@ class Bench:
                 + (f"{NOISE_WAVE_S / wall:.1f}x real time")
             )
             rows.append([f"{label}, noise_wave 50 s", text, "-", ""])
+        cold = [f for f in self.runs["cold"] if f and f.startup_s is not None]
+        if cold:
+            name = "start-up, sampled-system cache cold (nominal 10 s, once)"
+            rows.append([name, f"{cold[0].startup_s:.2f} s (whole run {cold[0].wall_s:.2f} s)", "-", ""])
         jitter = [f.jitter_us["p50"] for f in self.runs["realtime"] if f and f.jitter_us]
         if jitter:
             rows.append(["real time: step-period jitter p50", f"{statistics.median(jitter):.0f} us", "-", ""])
@@ -660,6 +675,8 @@ def main() -> None:
     if not args.no_compile:
         print(compile_package(), flush=True)
     with tempfile.TemporaryDirectory() as scratch:
+        # The nodes' sampled-system cache: the bench's own, cold at its first run, warm in the rounds.
+        base[CACHE_DIR_VARIABLE] = f"{scratch}/sampled_cache"
         bench = Bench(args, base, ring_env, scratch)
         bench.measure()
         bench.table()
