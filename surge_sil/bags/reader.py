@@ -146,6 +146,8 @@ class _GenericDecoder:
 
     def field_problem(self, field_path: str) -> str | None:
         """Why ``field_path`` is not a numeric scalar field of the type (None when it is)."""
+        from rosbags.interfaces import Nodetype
+
         msgtype = self.msgtype
         parts = field_path.split(".")
         for position, part in enumerate(parts):
@@ -154,13 +156,13 @@ class _GenericDecoder:
                 return f"has no field '{field_path}'"
             kind, detail = fields[part]
             last = position == len(parts) - 1
-            if kind == 2:  # nested message (rosbags Nodetype.NAME)
+            if kind == Nodetype.NAME:  # a nested message
                 if last:
                     return f"field '{field_path}' is a {detail} message, not a number"
                 msgtype = detail
             elif not last:
                 return f"has no field '{field_path}'"
-            elif kind != 1:  # array or sequence
+            elif kind != Nodetype.BASE:  # array or sequence
                 return f"field '{field_path}' is an array, not a number; name one element's scalar field"
             elif detail[0] not in _NUMERIC:
                 return f"field '{field_path}' is a {detail[0]}, not a number"
@@ -187,15 +189,17 @@ def _unrolled_fields(msgtype: str, fielddefs: dict[str, Any], known: dict[str, i
 
 
 def _unrolled_node(node: tuple, fielddefs: dict[str, Any], known: dict[str, int], depth: int) -> int:
+    from rosbags.interfaces import Nodetype  # a rosbags type store is what built ``fielddefs``
+
     kind, detail = node
-    if kind == 2:  # nested message (rosbags Nodetype.NAME)
+    if kind == Nodetype.NAME:  # a nested message
         return _unrolled_fields(detail, fielddefs, known, depth + 1)
-    if kind == 3:  # fixed array (Nodetype.ARRAY): numbers are read at once, anything else element by element
+    if kind == Nodetype.ARRAY:  # numbers are read at once, anything else element by element
         element, count = detail
-        if element[0] == 1 and element[1][0] in _NUMERIC:
+        if element[0] == Nodetype.BASE and element[1][0] in _NUMERIC:
             return 1
         return count * _unrolled_node(element, fielddefs, known, depth)
-    if kind == 4:  # sequence (Nodetype.SEQUENCE): its length is the payload's, so bounded by the bytes read
+    if kind == Nodetype.SEQUENCE:  # its length is the payload's, so bounded by the bytes read
         return _unrolled_node(detail[0], fielddefs, known, depth)
     return 1
 
