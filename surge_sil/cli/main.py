@@ -53,5 +53,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{name}: interrupted", file=sys.stderr)
         return ExitCode.INTERRUPTED
+    except MemoryError as error:  # every input is capped; what still does not fit is asked for at once
+        detail = str(error).split(" for an array")[0]
+        why = f"out of memory ({detail})" if detail else "out of memory"
+        print(f"{name}: error: {why}: ask for less at once (a shorter run, fewer runs)", file=sys.stderr)
+        return ExitCode.USAGE
     except BrokenPipeError:
         return ExitCode.OK

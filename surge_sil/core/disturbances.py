@@ -8,6 +8,9 @@ from surge_sil.core.config import WaveConfig
 
 #: Extra seed word so a JONSWAP sea's phases never share a stream with the sensor noise of the same seed.
 WAVE_STREAM = 0x57A7E
+#: A sea of many components is summed over at most this many (time, component) pairs at a time (~128 MB
+#: of phases): memory stays bounded however long the run; below it the arithmetic is one block, as it was.
+WAVE_BLOCK_ELEMENTS = 2**24
 
 
 class Wave:
@@ -36,6 +39,14 @@ class Wave:
             return np.zeros_like(t)
         if self._amplitudes.size == 1:
             return self._amplitudes[0] * np.sin(2 * np.pi * self._frequencies[0] * t + self._phases[0])
+        rows = max(1, WAVE_BLOCK_ELEMENTS // self._amplitudes.size)
+        if t.size <= rows:
+            return self._harmonics(t)
+        flat = t.reshape(-1)  # times x components at a time would not fit: a block of times at a time
+        blocks = [self._harmonics(flat[start : start + rows]) for start in range(0, flat.size, rows)]
+        return np.concatenate(blocks).reshape(t.shape)
+
+    def _harmonics(self, t: np.ndarray) -> np.ndarray:
         phase = 2 * np.pi * np.multiply.outer(t, self._frequencies) + self._phases
         return np.sin(phase) @ self._amplitudes
 

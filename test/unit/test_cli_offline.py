@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import io
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -117,6 +119,26 @@ def test_a_save_larger_than_the_sample_cap_in_all_is_refused_before_any_run(tmp_
     done = surge_sil("simulate", *args)
     assert done.returncode == 2 and not target.exists()
     assert "--save would hold 12001200 samples of each signal" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_a_run_that_does_not_fit_in_memory_is_one_line_not_a_traceback():
+    """Within every cap a machine can still run short of memory: here, 1 GB of address space."""
+    import resource
+
+    def limit_memory() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (10**9, 10**9))
+
+    done = subprocess.run(
+        [sys.executable, "-m", "surge_sil.cli", "simulate", "--scenario", "nominal", "--duration", "49999"],
+        capture_output=True,
+        text=True,
+        preexec_fn=limit_memory,  # noqa: PLW1509 - no threads yet in this child
+        check=False,
+        timeout=120,
+    )
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert "error: out of memory (Unable to allocate" in done.stderr and "Traceback" not in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
 
 

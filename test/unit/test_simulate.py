@@ -95,6 +95,26 @@ def test_jonswap_sea_is_seeded_and_scaled(config):
     assert 2 * a.std() == pytest.approx(jonswap.jonswap_hs_force, rel=0.15)
 
 
+def test_a_long_sea_of_many_components_is_summed_in_bounded_memory(config, monkeypatch):
+    """Times x components at once was 61 GiB for 1024 components over 40,000 s (a MemoryError)."""
+    import tracemalloc
+
+    from surge_sil.core import disturbances
+
+    jonswap = dataclasses.replace(config.scenario("wave").wave, model="jonswap", jonswap_components=64)
+    t = np.arange(200_001) * 0.005
+    whole = Wave(jonswap, 1).values(t)  # 12.8 M pairs: below the block size, one block as before
+    monkeypatch.setattr(disturbances, "WAVE_BLOCK_ELEMENTS", 2**18)
+    tracemalloc.start()
+    blocked = Wave(jonswap, 1).values(t)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 16 * 2**20, peak  # whole, the phases and their sines alone take 2 x 102 MB
+    assert np.allclose(blocked, whole, rtol=0, atol=1e-12) and blocked.shape == whole.shape
+    grid = t[:2000].reshape(2, 1000)  # a batch of runs keeps its shape
+    assert Wave(jonswap, 1).values(grid).shape == (2, 1000)
+
+
 @pytest.mark.parametrize("preset", PRESETS)
 def test_lifted_solver_equals_sample_by_sample_stepping(config, preset):
     result = simulate(config, "noise_wave", preset, mode="sampled", seed=11)
