@@ -71,7 +71,8 @@ class SampledCache:
             return StateSpace(*stored, dt)
         result = sample(system, dt, method)
         matrices = (result.a, result.b, result.c, result.d)
-        if all(m.dtype == np.float64 for m in matrices):
+        small = sum(m.nbytes for m in matrices) <= MAX_ENTRY_BYTES // 2  # else it could never be read back
+        if small and all(m.dtype == np.float64 for m in matrices):
             self._store(path, key, matrices)
         return result
 
