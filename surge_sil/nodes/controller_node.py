@@ -173,6 +173,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
             self.law = None
             self.io.release()
             return self._refuse("configure", error)
+        self._fill_sampled_cache(self.law.method)
         self.publisher = self.create_publisher(self.io.command_message_type(), TOPIC_THRUST_CMD, BENCH_QOS)
         self.join = StampJoin([TOPIC_REFERENCE, TOPIC_MEASURED_SPEED])
         self.open_when_matched([self.publisher], self.expected_readers, self._listen)
@@ -327,6 +328,20 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         else:
             raise UnknownNameError("controller", name, [*self.config.controllers, CUSTOM])
         return discretize(design(spec, self.config.plant), self.grid.dt, method)
+
+    def _fill_sampled_cache(self, method: str) -> None:
+        """Sample the other presets too (~1 ms each) once scipy is imported anyway (a cache miss).
+
+        The next runs of this machine (``--controller all``, a campaign) then start without scipy.
+        """
+        if "scipy.linalg" not in sys.modules:
+            return
+        for name, spec in self.config.controllers.items():
+            if name != self.law.name:
+                try:
+                    discretize(design(spec, self.config.plant), self.grid.dt, method)
+                except SurgeSilError:
+                    pass  # validate_designs refused it already, or it cannot be sampled: not cached
 
     def describe(self) -> str:
         """'name (law, method): params' of the running law."""

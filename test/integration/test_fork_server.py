@@ -17,8 +17,10 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import run_surge_sil
 
-from surge_sil.core.config import default_config_files
+from surge_sil.core.config import default_config_files, load_config
+from surge_sil.core.sampled_cache import CACHE_DIR_VARIABLE, FORMAT
 from surge_sil.graph.launcher import fastdds_profile, node_environment, start_fork_server
 from surge_sil.graph.processes import alive, node_command, proc_stat
 from surge_sil.nodes.registry import node_entry
@@ -104,3 +106,23 @@ def test_a_sigkilled_surge_sil_run_takes_its_nodes_with_it_and_the_bag_is_closed
         time.sleep(0.05)
     assert not [pid for pid in nodes if alive(pid)], "nodes outlived their SIGKILLed launcher"
     assert (bag / "metadata.yaml").is_file()  # the recorder stopped cleanly and closed the bag
+
+
+def test_a_first_run_with_a_cold_cache_fills_it_for_every_preset_and_the_next_imports_no_scipy(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """A machine's first run samples the plant and every preset (the controller, once scipy is in).
+
+    So `--controller all` and a campaign are warm after their first run: no node imports scipy again.
+    """
+    cache = tmp_path / "cache"
+    env = {**ros_env, CACHE_DIR_VARIABLE: str(cache)}
+    args = ("run", "--scenario", "nominal", "--duration", "0.5", "--controller")
+    first = run_surge_sil(*args, "mrc", "--bag", str(tmp_path / "first"), env=env)
+    assert first.returncode == 0, first.stderr
+    stored = {path: path.stat().st_mtime_ns for path in (cache / FORMAT).glob("*.bin")}
+    assert len(stored) == 1 + len(load_config().controllers)  # the plant and every preset (Tustin)
+    later = run_surge_sil(*args, "pid_woa", "--bag", str(tmp_path / "later"), env=env, timeout=120)
+    assert later.returncode == 0, later.stderr
+    again = {path: path.stat().st_mtime_ns for path in (cache / FORMAT).glob("*.bin")}
+    assert again == stored  # every system served from its file: none computed (and rewritten) again
