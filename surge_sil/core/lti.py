@@ -21,6 +21,7 @@ __all__ = [
     "Sampler",
     "StateSpace",
     "sample_system",
+    "sampled_store",
     "tf2ss",
     "use_sampled_cache",
 ]
@@ -97,6 +98,11 @@ def use_sampled_cache(cache: SampledStore | None) -> None:
     """
     global _cache
     _cache = cache
+
+
+def sampled_store() -> SampledStore | None:
+    """The store ``use_sampled_cache`` set in this process (None: none)."""
+    return _cache
 
 
 def sample_system(system: StateSpace, dt: float, method: str = "zoh") -> StateSpace:

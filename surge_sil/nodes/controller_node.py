@@ -43,6 +43,7 @@ from surge_sil.core.controllers import (
     law_parameters,
 )
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
+from surge_sil.core.lti import sampled_store
 from surge_sil.core.safety import Command
 from surge_sil.interface import TOPIC_CLOCK, TOPIC_MEASURED_SPEED, TOPIC_REFERENCE, TOPIC_THRUST_CMD
 from surge_sil.nodes._rclpy_compat import destroy_lifecycle_state_machine
@@ -334,7 +335,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
 
         The next runs of this machine (``--controller all``, a campaign) then start without scipy.
         """
-        if "scipy.linalg" not in sys.modules:
+        if sampled_store() is None or "scipy.linalg" not in sys.modules:
             return
         for name, spec in self.config.controllers.items():
             if name != self.law.name:
