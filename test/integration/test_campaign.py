@@ -63,6 +63,29 @@ def domain_processes() -> list[int]:
     return found
 
 
+def described(pids: list[int]) -> str:
+    """What each process is (state, parent, command line): a leftover says who left it."""
+    lines = []
+    for pid in pids:
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            command = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            lines.append(f"{pid}: gone")
+            continue
+        state, parent = stat.rsplit(")", 1)[1].split()[:2]
+        lines.append(
+            f"{pid} ({stat[stat.index('(') + 1 : stat.rindex(')')]}) {state} ppid {parent}: {command[:160]}"
+        )
+    return "\n".join(lines)
+
+
+def assert_no_campaign_processes() -> None:
+    """No campaign child, fork server or node outlives its campaign (named one by one if one does)."""
+    left = domain_processes()
+    assert left == [], described(left)
+
+
 def campaign(
     surge_sil: Callable[..., subprocess.CompletedProcess[str]], *argv: str, timeout: float = 400
 ) -> subprocess.CompletedProcess[str]:
@@ -137,7 +160,7 @@ def test_matrix_with_two_jobs_gives_a_bag_and_a_junit_case_per_run_in_parity_wit
     )
     low, high = map(int, campaign_domains().split("-"))
     assert {run["domain"] for run in runs.values()} <= set(range(low, high + 1))
-    assert domain_processes() == []
+    assert_no_campaign_processes()
     # one warm worker per slot (--jobs 2) ran all of its slot's runs, each slot in a domain of its own
     attempts = [json.loads((out / "_runs" / name / "attempt1" / "result.json").read_text()) for name in names]
     assert len({attempt["worker"] for attempt in attempts}) == 2
@@ -298,7 +321,7 @@ def test_a_killed_node_is_retried_and_a_rerun_runs_nothing(tmp_path: Path, surge
     assert [run["status"] for run in runs.values()] == ["ok", "ok"]
     assert len(runs["nominal/mrc/seed0"]["attempts"]) == 1 and runs["nominal/mrc/seed1"]["attempts"] == []
     assert runs["nominal/mrc/seed0"]["metrics"] == runs["nominal/mrc/seed1"]["metrics"]
-    assert domain_processes() == []
+    assert_no_campaign_processes()
     rerun = campaign(surge_sil, *argv)
     assert rerun.returncode == 0, rerun.stderr
     assert "2 of 2 runs already complete" in rerun.stderr and "(0 run now)" in rerun.stderr
@@ -325,7 +348,7 @@ def test_a_killed_worker_fails_its_attempt_and_a_new_worker_runs_the_retry(tmp_p
     retry = json.loads((out / "_runs" / "nominal" / "mrc" / "seed0" / "attempt2" / "result.json").read_text())
     assert retry["worker"] != killed[0]
     assert runs["nominal/mrc/seed0"]["metrics"] == runs["nominal/mrc/seed1"]["metrics"]
-    assert domain_processes() == []
+    assert_no_campaign_processes()
 
 
 @pytest.mark.timeout(300)
@@ -341,7 +364,7 @@ def test_ctrl_c_stops_every_run_finalises_the_bags_and_exits_130(tmp_path: Path)
         assert (out / cell / "metadata.yaml").is_file(), cell  # the recorder finalised what it had
     assert {run["status"] for run in runs_of(out).values()} == {"interrupted"}
     assert len(junit_cases(out)) == 2
-    assert domain_processes() == []
+    assert_no_campaign_processes()
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
