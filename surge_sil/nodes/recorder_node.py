@@ -318,7 +318,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 0
     except (SurgeSilError, ParameterException) as error:  # rclpy's: a start-up value of the wrong type
-        print(f"recorder_node: {error}", file=sys.stderr)
+        print(f"recorder_node: error: {error}", file=sys.stderr)  # as every node and command says it
         rclpy.try_shutdown()
         return getattr(error, "exit_code", RecorderParameterError.exit_code)
     # Raw messages straight from an rcl wait set, woken once per 20 ms batch: the recorder is off the

@@ -359,7 +359,7 @@ def test_existing_bag_path_is_refused_in_one_line(tmp_path: Path, processes: Pro
     recorder = processes.recorder(tmp_path / "taken")
     assert recorder.wait(timeout=20) == 6
     assert recorder.stdout.read().strip() == (
-        f"recorder_node: bag '{tmp_path / 'taken'}' exists already; refusing to overwrite it "
+        f"recorder_node: error: bag '{tmp_path / 'taken'}' exists already; refusing to overwrite it "
         "(choose another --bag path)"
     )
     assert list((tmp_path / "taken").iterdir()) == []
@@ -371,13 +371,16 @@ def test_existing_bag_path_is_refused_in_one_line(tmp_path: Path, processes: Pro
     [
         (
             ["controller_params:=not json"],
-            "recorder_node: 'controller_params' must be JSON text: Expecting value",
+            "recorder_node: error: 'controller_params' must be JSON text: Expecting value",
         ),
         (
             ["topics:=[/surge/reference,/odom]"],
-            "recorder_node: no known message type for /odom; set 'topic_types'",
+            "recorder_node: error: no known message type for /odom; set 'topic_types'",
         ),
-        (["expected_samples:=10001"], "recorder_node: 'expected_samples' needs the sample period 'dt'"),
+        (
+            ["expected_samples:=10001"],
+            "recorder_node: error: 'expected_samples' needs the sample period 'dt'",
+        ),
     ],
     ids=["bad-json", "unknown-topic", "samples-without-dt"],
 )
