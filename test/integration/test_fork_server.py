@@ -21,6 +21,7 @@ from conftest import run_surge_sil
 
 from surge_sil.core.config import default_config_files, load_config
 from surge_sil.core.sampled_cache import CACHE_DIR_VARIABLE, FORMAT
+from surge_sil.errors import ExitCode
 from surge_sil.graph.launcher import fastdds_profile, node_environment, start_fork_server
 from surge_sil.graph.processes import alive, node_command, proc_stat
 from surge_sil.nodes.registry import node_entry
@@ -34,18 +35,20 @@ def _parent(pid: int) -> int:
 
 
 @pytest.mark.timeout(60)
-def test_forked_nodes_are_children_with_their_executables_names_logs_and_exit_codes(node_processes) -> None:
+def test_forked_nodes_are_children_with_their_executables_names_logs_and_exit_codes(
+    node_processes, tmp_path: Path
+) -> None:
     files = [item for path in default_config_files() for item in ("--params-file", str(path))]
     sensor = [*node_command("sensor_node"), "--ros-args", *files]
-    bad_wave = [*node_command("wave_node"), "--ros-args", *files, "-p", "lookahead:=-1"]
-    modules = [node_entry(name).module for name in ("sensor_node", "wave_node")]
-    server = start_fork_server(["sensor_node", "wave_node"])
+    bad_recorder = [*node_command("recorder_node"), "--ros-args", *files, "-p", f"bag_path:={tmp_path}"]
+    modules = [node_entry(name).module for name in ("sensor_node", "recorder_node")]
+    server = start_fork_server(["sensor_node", "recorder_node"])
     assert server is not None and server.env == node_environment(os.environ, fastdds_profile())
     with server:
         running = node_processes.fork("sensor_node", modules[0], sensor, server)
-        failing = node_processes.fork("wave_node", modules[1], bad_wave, server)  # the twin forks it
+        failing = node_processes.fork("recorder_node", modules[1], bad_recorder, server)  # the twin forks it
         twins = _children(server.process.pid)
-    assert len(twins) == 1  # the twin that imported wave_node while the server imported sensor_node
+    assert len(twins) == 1  # the twin that imported recorder_node while the server imported sensor_node
     assert not Path(f"/proc/{server.process.pid}").exists()  # closed: gone, the nodes run on
     assert not alive(twins[0])  # and its twin with it
 
@@ -61,9 +64,9 @@ def test_forked_nodes_are_children_with_their_executables_names_logs_and_exit_co
     assert shown == [arg.encode() for arg in sensor]
     assert os.environ["ROS_DOMAIN_ID"].encode() in Path(f"/proc/{pid}/environ").read_bytes()
 
-    assert failing.process.wait(timeout=30) == 7
+    assert failing.process.wait(timeout=30) == ExitCode.OUTPUT_EXISTS
     last = failing.log_path.read_text().strip().splitlines()[-1]
-    assert last.startswith("wave_node: error:") and "lookahead" in last
+    assert last.startswith("recorder_node: error:") and "exists already" in last
     running.process.send_signal(signal.SIGINT)
     assert running.process.wait(timeout=10) == 0
     assert "Traceback" not in running.log_path.read_text()
