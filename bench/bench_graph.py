@@ -472,13 +472,8 @@ class Bench:
             f"sampled-system cache: a new one in {self.env[CACHE_DIR_VARIABLE]} (load average "
             f"{os.getloadavg()[0]:.1f})"
         )
+        # Its controller samples every preset on its miss, so the rounds' mrc runs find the cache warm too.
         self.run("cold", "surge-sil run nominal 10 s pid_pso, cache cold (a machine's first run)", nominal)
-        self.run(
-            "cold",
-            "surge-sil run noise_wave 1 s (fills the cache for mrc; not a figure)",
-            [*noise_wave, "--duration", "1"],
-        )
-        self.runs["cold"].pop()
         for number in range(1, args.runs + 1):
             self.say(f"round {number} of {args.runs} (load average {os.getloadavg()[0]:.1f})")
             self.rings["os"].append(
