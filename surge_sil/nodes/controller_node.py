@@ -328,6 +328,9 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
             spec = self.config.controllers[name]
         else:
             raise UnknownNameError("controller", name, [*self.config.controllers, CUSTOM])
+        return self._discretized(spec, method)
+
+    def _discretized(self, spec: ControllerSpec, method: str) -> DiscreteController:
         return discretize(design(spec, self.config.plant), self.grid.dt, method)
 
     def _fill_sampled_cache(self, method: str) -> None:
@@ -340,7 +343,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         for name, spec in self.config.controllers.items():
             if name != self.law.name:
                 try:
-                    discretize(design(spec, self.config.plant), self.grid.dt, method)
+                    self._discretized(spec, method)
                 except SurgeSilError:
                     pass  # validate_designs refused it already, or it cannot be sampled: not cached
 
