@@ -20,6 +20,7 @@ __all__ = [
     "SampledStore",
     "Sampler",
     "StateSpace",
+    "prepare_sampling",
     "sample_system",
     "sampled_store",
     "tf2ss",
@@ -103,6 +104,14 @@ def use_sampled_cache(cache: SampledStore | None) -> None:
 def sampled_store() -> SampledStore | None:
     """The store ``use_sampled_cache`` set in this process (None: none)."""
     return _cache
+
+
+def prepare_sampling() -> None:
+    """Import what computing a sampling needs now, so that no later ``sample_system`` waits for it.
+
+    A cache hit needs no scipy; a miss imports ``scipy.linalg`` (~0.25 s of CPU) where it happens.
+    """
+    import scipy.linalg  # noqa: F401
 
 
 def sample_system(system: StateSpace, dt: float, method: str = "zoh") -> StateSpace:

@@ -43,7 +43,7 @@ from surge_sil.core.controllers import (
     law_parameters,
 )
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
-from surge_sil.core.lti import sampled_store
+from surge_sil.core.lti import prepare_sampling, sampled_store
 from surge_sil.core.safety import Command
 from surge_sil.interface import TOPIC_CLOCK, TOPIC_MEASURED_SPEED, TOPIC_REFERENCE, TOPIC_THRUST_CMD
 from surge_sil.nodes._rclpy_compat import destroy_lifecycle_state_machine
@@ -174,6 +174,11 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
             self.law = None
             self.io.release()
             return self._refuse("configure", error)
+        if not self.reference_lookahead:
+            # On wall-clock pacing a live change of law (a new preset or gains) must take milliseconds,
+            # not a scipy import: that stalled the loop and tripped the watchdog. Only lockstep sends
+            # references ahead, and there a stall pauses the run, which its stamp-based watchdog never sees.
+            prepare_sampling()
         self._fill_sampled_cache(self.law.method)
         self.publisher = self.create_publisher(self.io.command_message_type(), TOPIC_THRUST_CMD, BENCH_QOS)
         self.join = StampJoin([TOPIC_REFERENCE, TOPIC_MEASURED_SPEED])

@@ -129,3 +129,29 @@ def test_a_first_run_with_a_cold_cache_fills_it_for_every_preset_and_the_next_im
     assert later.returncode == 0, later.stderr
     again = {path: path.stat().st_mtime_ns for path in (cache / FORMAT).glob("*.bin")}
     assert again == stored  # every system served from its file: none computed (and rewritten) again
+
+
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize(("lookahead", "scipy_expected"), [(0, True), (400, False)])
+def test_a_wall_clock_controller_has_scipy_before_its_run_a_lockstep_one_only_on_a_miss(
+    node_processes, tmp_path: Path, ros_env: dict[str, str], lookahead: int, scipy_expected: bool
+) -> None:
+    """On wall-clock pacing scipy is in before the run; in lockstep a warm cache keeps it out.
+
+    A live change of law must not wait for scipy's import: that stalled the loop and tripped the watchdog.
+    """
+    cache = tmp_path / "cache"
+    env = {**ros_env, CACHE_DIR_VARIABLE: str(cache)}
+    warm = run_surge_sil(
+        "run", "--scenario", "nominal", "--duration", "0.2", "--bag", str(tmp_path / "b"), env=env
+    )
+    assert warm.returncode == 0, warm.stderr  # every preset is in the cache now
+    files = [item for path in default_config_files() for item in ("--params-file", str(path))]
+    argv = [*node_command("controller_node"), "--ros-args", *files, "-p", f"reference_lookahead:={lookahead}"]
+    node = node_processes.start("controller_node", argv, env=env)
+    deadline = time.monotonic() + 30
+    while "controller mrc" not in node.log_path.read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)  # configured: its law is built
+    assert "controller mrc" in node.log_path.read_text(), node.log_path.read_text()
+    mapped = Path(f"/proc/{node.process.pid}/maps").read_text()
+    assert ("scipy/linalg" in mapped) is scipy_expected
