@@ -47,7 +47,7 @@ from surge_sil.core.lti import prepare_sampling, sampled_store
 from surge_sil.core.safety import Command
 from surge_sil.interface import TOPIC_CLOCK, TOPIC_MEASURED_SPEED, TOPIC_REFERENCE, TOPIC_THRUST_CMD
 from surge_sil.nodes._rclpy_compat import destroy_lifecycle_state_machine
-from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
+from surge_sil.nodes.base import STOP_ACK_TIMEOUT_S, BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.controller_io import ControllerIO
 from surge_sil.nodes.parameters import (
     NodeFailure,
@@ -215,6 +215,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         """From any state: 0 N once if active, release everything, end the process (exit 0)."""
         if self.state_label == "active":
             self._publish_zero()
+            self.wait_for_acks(STOP_ACK_TIMEOUT_S)  # _release destroys the publisher: the 0 N must be out
         self._release()
         self.state_label = "finalized"
         self.get_logger().info(f"shut down from {state.label}")
