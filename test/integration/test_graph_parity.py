@@ -6,8 +6,9 @@ multi-process one (and the multi-process bag in parity), so six multi-process ru
 minutes of start-up to the 4-minute budget without testing anything more.
 
 The run uses the committed example bags' scenario and seed, so it also checks that every message of
-every preset (topic, log time, publish time, payload bytes) is still exactly what bags/ holds: a
-refactoring of the shell may change structure, never one byte the graph publishes.
+every preset (topic, log time, publish time, payload bytes) is still what bags/ holds: a refactoring of
+the shell may change structure, never one byte the graph publishes (on another CPU family than bags/'s,
+a value may differ in its last bits, see FOREIGN_CPU_REL).
 """
 
 from __future__ import annotations
@@ -115,10 +116,36 @@ def raw_messages(bag: Path) -> list[tuple[str, int, int, bytes]]:
     return sorted(found, key=lambda item: (item[0], item[1]))
 
 
+#: Where a payload is not the committed one byte for byte, its x value (the first of the six float64 that
+#: end every stamped bench message) may differ by this much of the topic's range, and nothing else may.
+#: OpenBLAS picks its kernels by CPU, so the designs and steps differ in the last bits between CPU
+#: families: bags/ was recorded where AVX-512 kernels ran; on an AVX2 AMD EPYC (2026-12-17) 19-27 k of
+#: each preset's 60,006 payloads differed, by at most 1.4e-14 of the range. A real change moves ~1e-6.
+FOREIGN_CPU_REL = 1e-12
+X_FIELD = slice(-48, -40)
+
+
+def x_value(payload: bytes) -> float:
+    """linear.x / force.x of a stamped bench message (the first of its last six float64)."""
+    return float(np.frombuffer(payload[X_FIELD], "<f8")[0])
+
+
 @pytest.mark.parametrize("preset", PRESETS)
 def test_lockstep_bag_equals_committed_bag(composed_run: tuple[Path, dict], preset: str) -> None:
     root, _ = composed_run
     recorded, committed = raw_messages(root / preset), raw_messages(COMMITTED_BAGS / preset)
     assert len(recorded) == len(committed) == 60_006
-    mismatches = [(a[:3], b[:3]) for a, b in zip(recorded, committed, strict=True) if a != b]
+    mismatches = [(a[:3], b[:3]) for a, b in zip(recorded, committed, strict=True) if a[:3] != b[:3]]
     assert not mismatches, f"{len(mismatches)} messages differ from bags/{preset}, first: {mismatches[0]}"
+    ranges: dict[str, float] = {}
+    for topic in {m[0] for m in committed if m[0] != "/clock"}:
+        ranges[topic] = float(np.ptp([x_value(m[3]) for m in committed if m[0] == topic])) or 1.0
+    for (topic, log_time, _, ours), (_, _, _, theirs) in zip(recorded, committed, strict=True):
+        if ours == theirs:
+            continue
+        where = f"bags/{preset} {topic} at {log_time} ns"
+        assert topic in ranges, f"{where}: payload differs"
+        outside_x = (ours[: X_FIELD.start], ours[X_FIELD.stop :])
+        assert outside_x == (theirs[: X_FIELD.start], theirs[X_FIELD.stop :]), f"{where}: payload differs"
+        error = abs(x_value(ours) - x_value(theirs)) / ranges[topic]
+        assert error <= FOREIGN_CPU_REL, f"{where}: x differs by {error:.2e} of the range"
