@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import signal
 import subprocess
 import sys
 from collections.abc import Callable, Iterator, Mapping
@@ -143,6 +144,15 @@ def fastdds_segments() -> set[str]:
 def shm_segments() -> Callable[[], set[str]]:
     """The ``fastdds_segments`` scan: what a participant that is not destroyed leaves in /dev/shm."""
     return fastdds_segments
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` of a child a test Ctrl-Cs: SIGINT at its default, as in a terminal.
+
+    A shell's ``cmd &`` (a suite started in the background) starts every process with SIGINT ignored,
+    and Python then installs no KeyboardInterrupt handler: the signal would do nothing.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def run_surge_sil(

@@ -18,7 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from conftest import DOMAINS_VARIABLE, processes_in_domain
+from conftest import DOMAINS_VARIABLE, default_sigint, processes_in_domain
 
 from surge_sil.cli import main
 from surge_sil.core.config import load_config
@@ -279,7 +279,9 @@ def interrupted_campaign(
     command = [sys.executable, "-m", "surge_sil.cli", "campaign", *argv]
     command += ["--domains", campaign_domains(), "--progress", "lines"]
     out = Path(argv[argv.index("--out") + 1])
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint
+    )
     try:
         for cell in cells:
             _wait_for_loop(out, cell)

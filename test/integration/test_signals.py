@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 import rclpy
-from conftest import next_domain_id
+from conftest import default_sigint, next_domain_id
 from rosbags.rosbag2 import Reader
 
 pytestmark = pytest.mark.integration
@@ -52,13 +52,9 @@ class Started:
     started: float = field(default_factory=time.monotonic)
 
 
-def _default_sigint() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_DFL)  # a shell's `cmd &` would start it ignored
-
-
 def _default_sigint_niced() -> None:
     """For the CPU burners (tune, reproduce, simulate): they run beside the nodes whose stop is timed."""
-    _default_sigint()
+    default_sigint()
     os.nice(10)
 
 
@@ -207,7 +203,7 @@ def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Star
             "ROS_DOMAIN_ID": str(domain if domain is not None else next_domain_id()),
         }
         log = work / f"{name.replace(' ', '_')}.log"
-        preexec = _default_sigint_niced if options.get("cpu_s") else _default_sigint
+        preexec = _default_sigint_niced if options.get("cpu_s") else default_sigint
         with log.open("w") as out:
             process = subprocess.Popen(
                 command,

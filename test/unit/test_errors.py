@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+from conftest import default_sigint
+
 import surge_sil
 from surge_sil.errors import EXIT_CODE_MEANINGS, ExitCode, SurgeSilError, exit_code_table
 
@@ -61,9 +63,14 @@ def test_sigint_ends_the_cli_with_the_interrupted_code() -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=default_sigint,
     )
-    time.sleep(3.0)  # past the imports, into the simulations
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
+    try:
+        time.sleep(3.0)  # past the imports, into the simulations
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+    finally:  # never leave 100,000 simulations running behind the suite
+        process.kill()
+        process.wait()
     assert process.returncode == ExitCode.INTERRUPTED == 130
     assert stderr.strip() == "surge-sil reproduce: interrupted"
