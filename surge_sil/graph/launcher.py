@@ -632,7 +632,7 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
         for name in spec.nodes:
             entry = node_entry(name)
             nodes.append(getattr(importlib.import_module(entry.module), entry.node_class)(context=context))
-        local = LocalNodes(nodes, Spinner(nodes))
+        local = LocalNodes(nodes, Spinner(nodes, intra_process=True))
         try:
             failure = supervise(local, _roles(spec))
         finally:

@@ -1,9 +1,10 @@
 """Every use of rclpy internals in one place, each pinned by test/unit/test_rclpy_compat.py.
 
 The bench's spin loop takes raw messages straight from an rcl wait set (no executor per message), a
-sim-time node drops the /clock reader of its TimeSource, and the lifecycle controller frees its state
-machine when it is destroyed. rclpy offers no public API for these; these helpers are the only code that
-reaches past it, so an rclpy upgrade breaks here and in that test first.
+sim-time node drops the /clock reader of its TimeSource, the lifecycle controller frees its state
+machine when it is destroyed, and a composed run routes a publisher's ``publish`` in memory. rclpy
+offers no public API for these; these helpers are the only code that reaches past it, so an rclpy
+upgrade breaks here and in that test first.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any
 
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 
 __all__ = [
@@ -23,6 +25,8 @@ __all__ = [
     "raw_take",
     "rcl_error",
     "remove_time_source_clock_reader",
+    "route_publish",
+    "unroute_publish",
 ]
 
 #: What ``raw_take`` returns: (message or serialized bytes, message info dict), None when nothing is waiting.
@@ -71,3 +75,13 @@ def destroy_lifecycle_state_machine(node: Node) -> None:
     (~0.5 MB of RAM) then outlived it, one per controller_node run.
     """
     node._state_machine.destroy_when_not_in_use()
+
+
+def route_publish(publisher: Publisher, publish: Callable[[Any], None]) -> None:
+    """Make ``publisher.publish(msg)`` call ``publish`` (the nodes publish through the attribute)."""
+    publisher.publish = publish  # type: ignore[method-assign]
+
+
+def unroute_publish(publisher: Publisher) -> None:
+    """Undo ``route_publish``: ``publisher.publish`` is rclpy's again."""
+    publisher.__dict__.pop("publish", None)

@@ -26,6 +26,7 @@ from rclpy.signals import SignalHandlerOptions
 from surge_sil.errors import ExitCode, SurgeSilError
 from surge_sil.interface import NS_PER_S
 from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take, rcl_error
+from surge_sil.nodes.intra_process import LocalRoutes
 
 __all__ = [
     "FULL_POLL_NS",
@@ -50,6 +51,8 @@ FULL_POLL_NS = 1_000_000_000
 #: The longest single wait [ns]: a signal's Python handler runs only once the wait returns, so a stop
 #: request (SIGINT/SIGTERM) is acted on within this (the end of every run waits for its sources to stop).
 WAIT_LIMIT_NS = 10_000_000
+#: A drain with a budget looks at the time after this many in-process deliveries (composed nodes).
+IN_PROCESS_CHECK_EVERY = 64
 #: Longest a node may take from the end of its run (or a stop request) to its exit [s]; past it, every
 #: thread's stack goes to stderr and the process exits 1 instead of hanging (CI once: a node alive 30 s
 #: after SIGINT, with nothing in its log).
@@ -107,14 +110,23 @@ class Spinner:
     executor runs anyway. Nodes that define ``deadline_ns() -> int | None``
     (monotonic) get ``on_deadline(now_ns)`` when it is due; that is how timeouts, pacing and the
     real-time plant clock work without rclpy timers. The list of subscriptions is re-read after
-    deadlines and executor passes (where nodes create them), not on every message.
+    deadlines and executor passes (where nodes create them), not on every message. With
+    ``intra_process`` (composed nodes) messages between the nodes are handed over in memory
+    (surge_sil.nodes.intra_process); a drain then stops after WAIT_LIMIT_NS so the rest still gets its turn.
     """
 
     def __init__(
-        self, nodes: Sequence[Node], stops: StopRequests | None = None, *, batch_s: float = 0.0
+        self,
+        nodes: Sequence[Node],
+        stops: StopRequests | None = None,
+        *,
+        batch_s: float = 0.0,
+        intra_process: bool = False,
     ) -> None:
         self.nodes = list(nodes)
         self.stops = stops
+        # composed nodes: a message between two of them is handed over in memory (nodes.intra_process)
+        self.routes = LocalRoutes() if intra_process else None
         # > 0: sleep this long after each drain so messages arrive in batches (one wake-up per batch, not per
         # message); for a consumer off the critical path such as the recorder, never for the loop's nodes.
         self.batch_ns = int(batch_s * NS_PER_S)
@@ -131,23 +143,34 @@ class Spinner:
         self._next_full = 0
         self._look = False  # the next wait also watches the services
         self._request_waiting = False
+        self.unfinished = False  # the last drain ran out of its budget with messages still waiting
 
     def _refresh(self) -> None:
         self._stale = False
         subscriptions = [s for node in self.nodes for s in node.subscriptions]
         services = [s for node in self.nodes for s in node.services]
-        signature = tuple(id(s) for s in (*subscriptions, *services))
+        publishers = [p for node in self.nodes for p in node.publishers] if self.routes is not None else []
+        signature = tuple(id(s) for s in (*subscriptions, *services, *publishers))
         if signature == self._signature:
             return
         self._signature = signature
         self._subscriptions = [(s.handle, raw_take(s), s.callback) for s in subscriptions]
+        if self.routes is not None:
+            self.routes.route(publishers, subscriptions)
         self._services = services
         self._wait_set = new_wait_set(len(subscriptions), self.context, services=len(services))
 
-    def drain(self) -> int:
-        """Take and handle every message waiting on any subscription until none is left; returns the count."""
+    def drain(self, budget_ns: int | None = None) -> int:
+        """Take and handle every message waiting on any subscription until none is left; returns the count.
+
+        With ``budget_ns`` it returns once that long has passed with messages still waiting (``unfinished``):
+        composed nodes handing messages over in memory would otherwise run a whole lockstep run in one call.
+        """
         taken = 0
         progress = True
+        end = time.monotonic_ns() + budget_ns if budget_ns is not None else None
+        pending = self.routes.pending if self.routes is not None else ()
+        self.unfinished = False
         while progress:
             progress = False
             for _, take, callback in self._subscriptions:
@@ -157,6 +180,16 @@ class Spinner:
                     taken += 1
                     progress = True
                     info = take()
+            while pending:  # in-process deliveries, in publish order (their callbacks add more)
+                _, callback, payload = pending.popleft()
+                callback(payload)
+                taken += 1
+                progress = True
+                if not taken % IN_PROCESS_CHECK_EVERY and end is not None and time.monotonic_ns() >= end:
+                    break
+            if progress and end is not None and time.monotonic_ns() >= end:
+                self.unfinished = True
+                break
         return taken
 
     def _slow_path(self, rounds: int) -> None:
@@ -168,6 +201,8 @@ class Spinner:
             handler()
             if handler.exception() is not None:
                 raise handler.exception()
+            if self.routes is not None:  # e.g. a lifecycle transition that created subscriptions
+                self._refresh()
 
     def _deadlines(self, now: int) -> int:
         """Fire due node deadlines; return the earliest pending one."""
@@ -180,6 +215,8 @@ class Spinner:
             if deadline is not None and deadline <= now:
                 node.on_deadline(now)
                 self._stale = True
+                if self.routes is not None:  # a subscription it created is routed before anyone publishes
+                    self._refresh()
                 deadline = deadline_of()
             if deadline is not None:
                 earliest = min(earliest, deadline)
@@ -189,23 +226,29 @@ class Spinner:
         """One pass: drain messages, fire deadlines, poll services, then wait for the next message."""
         if self._stale:
             self._refresh()
-        self.drain()
+        self.drain(WAIT_LIMIT_NS)
         now = time.monotonic_ns()
         earliest = self._deadlines(now)
         if now >= self._next_slow:
             self._look = True
             self._next_slow = now + SLOW_POLL_NS
+            if self.routes is not None:  # a reader outside the process (or gone) changes a route's way
+                self.routes.recount()
         if self._request_waiting or now >= self._next_full:
             self._request_waiting = False
             self._slow_path(rounds=8)
             self._next_full = now + FULL_POLL_NS
             self._stale = True  # a service callback may have created subscriptions
-        if self._stale:
+        if self._stale or (self.routes is not None and self.routes.pending):
             self._refresh()
-            self.drain()
+            self.drain(WAIT_LIMIT_NS)
         if self.batch_ns:
             time.sleep(self.batch_ns / NS_PER_S)
-            self.drain()
+            self.drain(WAIT_LIMIT_NS)
+        if self.unfinished:  # messages are waiting: no wait, only the look for services when it is due
+            if self._look:
+                self._wait(0)
+            return
         now = time.monotonic_ns()
         timeout = min(earliest, self._next_slow, self._next_full, now + WAIT_LIMIT_NS) - now
         if timeout > 0:
@@ -248,7 +291,7 @@ class Spinner:
         while time.monotonic() < end and time.monotonic() - last < quiet_s:
             if self._stale:
                 self._refresh()
-            if self.drain():
+            if self.drain(max(0, int((end - time.monotonic()) * NS_PER_S))):
                 last = time.monotonic()
                 continue
             if not self._subscriptions:
@@ -260,7 +303,9 @@ class Spinner:
             wait_set.wait(int(quiet_s * NS_PER_S / 4))
 
     def shutdown(self) -> None:
-        """Release the executor (the nodes stay alive for their owner to destroy)."""
+        """Release the executor and the in-process routes (the nodes stay for their owner to destroy)."""
+        if self.routes is not None:
+            self.routes.clear()
         self.executor.shutdown(timeout_sec=0.0)
 
 

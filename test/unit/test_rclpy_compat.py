@@ -14,7 +14,13 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from surge_sil.interface import StampedCodec  # noqa: E402
-from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take, remove_time_source_clock_reader  # noqa: E402
+from surge_sil.nodes._rclpy_compat import (  # noqa: E402
+    new_wait_set,
+    raw_take,
+    remove_time_source_clock_reader,
+    route_publish,
+    unroute_publish,
+)
 from surge_sil.nodes.wire import BENCH_QOS  # noqa: E402
 
 
@@ -141,3 +147,21 @@ def test_a_lifecycle_node_keeps_its_participant_until_its_state_machine_is_destr
     assert created <= shm_segments()  # rclpy 7.1: the state machine still holds the node and its participant
     destroy_lifecycle_state_machine(node)
     assert not created & shm_segments()  # now the participant, and its segment, are gone
+
+
+def test_a_routed_publish_replaces_the_publishers_own_until_unrouted(context) -> None:
+    node = rclpy.create_node("compat_route", context=context)
+    try:
+        publisher = node.create_publisher(TwistStamped, "/surge_sil_compat_route", BENCH_QOS)
+        sent: list[object] = []
+        route_publish(publisher, sent.append)
+        publisher.publish(b"payload")  # what the nodes call: the instance attribute wins over the class's
+        assert sent == [b"payload"]
+        unroute_publish(publisher)
+        publisher.publish(TwistStamped())  # rclpy's own again
+        with pytest.raises(TypeError):
+            publisher.publish(1.0)
+        assert sent == [b"payload"]
+        unroute_publish(publisher)  # a second undo is harmless
+    finally:
+        node.destroy_node()
