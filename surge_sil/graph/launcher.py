@@ -15,7 +15,7 @@ import shutil
 import tempfile
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -606,6 +606,23 @@ def leftover_processes(outcome: RunOutcome) -> list[int]:
     return running
 
 
+@contextlib.contextmanager
+def _nodes_sampled_cache() -> Iterator[None]:
+    """Composed nodes' sampled systems from the nodes' disk cache, as in their own processes (run_node).
+
+    A warm cache spares the run scipy's import; whatever this process ran before keeps its own store.
+    """
+    from surge_sil.core.lti import sampled_store, use_sampled_cache
+    from surge_sil.core.sampled_cache import SampledCache
+
+    previous = sampled_store()
+    use_sampled_cache(SampledCache.from_environment())
+    try:
+        yield
+    finally:
+        use_sampled_cache(previous)
+
+
 def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
     """Run the same node classes in this process on one spin loop; the bag equals the multi-process one."""
     import importlib
@@ -621,26 +638,31 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
         raise GraphError("a composed run cannot start external executables; run it multi-process")
     check_new_bag(spec.bag)
     started = time.monotonic() if started is None else started
-    validate_designs(spec.config)
-    log_dir, temporary = _logs(spec)
-    ros_args, report_file = write_run_parameters(spec, log_dir)
-    context = Context()
-    rclpy.init(args=ros_args, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     nodes: list[Any] = []
     failure: str | None = None
-    try:
-        for name in spec.nodes:
-            entry = node_entry(name)
-            nodes.append(getattr(importlib.import_module(entry.module), entry.node_class)(context=context))
-        local = LocalNodes(nodes, Spinner(nodes, intra_process=True))
+    with _nodes_sampled_cache():
+        validate_designs(spec.config)
+        log_dir, temporary = _logs(spec)
+        ros_args, report_file = write_run_parameters(spec, log_dir)
+        context = Context()
+        rclpy.init(
+            args=ros_args, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO
+        )
         try:
-            failure = supervise(local, _roles(spec))
+            for name in spec.nodes:
+                entry = node_entry(name)
+                nodes.append(
+                    getattr(importlib.import_module(entry.module), entry.node_class)(context=context)
+                )
+            local = LocalNodes(nodes, Spinner(nodes, intra_process=True))
+            try:
+                failure = supervise(local, _roles(spec))
+            finally:
+                local.close()
         finally:
-            local.close()
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        context.try_shutdown()
+            for node in nodes:
+                node.destroy_node()
+            context.try_shutdown()
     report = _read_report(report_file)
     if temporary:  # composed nodes log to this process's stderr: nothing worth keeping here
         shutil.rmtree(log_dir, ignore_errors=True)

@@ -9,6 +9,8 @@ compose == multi-process), and no process of the graph is left once the command 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +19,7 @@ from rosbags.rosbag2 import Reader
 
 from surge_sil.core.config import load_config
 from surge_sil.core.metrics import METRIC_KEYS
+from surge_sil.core.sampled_cache import CACHE_DIR_VARIABLE
 from surge_sil.core.simulate import simulate
 
 pytestmark = pytest.mark.integration
@@ -152,3 +155,35 @@ def test_no_shared_memory_segment_of_the_graph_outlives_it(runs: dict) -> None:
     # machine included): a leaked segment is ~0.5 MB of RAM per run, for as long as the machine is up.
     assert runs["multi"].returncode == 0, runs["multi"].stderr
     assert runs["segments_left_after_multi"] == set()
+
+
+#: A composed run in a fresh interpreter; prints whether scipy.linalg got imported and the store left set.
+COMPOSED_PROBE = """
+import sys
+from surge_sil.cli.main import main
+from surge_sil.core import lti
+code = main(["run", "--scenario", "nominal", "--controller", "mrc", "--compose", "--duration", "0.5",
+             "--bag", sys.argv[1]])
+print(code, "scipy.linalg" in sys.modules, lti.sampled_store())
+"""
+
+
+@pytest.mark.timeout(120)
+def test_a_composed_run_takes_its_nodes_systems_from_their_cache(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    env = {**ros_env, CACHE_DIR_VARIABLE: str(tmp_path / "cache")}
+    printed = [
+        subprocess.run(
+            [sys.executable, "-c", COMPOSED_PROBE, str(tmp_path / f"bag{n}")],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=100,
+            check=False,
+        )
+        for n in (1, 2)
+    ]
+    lines = [run.stdout.strip().splitlines()[-1] for run in printed]
+    # cold: sampled with scipy and stored; warm: no scipy; either way the process keeps no store after
+    assert lines == ["0 True None", "0 False None"], [run.stderr[-2000:] for run in printed]
