@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_surge_sil
 from rosbags.rosbag2 import Reader
 
 from surge_sil.core.config import load_config
@@ -187,3 +188,68 @@ def test_a_composed_run_takes_its_nodes_systems_from_their_cache(
     lines = [run.stdout.strip().splitlines()[-1] for run in printed]
     # cold: sampled with scipy and stored; warm: no scipy; either way the process keeps no store after
     assert lines == ["0 True None", "0 False None"], [run.stderr[-2000:] for run in printed]
+
+
+#: A reader outside the graph's process (another DDS participant): reliable, keep-all, as `ros2 bag record`
+#: subscribes; once it has the last sample, prints the sample indices it got of /surge/true_speed.
+OUTSIDE_READER = """
+import sys, time, rclpy
+from geometry_msgs.msg import TwistStamped
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from surge_sil.interface.codecs import StampedCodec
+rclpy.init()
+node = rclpy.create_node("outside_reader")
+got = []
+qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+node.create_subscription(TwistStamped, "/surge/true_speed",
+                         lambda b: got.append(StampedCodec.decode(b)[0] // 5_000_000), qos, raw=True)
+print("ready", flush=True)
+end = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < end and int(sys.argv[2]) not in got:
+    rclpy.spin_once(node, timeout_sec=0.1)
+print(*got)
+"""
+
+
+def composed_run_beside_an_outside_reader(tmp_path: Path, ros_env: dict[str, str], last: int) -> list[int]:
+    """The sample indices an outside reader, started first, got of one composed noise_wave run."""
+    reader = subprocess.Popen(
+        [sys.executable, "-c", OUTSIDE_READER, "30", str(last)],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert reader.stdout is not None and reader.stdout.readline().strip() == "ready"
+        duration = str(last * load_config().plant.dt)
+        run = run_surge_sil(
+            *("run", "--scenario", "noise_wave", "--controller", "mrc", "--compose", "--duration", duration),
+            *("--bag", str(tmp_path)),
+            env=ros_env,
+            timeout=120,
+        )
+        assert run.returncode == 0, run.stderr
+        out, _ = reader.communicate(timeout=60)
+    finally:
+        reader.kill()
+        reader.wait()
+    return [int(k) for k in out.split()]
+
+
+@pytest.mark.timeout(240)
+def test_a_reader_outside_a_composed_run_gets_each_sample_once_in_order(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    # Composed nodes hand messages over in memory; from the moment DDS matches a reader outside their
+    # process, every message goes through DDS to it, each once, in order, up to the last one. The graph
+    # waits for no outside reader, and DDS discovers one 1-2 s after t = 0 in about one run of four
+    # (before composed nodes handed messages over in memory too): then it gets a shorter tail, or none
+    # of a 2 s loop, and the run is repeated.
+    last = 8000  # 40 s at 200 Hz
+    for attempt in range(3):
+        got = composed_run_beside_an_outside_reader(tmp_path / f"bag{attempt}", ros_env, last)
+        if got:
+            break
+    assert got, "in three runs the outside reader got nothing"
+    assert got == list(range(got[0], last + 1)), f"not each sample once in order from {got[0]}"
