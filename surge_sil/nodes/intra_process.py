@@ -5,10 +5,11 @@ the round trip through DDS (write, shared-memory hand-over, listener thread, wai
 intra-process manager does for components, a publisher whose every matched reader is a raw subscription
 of this process hands the serialized bytes to those subscriptions' callbacks (through one queue, in
 publish order) instead. While DDS counts a reader more (``ros2 topic echo``, ``ros2 bag record``, a
-subscription that is not raw), every message of that publisher goes through DDS to all its readers, the
-process's own included. Each message travels one way only, so none is lost or delivered twice; the nodes
-join samples by stamp, so a switch of way between two samples changes nothing they compute. The payload
-bytes are the publisher's own: a bag records exactly the same messages.
+subscription that is not raw; the Spinner looks again every SLOW_POLL_NS), every message of that
+publisher goes through DDS to all its readers, the process's own included. Each message travels one
+way only, so none is lost or delivered twice; the nodes join samples by stamp, so a switch of way between
+two samples changes nothing they compute. The payload bytes are the publisher's own: a bag records
+exactly the same messages.
 """
 
 from __future__ import annotations
