@@ -51,7 +51,8 @@ from surge_sil.nodes.wire import RECORDER_QOS, message_class
 
 #: Seconds the recorder lets messages accumulate between wake-ups.
 RECORD_BATCH_S = 0.02
-#: How often the recorder looks for the publishers /clock waits for, and when it says which are missing [ns].
+#: How often the recorder looks for the publishers /clock waits for, and after how long it says which are
+#: missing (then again whenever that list changes) [ns].
 PUBLISHER_POLL_NS = 5_000_000
 PUBLISHER_WAIT_LOG_NS = 2_000_000_000
 #: The bag directory (in the working directory) when no bag_path is given, as `ros2 bag record` names it.
@@ -123,7 +124,7 @@ class RecorderNode(Node):
         self._deferred: tuple[str, type, Callable[[bytes], None]] | None = None
         self._next_publisher_check_ns = 0
         self._waiting_since_ns = time.monotonic_ns()
-        self._waiting_logged = False
+        self._waiting_logged: list[str] = []  # the topics the last 'waiting for a publisher' line named
         # Sim time from the /clock messages it records: its TimeSource's reader of them would be a second
         # delivery of every tick (and, composed, keep the plant's /clock on DDS).
         self._sim_clock = None
@@ -227,8 +228,8 @@ class RecorderNode(Node):
             self._subscribe(topic, message_class, callback)
             self.get_logger().info(f"every recorded topic has a publisher; subscribed {topic}")
             return
-        if not self._waiting_logged and now_ns - self._waiting_since_ns >= PUBLISHER_WAIT_LOG_NS:
-            self._waiting_logged = True
+        if missing != self._waiting_logged and now_ns - self._waiting_since_ns >= PUBLISHER_WAIT_LOG_NS:
+            self._waiting_logged = missing  # said again whenever the list changes (DDS matches one by one)
             self.get_logger().info(
                 f"waiting for a publisher on {', '.join(missing)} before subscribing {TOPIC_CLOCK} "
                 "(a lockstep plant starts once the recorder reads every topic)"
