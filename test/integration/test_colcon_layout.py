@@ -270,7 +270,9 @@ def test_installed_nodes_run_a_lockstep_graph(
     assert exit_codes == dict.fromkeys(processes, 0), log
 
 
-GRAPH_TIMEOUT_S = 5.0  # a node started with no arguments is in the ROS graph within this
+#: A node started with no arguments is in the ROS graph within this [s]: seven cold interpreters side by
+#: side on 2 vCPUs took 3.7-4.9 s to get there on an AMD EPYC VM whose host was stealing CPU (2026-12-17).
+GRAPH_TIMEOUT_S = 10.0
 STAY_UP_S = 1.0
 #: `ros2 run PACKAGE EXECUTABLE ARGS...` for a shell without the ros2 CLI (CI): exec the installed executable,
 #: which is what `ros2 run` starts. Command lines documented for `ros2 run` then run verbatim.
@@ -338,7 +340,7 @@ def interrupt(processes: dict[str, subprocess.Popen[str]], timeout_s: float = 15
 def test_every_installed_node_runs_with_no_arguments(
     colcon_install: Path, tmp_path: Path, ros_env: dict[str, str], graph_probe
 ) -> None:
-    """`ros2 run surge_sil <node>` with no arguments: in the graph within 5 s, up, and a clean Ctrl-C.
+    """`ros2 run surge_sil <node>` with no arguments: in the graph within 10 s, up, and a clean Ctrl-C.
 
     Side by side in one domain, on the package's own configuration (share/surge_sil/config). The
     recorder writes rosbag2_<date-time> into its working directory; replay_node has nothing to play.
