@@ -138,6 +138,11 @@ class BagWriter:
             self.flush()
 
     @property
+    def is_open(self) -> bool:
+        """Whether the bag is open for writing (``open`` called, ``close`` not yet)."""
+        return self._rosbag is not None
+
+    @property
     def counts(self) -> dict[str, int]:
         """Messages written so far, per topic."""
         if self._rosbag is None:

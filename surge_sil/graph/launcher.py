@@ -654,9 +654,10 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
                 nodes.append(
                     getattr(importlib.import_module(entry.module), entry.node_class)(context=context)
                 )
-            local = LocalNodes(nodes, Spinner(nodes, intra_process=True))
+            roles = _roles(spec)
+            local = LocalNodes(nodes, Spinner(nodes, intra_process=True), last=[roles.recorder])
             try:
-                failure = supervise(local, _roles(spec))
+                failure = supervise(local, roles)
             finally:
                 local.close()
         finally:

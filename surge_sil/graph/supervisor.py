@@ -136,10 +136,13 @@ class ProcessNodes:
 class LocalNodes:
     """Nodes in this process on one Spinner; a finished node ends as its own process would (run_node)."""
 
-    def __init__(self, nodes: Sequence[Any], spinner: Any, ack_timeout_s: float = 0.5) -> None:
+    def __init__(
+        self, nodes: Sequence[Any], spinner: Any, ack_timeout_s: float = 0.5, last: Sequence[str] = ()
+    ) -> None:
         self.nodes = {node.get_name(): node for node in nodes}
         self.spinner = spinner
         self.ack_timeout_s = ack_timeout_s
+        self.last = set(last)  # ended by ``close`` after the others (the recorder takes what they sent)
         self._ended: dict[str, Ending] = {}
 
     def names(self) -> list[str]:
@@ -170,8 +173,22 @@ class LocalNodes:
             self._end(name)
 
     def close(self) -> None:
-        """End every node still running and release the spinner (the nodes are destroyed by their owner)."""
-        self.stop(list(self.nodes))
+        """End every node still running, ``last`` ones last; release the spinner (the owner destroys them).
+
+        A run that did not end (Ctrl-C, a failure) stops at once: in memory a lockstep loop goes on by
+        itself, so the other nodes handle nothing more; what they sent still reaches the ``last`` ones.
+        """
+        running = [name for name in self.nodes if name not in self._ended]
+        senders = [name for name in running if name not in self.last]
+        for name in senders:  # all ended before any is removed: what one sends as it ends stays in memory
+            self._end(name)
+        for name in senders:
+            self.spinner.remove(self.nodes[name])
+        if len(senders) < len(running):
+            self.spinner.drain_idle()
+            for name in running:
+                if name in self.last:
+                    self._end(name)
         self.spinner.shutdown()
 
     def _end(self, name: str) -> None:

@@ -46,7 +46,7 @@ from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import METADATA_PREFIX, TOPIC_CLOCK, TOPIC_TYPES, RunMetadata, cdr_stamp_ns
 from surge_sil.nodes._rclpy_compat import remove_time_source_clock_reader
-from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process, init_ros
+from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process, init_ros, interrupts_deferred
 from surge_sil.nodes.wire import RECORDER_QOS, message_class
 
 #: Seconds the recorder lets messages accumulate between wake-ups.
@@ -279,13 +279,27 @@ class RecorderNode(Node):
     def wait_for_acks(self, timeout_s: float = 0.0) -> None:
         """RunNode: the recorder publishes nothing to be acknowledged."""
 
+    def destroy_node(self) -> None:
+        """Finalise the bag if nothing has yet, then destroy the node.
+
+        So a composed run whose stop a second Ctrl-C cut short still leaves a whole bag, as the recorder's
+        own process does.
+        """
+        if self.writer.is_open:
+            self.finish()
+        super().destroy_node()
+
     def message_total(self) -> int:
         """Messages recorded so far, all topics."""
         return sum(self.writer.counts.values())
 
     def finish(self) -> dict[str, int]:
-        """Finalise the bag and log what was recorded per topic; returns the counts."""
-        self.writer.close()
+        """Finalise the bag and log what was recorded per topic; returns the counts.
+
+        A Ctrl-C meanwhile (a composed run's second one) is raised once the bag is whole.
+        """
+        with interrupts_deferred():
+            self.writer.close()
         counts = self.writer.counts
         logger = self.get_logger()
         for topic, count in counts.items():

@@ -313,3 +313,53 @@ def test_sigint_ends_it_cleanly_within_two_seconds(
         assert (entry.bag / "metadata.yaml").exists(), output
         with Reader(entry.bag) as reader:  # an independent reader opens the finalised bag
             assert reader.duration >= 0
+
+
+@pytest.mark.parametrize("presses", [1, 2])
+def test_ctrl_c_stops_a_composed_lockstep_run_at_once_and_leaves_a_whole_bag(
+    presses: int, tmp_path: Path
+) -> None:
+    """A composed run's Ctrl-C: once, it ends within the grace; twice, the bag is still finalised.
+
+    In memory a lockstep loop goes on by itself: the stop played it on for 2 s (or to its end), and a
+    second Ctrl-C during that stop left the bag without its summary and metadata.yaml.
+    """
+    bag, log = tmp_path / "bag", tmp_path / "run.log"
+    command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "nominal", "--controller", "mrc"]
+    command += ["--compose", "--duration", "3600", "--bag", str(bag)]
+    env = {
+        **os.environ,
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "ROS_DOMAIN_ID": str(next_domain_id()),
+    }
+    with log.open("w") as out:
+        process = subprocess.Popen(
+            command,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            preexec_fn=default_sigint,
+        )
+    try:
+        assert wait_until(lambda: _recorded_bytes(bag) > 20_000, 60), log.read_text()
+        sent = time.monotonic()
+        for _ in range(presses):
+            os.killpg(process.pid, signal.SIGINT)
+            time.sleep(0.01)
+        code = process.wait(timeout=20)
+        took = time.monotonic() - sent
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=10)
+    output = log.read_text()
+    assert code == 130 and "Traceback" not in output, output
+    assert took < GRACE_S, f"took {took:.2f} s"
+    assert (bag / "metadata.yaml").exists(), output
+    with Reader(bag) as reader:  # an independent reader opens the finalised bag
+        counts = {connection.topic: connection.msgcount for connection in reader.connections}
+    loop = [counts[topic] for topic in ("/surge/true_speed", "/surge/measured_speed", "/surge/thrust_cmd")]
+    assert 0 < min(loop) and max(loop) < 720_001, counts  # stopped, long before the run's end
+    if presses == 1:  # every message sent before the stop is in: the loop's topics end together
+        assert max(loop) - min(loop) <= 1, counts

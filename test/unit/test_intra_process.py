@@ -190,6 +190,49 @@ def test_deliveries_pending_for_a_destroyed_subscription_are_dropped(contexts: C
     spinner.shutdown()
 
 
+def test_a_node_removed_from_the_spinner_gets_nothing_more_and_the_others_still_do(
+    contexts: Callable[[], Context],
+) -> None:
+    context = contexts()
+    talker, stopped, kept = (Node(name, context=context) for name in ("talker", "stopped", "kept"))
+    heard: dict[str, list[bytes]] = {"stopped": [], "kept": []}
+    for node in (stopped, kept):
+        node.create_subscription(Clock, TOPIC, heard[node.get_name()].append, BENCH_QOS, raw=True)
+    publisher = talker.create_publisher(Clock, TOPIC, BENCH_QOS)
+    matched(publisher, 2)
+    spinner = Spinner([talker, stopped, kept], intra_process=True)
+    spinner.spin_once()
+    publisher.publish(encode_clock(1))  # pending for both when the one is removed
+    spinner.remove(stopped)  # how an interrupted composed run stops its nodes (LocalNodes.close)
+    spinner.drain()
+    assert heard == {"stopped": [], "kept": [encode_clock(1)]}
+    publisher.publish(encode_clock(2))  # now through DDS: the removed reader is still matched
+    deadline = time.monotonic() + 5.0
+    while len(heard["kept"]) < 2 and time.monotonic() < deadline:
+        spinner.spin_once()
+    spinner.drain_idle(quiet_s=0.2)
+    assert heard == {"stopped": [], "kept": [encode_clock(1), encode_clock(2)]}
+    spinner.shutdown()
+
+
+def test_a_recorder_destroyed_before_it_finished_leaves_a_whole_bag(
+    contexts: Callable[[], Context], tmp_path: Path
+) -> None:
+    from surge_sil.nodes.recorder_node import RecorderNode
+
+    parameters = [
+        Parameter("bag_path", value=str(tmp_path / "bag")),
+        Parameter("topics", value=["/clock"]),
+        Parameter("compression", value="none"),
+    ]
+    recorder = RecorderNode(context=contexts(), parameter_overrides=parameters)
+    recorder.writer.write(recorder.writer.add_topic("/extra", "rosgraph_msgs/msg/Clock"), 5, encode_clock(5))
+    recorder.destroy_node()  # what a composed run's cleanup does after a second Ctrl-C cut its stop short
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
+    with Reader(tmp_path / "bag") as reader:
+        assert [(c.topic, t) for c, t, _ in reader.messages()] == [("/extra", 5)]
+
+
 def test_a_composed_recorder_reads_clock_once_and_logs_unstamped_messages_at_it(
     contexts: Callable[[], Context], tmp_path: Path
 ) -> None:

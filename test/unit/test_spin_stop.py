@@ -30,6 +30,7 @@ from surge_sil.nodes.spinning import (  # noqa: E402
     SLOW_POLL_NS,
     WAIT_LIMIT_NS,
     Spinner,
+    interrupts_deferred,
     stop_requests,
 )
 
@@ -108,3 +109,23 @@ def test_a_service_request_is_answered_within_the_slow_poll_not_the_full_pass(no
 def _answer(request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
     response.success = request.data
     return response
+
+
+def test_a_ctrl_c_during_a_deferred_block_is_raised_once_the_block_has_run() -> None:
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # a plain Python process's Ctrl-C
+    finished = False
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with interrupts_deferred():
+                os.kill(os.getpid(), signal.SIGINT)  # a real signal, handled in the block's bytecode
+                time.sleep(0.05)
+                finished = True
+        assert finished
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        with stop_requests() as stops:  # a node's own handler only counts: it is left as it is
+            with interrupts_deferred():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+            assert stops.count == 1
+    finally:
+        signal.signal(signal.SIGINT, previous)
