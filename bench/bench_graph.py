@@ -44,7 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import surge_sil
-from surge_sil.core.sampled_cache import CACHE_DIR_VARIABLE
+from surge_sil.core.disk_cache import CACHE_DIR_VARIABLE
 from surge_sil.graph.launcher import fastdds_profile, node_environment
 from surge_sil.graph.placement import plan_placement
 

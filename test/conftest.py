@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from surge_sil.core.sampled_cache import CACHE_DIR_VARIABLE
+from surge_sil.core.disk_cache import CACHE_DIR_VARIABLE
 
 DOMAINS_VARIABLE = "SURGE_SIL_TEST_DOMAINS"
 DEFAULT_DOMAINS = (10, 39)

@@ -7,46 +7,33 @@ SHA-256 of everything it depends on: the method, ``dt`` and the exact bytes of t
 version, the installed scipy's ``version.py`` and the CPU model (OpenBLAS picks its kernels by CPU). A hit
 returns the stored bytes, so it is bit for bit what scipy computed and lockstep bags stay byte-identical.
 
-Only node processes use it (``nodes.base.run_node``); offline tools sample directly. A file that does not
-check out (another key, a bad length or checksum, not a regular file) is a miss; a directory that cannot be
-written is used read-only or not at all. It holds at most ``MAX_ENTRIES`` results (a few hundred bytes
-each): delete the directory to start afresh. ``$SURGE_SIL_CACHE_DIR`` moves it; set empty, it is off.
+Only node processes use it (``nodes.base.run_node``); offline tools sample directly. The files are the
+package's disk cache (core.disk_cache: checked on read, written atomically, capped, switched off by an
+empty ``$SURGE_SIL_CACHE_DIR``); a stored result that does not have the expected shapes is a miss too.
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import importlib.util
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
+from surge_sil.core.disk_cache import cache_dir, read_entry, write_entry
 from surge_sil.core.lti import Sampler, StateSpace
-from surge_sil.core.safe_yaml import read_regular
 
-__all__ = ["CACHE_DIR_VARIABLE", "MAX_ENTRIES", "SampledCache", "default_cache_dir"]
+__all__ = ["FORMAT", "SampledCache", "default_cache_dir"]
 
-#: Where the cache lives (default: $XDG_CACHE_HOME/surge_sil, else ~/.cache/surge_sil); empty: no cache.
-CACHE_DIR_VARIABLE = "SURGE_SIL_CACHE_DIR"
-#: Results the directory may hold; past this, new ones are computed and not stored.
-MAX_ENTRIES = 512
-#: A stored result is a short JSON header and four small matrices: anything larger is not one.
-MAX_ENTRY_BYTES = 64 * 1024
 #: Sub-directory of the format below: a new format gets a new one, and old files are never misread.
 FORMAT = "sampled-v1"
 
 
 def default_cache_dir(env: Mapping[str, str] = os.environ) -> Path | None:
     """The cache directory ``env`` names (None: switched off by an empty $SURGE_SIL_CACHE_DIR)."""
-    chosen = env.get(CACHE_DIR_VARIABLE)
-    if chosen is not None:
-        return Path(chosen) / FORMAT if chosen else None
-    base = env.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "surge_sil" / FORMAT
+    return cache_dir(FORMAT, env)
 
 
 class SampledCache:
@@ -71,9 +58,9 @@ class SampledCache:
             return StateSpace(*stored, dt)
         result = sample(system, dt, method)
         matrices = (result.a, result.b, result.c, result.d)
-        small = sum(m.nbytes for m in matrices) <= MAX_ENTRY_BYTES // 2  # else it could never be read back
-        if small and all(m.dtype == np.float64 for m in matrices):
-            self._store(path, key, matrices)
+        if all(m.dtype == np.float64 for m in matrices):
+            body = b"".join(np.ascontiguousarray(m, dtype="<f8").tobytes() for m in matrices)
+            write_entry(path, key, body, {"shapes": [list(m.shape) for m in matrices]})
         return result
 
     def _key(self, system: StateSpace, dt: float, method: str) -> str:
@@ -83,43 +70,22 @@ class SampledCache:
             digest.update(np.ascontiguousarray(matrix).tobytes())
         return digest.hexdigest()
 
-    def _store(self, path: Path, key: str, matrices: tuple[np.ndarray, ...]) -> None:
-        """Write atomically (a reader sees a whole file or none); any failure only loses the speed-up."""
-        body = b"".join(np.ascontiguousarray(m, dtype="<f8").tobytes() for m in matrices)
-        header = {
-            "key": key,
-            "shapes": [list(m.shape) for m in matrices],
-            "sha256": hashlib.sha256(body).hexdigest(),
-        }
-        scratch = path.with_name(f".{key}.{os.getpid()}.tmp")
-        try:
-            self.directory.mkdir(mode=0o700, parents=True, exist_ok=True)
-            with os.scandir(self.directory) as entries:
-                if sum(1 for _ in entries) >= MAX_ENTRIES:
-                    return
-            scratch.write_bytes(json.dumps(header).encode() + b"\n" + body)
-            os.replace(scratch, path)
-        except OSError:
-            with contextlib.suppress(OSError):  # e.g. a file where the directory should be
-                scratch.unlink(missing_ok=True)
-
 
 def _read(path: Path, key: str, shapes: list[tuple[int, ...]]) -> tuple[np.ndarray, ...] | None:
     """The four matrices of a stored result that checks out (sampling keeps every shape), else None."""
+    entry = read_entry(path, key)
+    if entry is None:
+        return None
+    header, body = entry
     try:
-        data = read_regular(path, MAX_ENTRY_BYTES)
-        line, _, body = data.partition(b"\n")
-        header = json.loads(line)
-        if header["key"] != key or [tuple(shape) for shape in header["shapes"]] != shapes:
+        if [tuple(shape) for shape in header["shapes"]] != shapes:
             return None
-        if hashlib.sha256(body).hexdigest() != header["sha256"]:
-            return None
-        sizes = [int(np.prod(shape)) for shape in shapes]
-        values = np.frombuffer(body, dtype="<f8", count=sum(sizes))
-    except (OSError, ValueError, KeyError, TypeError):  # safe_yaml's refusals and json's are ValueErrors
+    except (KeyError, TypeError):
         return None
-    if values.size * 8 != len(body):
+    sizes = [int(np.prod(shape)) for shape in shapes]
+    if sum(sizes) * 8 != len(body):
         return None
+    values = np.frombuffer(body, dtype="<f8")
     ends = np.cumsum(sizes)
     return tuple(
         np.array(values[end - size : end].reshape(shape), dtype=np.float64)

@@ -53,7 +53,7 @@ MODES = ("lockstep", "realtime")
 STEP_TIMEOUT_S = 5.0
 CONNECT_TIMEOUT_S = 20.0
 #: The graph's nodes in start order: those the fork server forks itself first, then the recorder, which its
-#: twin forks once it has imported rosbags' typestore (a request waits for its answer, so the recorder
+#: twin forks once it has imported the recorder's module (a request waits for its answer, so the recorder
 #: before them held the others up). Order does not matter otherwise: the plant waits until every reader,
 #: the recorder's included, is matched.
 NODES = ("plant_node", "controller_node", "sensor_node", "reference_node", "wave_node", "recorder_node")
@@ -90,14 +90,14 @@ NODE_STARTS = ("fork", "exec")
 #: (~0.25 s of CPU): plant and controller take their sampled systems from core.sampled_cache, and only a
 #: miss (a system sampled for the first time on this machine) imports it, in that node.
 FORK_SERVER_SHARED = ("numpy", "rclpy", "surge_sil.nodes.base")
-#: Nodes the fork server's twin imports and forks, in parallel with the server's own imports and forks,
-#: and what the twin imports besides: the Jazzy typestore the recorder takes its schemas from (~0.09 s
-#: that each recorder would spend after its fork). Only the recorder since the server lost scipy.linalg:
-#: the other five modules are light, and the recorder's constructor is the heaviest (~0.13 s of CPU), so
-#: it starts as soon as the twin can while the server's five are built (nominal 10 s, ten interleaved
-#: pairs, 2026-12-17: start-up median 0.902 -> 0.786 s).
+#: Nodes the fork server's twin imports and forks, in parallel with the server's own imports and forks.
+#: Only the recorder since the server lost scipy.linalg: the other five modules are light, and the
+#: recorder's imports (rosbags' rosbag2 writer, ~0.16 s of CPU) are the heaviest, so it starts as soon as
+#: the twin can while the server's five are built (nominal 10 s, ten interleaved pairs, 2026-12-17:
+#: start-up median 0.902 -> 0.786 s). The twin no longer imports rosbags' Jazzy typestore (~0.2 s): the
+#: recorder's schemas come from the disk cache (bags.schemas), and only a miss builds the store, in the
+#: recorder (nominal 10 s, ten interleaved pairs, 2026-12-17: start-up median 1.589 -> 1.442 s).
 FORK_TWIN_NODES = ("recorder_node",)
-FORK_TWIN_PRELOAD = ("rosbags.typesys.stores.ros2_jazzy",)
 #: Fast DDS profile (in the package's config/) the node processes get: 50 ms writer heartbeats, see the file.
 FASTDDS_PROFILE = "fastdds_sil.xml"
 #: Environment variables through which Fast DDS 2.x (Jazzy) and 3.x read a profile file.
@@ -483,7 +483,7 @@ def start_fork_server(nodes: Sequence[str] = NODES) -> ForkServer | None:
         own,
         node_environment(os.environ, fastdds_profile()),
         shared=FORK_SERVER_SHARED,
-        twin=[*twin, *FORK_TWIN_PRELOAD] if twin else [],
+        twin=twin,
     )
 
 

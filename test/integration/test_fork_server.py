@@ -20,7 +20,8 @@ import pytest
 from conftest import run_surge_sil
 
 from surge_sil.core.config import default_config_files, load_config
-from surge_sil.core.sampled_cache import CACHE_DIR_VARIABLE, FORMAT
+from surge_sil.core.disk_cache import CACHE_DIR_VARIABLE
+from surge_sil.core.sampled_cache import FORMAT
 from surge_sil.errors import ExitCode
 from surge_sil.graph.launcher import fastdds_profile, node_environment, start_fork_server
 from surge_sil.graph.processes import alive, node_command, proc_stat

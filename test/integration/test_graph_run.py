@@ -19,8 +19,8 @@ from conftest import run_surge_sil
 from rosbags.rosbag2 import Reader
 
 from surge_sil.core.config import load_config
+from surge_sil.core.disk_cache import CACHE_DIR_VARIABLE
 from surge_sil.core.metrics import METRIC_KEYS
-from surge_sil.core.sampled_cache import CACHE_DIR_VARIABLE
 from surge_sil.core.simulate import simulate
 
 pytestmark = pytest.mark.integration

@@ -13,12 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from surge_sil.core import lti, sampled_cache
+from surge_sil.core import disk_cache, lti
 from surge_sil.core.config import load_config
 from surge_sil.core.controllers import design
+from surge_sil.core.disk_cache import CACHE_DIR_VARIABLE
 from surge_sil.core.lti import StateSpace, sample_system
 from surge_sil.core.plant import plant_state_space
-from surge_sil.core.sampled_cache import CACHE_DIR_VARIABLE, FORMAT, SampledCache, default_cache_dir
+from surge_sil.core.sampled_cache import FORMAT, SampledCache, default_cache_dir
 
 CONFIG = load_config()
 
@@ -98,7 +99,7 @@ def test_a_damaged_entry_is_a_miss_and_the_result_stays_exact(tmp_path: Path, da
     elif damage == "fifo":
         os.mkfifo(path)  # would block a plain read forever
     else:
-        path.write_bytes(header + b"\n" + body + b"\0" * sampled_cache.MAX_ENTRY_BYTES)
+        path.write_bytes(header + b"\n" + body + b"\0" * disk_cache.MAX_ENTRY_BYTES)
     served = SampledCache(tmp_path).sampled(system, dt, method, lti._sample)
     assert same_bits(served, direct)
 
@@ -112,7 +113,7 @@ def test_a_cache_that_cannot_be_written_only_loses_the_speed_up(tmp_path: Path) 
 
 
 def test_a_full_cache_stores_nothing_more(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(sampled_cache, "MAX_ENTRIES", 2)
+    monkeypatch.setattr(disk_cache, "MAX_ENTRIES", 2)
     cache = SampledCache(tmp_path)
     for system, method in systems()[:4]:
         cache.sampled(system, CONFIG.plant.dt, method, lti._sample)
