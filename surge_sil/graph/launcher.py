@@ -644,6 +644,7 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
         validate_designs(spec.config)
         log_dir, temporary = _logs(spec)
         ros_args, report_file = write_run_parameters(spec, log_dir)
+        _use_fastdds_profile()
         context = Context()
         rclpy.init(
             args=ros_args, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO
@@ -671,6 +672,19 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
         raise GraphError(failure)
     analysis = bag_analysis(spec) if "recorder_node" in spec.nodes else None
     return _outcome(spec, analysis, report, started, pids=[os.getpid()])
+
+
+def _use_fastdds_profile() -> None:
+    """Give this process's DDS participants the node processes' Fast DDS profile (node_environment).
+
+    Fast DDS reads it at the process's first participant: a composed graph then has the same 50 ms
+    heartbeats and 250 ms announcements as a multi-process one (a reader outside the process matches as
+    soon); a profile the user set is kept.
+    """
+    environment = node_environment(os.environ, fastdds_profile())
+    for name in FASTDDS_PROFILE_VARIABLES:
+        if name in environment and name not in os.environ:
+            os.environ[name] = environment[name]
 
 
 def run(

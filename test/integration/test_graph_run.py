@@ -22,6 +22,7 @@ from surge_sil.core.config import load_config
 from surge_sil.core.disk_cache import CACHE_DIR_VARIABLE
 from surge_sil.core.metrics import METRIC_KEYS
 from surge_sil.core.simulate import simulate
+from surge_sil.graph.launcher import FASTDDS_PROFILE_VARIABLES, fastdds_profile
 
 pytestmark = pytest.mark.integration
 
@@ -188,6 +189,40 @@ def test_a_composed_run_takes_its_nodes_systems_from_their_cache(
     lines = [run.stdout.strip().splitlines()[-1] for run in printed]
     # cold: sampled with scipy and stored; warm: no scipy; either way the process keeps no store after
     assert lines == ["0 True None", "0 False None"], [run.stderr[-2000:] for run in printed]
+
+
+#: A composed run in a fresh interpreter; prints the Fast DDS profile its participants were created with.
+PROFILE_PROBE = """
+import os, sys
+from surge_sil.cli.main import main
+code = main(["run", "--scenario", "nominal", "--controller", "mrc", "--compose", "--duration", "0.2",
+             "--bag", sys.argv[1]])
+print(code, os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"))
+"""
+
+
+@pytest.mark.timeout(120)
+def test_a_composed_run_gives_its_nodes_the_package_fastdds_profile_unless_the_user_set_one(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    package = fastdds_profile()
+    assert package is not None
+    own = tmp_path / "mine.xml"
+    own.write_bytes(package.read_bytes())
+    env = {name: value for name, value in ros_env.items() if name not in FASTDDS_PROFILE_VARIABLES}
+    printed = [
+        subprocess.run(
+            [sys.executable, "-c", PROFILE_PROBE, str(tmp_path / f"bag{n}")],
+            env=run_env,
+            capture_output=True,
+            text=True,
+            timeout=100,
+            check=False,
+        )
+        for n, run_env in enumerate([env, {**env, FASTDDS_PROFILE_VARIABLES[0]: str(own)}])
+    ]
+    lines = [run.stdout.strip().splitlines()[-1] for run in printed]
+    assert lines == [f"0 {package}", f"0 {own}"], [run.stderr[-2000:] for run in printed]
 
 
 #: A reader outside the graph's process (another DDS participant): reliable, keep-all, as `ros2 bag record`
