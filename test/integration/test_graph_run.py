@@ -175,20 +175,27 @@ def test_a_composed_run_takes_its_nodes_systems_from_their_cache(
     tmp_path: Path, ros_env: dict[str, str]
 ) -> None:
     env = {**ros_env, CACHE_DIR_VARIABLE: str(tmp_path / "cache")}
-    printed = [
+    lines, errors = probe_lines(COMPOSED_PROBE, tmp_path, [env, env])
+    # cold: sampled with scipy and stored; warm: no scipy; either way the process keeps no store after
+    assert lines == ["0 True None", "0 False None"], errors
+
+
+def probe_lines(probe: str, tmp_path: Path, envs: list[dict[str, str]]) -> tuple[list[str], list[str]]:
+    """The last line ``probe`` prints, run once in each environment (a bag of its own), and its stderr."""
+    runs = [
         subprocess.run(
-            [sys.executable, "-c", COMPOSED_PROBE, str(tmp_path / f"bag{n}")],
+            [sys.executable, "-c", probe, str(tmp_path / f"bag{n}")],
             env=env,
             capture_output=True,
             text=True,
             timeout=100,
             check=False,
         )
-        for n in (1, 2)
+        for n, env in enumerate(envs)
     ]
-    lines = [run.stdout.strip().splitlines()[-1] for run in printed]
-    # cold: sampled with scipy and stored; warm: no scipy; either way the process keeps no store after
-    assert lines == ["0 True None", "0 False None"], [run.stderr[-2000:] for run in printed]
+    return [(run.stdout.strip().splitlines() or [""])[-1] for run in runs], [
+        run.stderr[-2000:] for run in runs
+    ]
 
 
 #: A composed run in a fresh interpreter; prints the Fast DDS profile its participants were created with.
@@ -210,19 +217,10 @@ def test_a_composed_run_gives_its_nodes_the_package_fastdds_profile_unless_the_u
     own = tmp_path / "mine.xml"
     own.write_bytes(package.read_bytes())
     env = {name: value for name, value in ros_env.items() if name not in FASTDDS_PROFILE_VARIABLES}
-    printed = [
-        subprocess.run(
-            [sys.executable, "-c", PROFILE_PROBE, str(tmp_path / f"bag{n}")],
-            env=run_env,
-            capture_output=True,
-            text=True,
-            timeout=100,
-            check=False,
-        )
-        for n, run_env in enumerate([env, {**env, FASTDDS_PROFILE_VARIABLES[0]: str(own)}])
-    ]
-    lines = [run.stdout.strip().splitlines()[-1] for run in printed]
-    assert lines == [f"0 {package}", f"0 {own}"], [run.stderr[-2000:] for run in printed]
+    lines, errors = probe_lines(
+        PROFILE_PROBE, tmp_path, [env, {**env, FASTDDS_PROFILE_VARIABLES[0]: str(own)}]
+    )
+    assert lines == [f"0 {package}", f"0 {own}"], errors
 
 
 #: A reader outside the graph's process (another DDS participant): reliable, keep-all, as `ros2 bag record`

@@ -77,6 +77,23 @@ class Graph:
             rclpy.try_shutdown(context=context)
 
 
+def start(
+    command: list[str], domain: int, log: Path, preexec: Callable[[], None], cwd: Path
+) -> subprocess.Popen:
+    """Start ``command`` as a terminal job (own session), on loopback in ``domain``, logging to ``log``."""
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(domain)}
+    with log.open("w") as out:
+        return subprocess.Popen(
+            command,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            cwd=cwd,
+            start_new_session=True,
+            preexec_fn=preexec,
+        )
+
+
 @pytest.fixture(scope="module")
 def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Started]]:
     """Every executable of the table, started at once, each in the ROS domain it needs.
@@ -197,23 +214,9 @@ def started(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Star
     ]
     processes: dict[str, Started] = {}
     for name, command, domain, options in table:
-        env = {
-            **os.environ,
-            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-            "ROS_DOMAIN_ID": str(domain if domain is not None else next_domain_id()),
-        }
         log = work / f"{name.replace(' ', '_')}.log"
         preexec = _default_sigint_niced if options.get("cpu_s") else default_sigint
-        with log.open("w") as out:
-            process = subprocess.Popen(
-                command,
-                env=env,
-                stdout=out,
-                stderr=subprocess.STDOUT,
-                cwd=work,
-                start_new_session=True,
-                preexec_fn=preexec,
-            )
+        process = start(command, domain if domain is not None else next_domain_id(), log, preexec, work)
         code = 130 if name.startswith("surge-sil") else 0
         domain = domain if options.get("node") else None
         processes[name] = Started(name, process, log, code, domain, **options)
@@ -327,20 +330,7 @@ def test_ctrl_c_stops_a_composed_lockstep_run_at_once_and_leaves_a_whole_bag(
     bag, log = tmp_path / "bag", tmp_path / "run.log"
     command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "nominal", "--controller", "mrc"]
     command += ["--compose", "--duration", "3600", "--bag", str(bag)]
-    env = {
-        **os.environ,
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-        "ROS_DOMAIN_ID": str(next_domain_id()),
-    }
-    with log.open("w") as out:
-        process = subprocess.Popen(
-            command,
-            env=env,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-            preexec_fn=default_sigint,
-        )
+    process = start(command, next_domain_id(), log, default_sigint, tmp_path)
     try:
         assert wait_until(lambda: _recorded_bytes(bag) > 20_000, 60), log.read_text()
         sent = time.monotonic()
