@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ from surge_sil.graph.launcher import (
     RunSpec,
     check_new_bag,
     default_run_dir,
+    outside_reader_counts,
     presets_to_run,
     run,
     start_fork_server,
@@ -102,6 +104,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=NODES,
         metavar="NODE",
         help="do not start NODE (e.g. run your own controller in controller_node's place); repeatable",
+    )
+    parser.add_argument(
+        "--wait-for-reader",
+        action="append",
+        default=[],
+        metavar="TOPIC",
+        help="before t = 0, wait for one more reader of TOPIC than the graph's own (a `ros2 topic echo` or "
+        "`ros2 bag record` started beside the run then gets every sample from 0; for /clock a reliable "
+        "one); repeatable, once per reader",
     )
     parser.add_argument(
         "--controller-label",
@@ -226,7 +237,9 @@ def _run_all(args: argparse.Namespace, server: ForkServer | None) -> int:
             log_dir=run_dir / "logs" / preset if run_dir is not None else None,
             cpu_affinity=args.cpu_affinity,
             node_start=args.node_start,
+            outside_readers=Counter(args.wait_for_reader),
         )
+        outside_reader_counts(spec.outside_readers, spec)  # a topic it cannot wait on: refused before any run
         outcome = run(spec, compose=args.compose, started=started, fork_server=server)
         started = None
         results[args.scenario][preset] = outcome.metrics

@@ -15,6 +15,7 @@ import shutil
 import tempfile
 import threading
 import time
+from collections import Counter
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -25,7 +26,7 @@ import yaml
 
 import surge_sil
 from surge_sil.core.config import SilConfig, default_config_dir
-from surge_sil.core.errors import ConfigError
+from surge_sil.core.errors import ConfigError, UnknownNameError
 from surge_sil.errors import SurgeSilError
 from surge_sil.graph.errors import BagExistsError, GraphError
 from surge_sil.graph.placement import LoopClaim, claim_loop_cpu, held_cpus, side_cpus
@@ -133,6 +134,9 @@ class RunSpec:
     #: Node name -> command started in its place, with the same ``--ros-args`` (e.g. a user's own
     #: controller as ``controller_node``); multi-process runs only.
     executables: Mapping[str, Sequence[str]] = field(default_factory=dict)
+    #: Topic -> readers outside the graph (``ros2 topic echo``, ``ros2 bag record``) its publisher waits for
+    #: too before t = 0, so that they get sample 0 on (``surge-sil run --wait-for-reader``).
+    outside_readers: Mapping[str, int] = field(default_factory=dict)
 
     @property
     def external_controller(self) -> bool:
@@ -190,7 +194,28 @@ def expected_readers(spec: RunSpec) -> dict[str, int]:
     the recorder only when the run records.
     """
     graph = [name for name in NODES if name != "recorder_node" or "recorder_node" in spec.nodes]
-    return {topic.name: readers_of(topic.name, graph) for topic in TOPICS}
+    outside = outside_reader_counts(spec.outside_readers, spec)
+    return {topic.name: readers_of(topic.name, graph) + outside.get(topic.name, 0) for topic in TOPICS}
+
+
+def outside_reader_counts(readers: Mapping[str, int] | Sequence[str], spec: RunSpec) -> dict[str, int]:
+    """Outside readers per topic (a list names a topic once per reader); refuses a topic the run cannot hold.
+
+    Only a node of this package can wait for them: not a topic of a node the run leaves out or replaces.
+    """
+    counts = dict(readers) if isinstance(readers, Mapping) else dict(Counter(readers))
+    publishers = {topic.name: topic.publisher for topic in TOPICS}
+    for topic, count in counts.items():
+        if topic not in publishers:
+            raise UnknownNameError("topic", topic, list(publishers))
+        if spec.foreign(publishers[topic]):
+            raise SurgeSilError(
+                f"cannot wait for a reader of {topic}: its publisher {publishers[topic]} is not this "
+                "package's in this run"
+            )
+        if not isinstance(count, int) or count < 0:
+            raise SurgeSilError(f"readers of {topic} to wait for must be a count >= 0, got {count!r}")
+    return counts
 
 
 def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[str, Any]]:

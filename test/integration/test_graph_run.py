@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -244,45 +245,60 @@ print(*got)
 """
 
 
-def composed_run_beside_an_outside_reader(tmp_path: Path, ros_env: dict[str, str], last: int) -> list[int]:
-    """The sample indices an outside reader, started first, got of one composed noise_wave run."""
-    reader = subprocess.Popen(
-        [sys.executable, "-c", OUTSIDE_READER, "30", str(last)],
-        env=ros_env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+def run_then_outside_reader(tmp_path: Path, ros_env: dict[str, str], last: int, *options: str) -> list[int]:
+    """The sample indices an outside reader got of a noise_wave run told to wait for it, started 2 s after."""
+    duration = str(last * load_config().plant.dt)
+    command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "noise_wave", *options]
+    command += ["--duration", duration, "--wait-for-reader", "/surge/true_speed"]
+    command += ["--bag", str(tmp_path / "bag")]
+    run = subprocess.Popen(command, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert reader.stdout is not None and reader.stdout.readline().strip() == "ready"
-        duration = str(last * load_config().plant.dt)
-        run = run_surge_sil(
-            *("run", "--scenario", "noise_wave", "--controller", "mrc", "--compose", "--duration", duration),
-            *("--bag", str(tmp_path)),
+        time.sleep(2.0)  # the graph is up by now, and would have run some of its samples without the wait
+        reader = subprocess.run(
+            [sys.executable, "-c", OUTSIDE_READER, "60", str(last)],
             env=ros_env,
-            timeout=120,
+            capture_output=True,
+            text=True,
+            timeout=90,
+            check=False,
         )
-        assert run.returncode == 0, run.stderr
-        out, _ = reader.communicate(timeout=60)
+        _, errors = run.communicate(timeout=90)
     finally:
-        reader.kill()
-        reader.wait()
-    return [int(k) for k in out.split()]
+        run.kill()
+        run.wait()
+    assert run.returncode == 0, errors
+    assert reader.stdout.startswith("ready"), reader.stderr
+    return [int(k) for k in reader.stdout.split()[1:]]
 
 
 @pytest.mark.timeout(240)
-def test_a_reader_outside_a_composed_run_gets_each_sample_once_in_order(
-    tmp_path: Path, ros_env: dict[str, str]
+@pytest.mark.parametrize("compose", [False, True], ids=["multi-process", "composed"])
+def test_a_reader_outside_the_graph_that_the_run_waits_for_gets_each_sample_once_in_order(
+    tmp_path: Path, ros_env: dict[str, str], compose: bool
 ) -> None:
-    # Composed nodes hand messages over in memory; from the moment DDS matches a reader outside their
-    # process, every message goes through DDS to it, each once, in order, up to the last one. The graph
-    # waits for no outside reader, and DDS discovers one 1-2 s after t = 0 in about one run of four
-    # (before composed nodes handed messages over in memory too): then it gets a shorter tail, or none
-    # of a 2 s loop, and the run is repeated.
-    last = 8000  # 40 s at 200 Hz
-    for attempt in range(3):
-        got = composed_run_beside_an_outside_reader(tmp_path / f"bag{attempt}", ros_env, last)
-        if got:
-            break
-    assert got, "in three runs the outside reader got nothing"
-    assert got == list(range(got[0], last + 1)), f"not each sample once in order from {got[0]}"
+    # The graph waits for no outside reader unless told (--wait-for-reader): DDS discovered one 1-2 s after
+    # t = 0 in about one run of four, which then got only a tail. Told, the plant holds t = 0 until the
+    # reader is matched. Composed nodes hand messages over in memory; the routes are looked at again
+    # before a node's deadline (where the plant starts), so every message goes through DDS to the
+    # outside reader from sample 0 on, each once, in order, up to the last one.
+    last = 2000  # 10 s at 200 Hz
+    got = run_then_outside_reader(tmp_path, ros_env, last, *(["--compose"] if compose else []))
+    assert got == list(range(last + 1)), f"{len(got)} samples, from {got[:1]}"
+
+
+def test_a_reader_is_waited_for_only_on_a_topic_of_this_packages_nodes(ros_env: dict[str, str]) -> None:
+    unknown = run_surge_sil("run", "--scenario", "nominal", "--wait-for-reader", "/nope", env=ros_env)
+    foreign = run_surge_sil(
+        *("run", "--scenario", "nominal", "--no-node", "controller_node"),
+        *("--wait-for-reader", "/surge/thrust_cmd"),
+        env=ros_env,
+    )
+    assert unknown.returncode == foreign.returncode == 2, (unknown.stderr, foreign.stderr)
+    assert unknown.stderr.strip().splitlines() == [
+        "surge-sil run: error: unknown topic '/nope'; valid: /clock, /surge/disturbance, "
+        "/surge/measured_speed, /surge/reference, /surge/thrust_cmd, /surge/true_speed"
+    ]
+    assert foreign.stderr.strip().splitlines() == [
+        "surge-sil run: error: cannot wait for a reader of /surge/thrust_cmd: its publisher controller_node "
+        "is not this package's in this run"
+    ]
