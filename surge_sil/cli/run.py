@@ -30,6 +30,7 @@ from surge_sil.graph.launcher import (
     start_fork_server,
 )
 from surge_sil.graph.processes import ForkServer, process_start_monotonic
+from surge_sil.interface import TOPIC_CLOCK
 from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, SEED_RANGE, TIMEOUT_RANGE_S
 
 #: Top-level key of ``--format json``'s output that holds each run's timing (every other key is a scenario):
@@ -111,8 +112,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=[],
         metavar="TOPIC",
         help="before t = 0, wait for one more reader of TOPIC than the graph's own (a `ros2 topic echo` or "
-        "`ros2 bag record` started beside the run then gets every sample from 0; for /clock a reliable "
-        "one); repeatable, once per reader",
+        f"`ros2 bag record` started beside the run then gets every sample from 0; for {TOPIC_CLOCK} a "
+        "reliable one); repeatable, once per reader",
     )
     parser.add_argument(
         "--controller-label",
