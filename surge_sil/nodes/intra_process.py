@@ -5,8 +5,10 @@ the round trip through DDS (write, shared-memory hand-over, listener thread, wai
 intra-process manager does for components, a publisher whose every matched reader is a raw subscription
 of this process hands the serialized bytes to those subscriptions' callbacks (through one queue, in
 publish order) instead. While DDS counts a reader more (``ros2 topic echo``, ``ros2 bag record``, a
-subscription that is not raw; the Spinner looks again every SLOW_POLL_NS), every message of that
-publisher goes through DDS to all its readers, the process's own included. Each message travels one
+subscription that is not raw), every message of that publisher goes through DDS to all its readers, the
+process's own included: the count is read before every message that would go in memory (so a reader
+DDS has just matched gets that message on), and every SLOW_POLL_NS by the Spinner (so a reader that
+has gone gives the memory way back). Each message travels one
 way only, so none is lost or delivered twice; the nodes join samples by stamp, so a switch of way between
 two samples changes nothing they compute. The payload bytes are the publisher's own: a bag records
 exactly the same messages.
@@ -92,8 +94,13 @@ class _Route:
         self.through_dds = self.publisher.get_subscription_count() > len(self.readers)
 
     def publish(self, msg: Any) -> None:
-        """``publisher.publish``: serialized bytes to the in-process readers, or everything through DDS."""
-        if self.through_dds:
+        """``publisher.publish``: serialized bytes to the in-process readers, or everything through DDS.
+
+        Before a message goes in memory the match count is read again (~1 µs): a reader outside the
+        process that DDS has just matched gets this message and every later one.
+        """
+        if self.through_dds or self.publisher.get_subscription_count() > len(self.readers):
+            self.through_dds = True
             self.dds_publish(msg)
             return
         if isinstance(msg, bytes):

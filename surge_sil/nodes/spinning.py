@@ -215,8 +215,6 @@ class Spinner:
                 continue
             deadline = deadline_of()
             if deadline is not None and deadline <= now:
-                if self.routes is not None:  # a node may start sending now (its readers matched): by DDS
-                    self.routes.recount()  # to a reader outside the process from the first message on
                 node.on_deadline(now)
                 self._stale = True
                 if self.routes is not None:  # a subscription it created is routed before anyone publishes

@@ -278,9 +278,10 @@ def test_a_reader_outside_the_graph_that_the_run_waits_for_gets_each_sample_once
 ) -> None:
     # The graph waits for no outside reader unless told (--wait-for-reader): DDS discovered one 1-2 s after
     # t = 0 in about one run of four, which then got only a tail. Told, the plant holds t = 0 until the
-    # reader is matched. Composed nodes hand messages over in memory; the routes are looked at again
-    # before a node's deadline (where the plant starts), so every message goes through DDS to the
-    # outside reader from sample 0 on, each once, in order, up to the last one.
+    # reader is matched. Composed nodes hand messages over in memory; a route reads DDS's match count
+    # before each message it would hand over (it re-read it only every 50 ms, and a reader the plant had
+    # waited for missed the first 74-201 samples), so every message goes through DDS to the outside
+    # reader from sample 0 on, each once, in order, up to the last one.
     last = 2000  # 10 s at 200 Hz
     got = run_then_outside_reader(tmp_path, ros_env, last, *(["--compose"] if compose else []))
     assert got == list(range(last + 1)), f"{len(got)} samples, from {got[:1]}"
