@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from functools import cache
 from pathlib import Path
 
@@ -60,7 +59,7 @@ def is_stamped(msgtype: str) -> bool:
 @cache
 def _schema(msgtype: str) -> tuple[str, str, bool]:
     """(schema text, RIHS01 hash, stamped) of ``msgtype``: as stored by an earlier process, else computed."""
-    directory = cache_dir(SCHEMA_FORMAT, os.environ)
+    directory = cache_dir(SCHEMA_FORMAT)
     key = hashlib.sha256(f"{SCHEMA_FORMAT}\n{_typesys_identity()}\n{msgtype}".encode()).hexdigest()
     path = directory / f"{key}.json" if directory is not None else None
     entry = read_entry(path, key) if path is not None else None
@@ -81,6 +80,7 @@ def _schema(msgtype: str) -> tuple[str, str, bool]:
     return schema
 
 
+@cache
 def _typesys_identity() -> str:
     """The installed rosbags typesys the schemas come from: its files' names, sizes and modification times."""
     package = Path(rosbags.typesys.__file__).parent

@@ -23,8 +23,8 @@ from surge_sil.graph.launcher import (
     RunOutcome,
     RunSpec,
     check_new_bag,
+    check_outside_readers,
     default_run_dir,
-    outside_reader_counts,
     presets_to_run,
     run,
     start_fork_server,
@@ -240,7 +240,7 @@ def _run_all(args: argparse.Namespace, server: ForkServer | None) -> int:
             node_start=args.node_start,
             outside_readers=Counter(args.wait_for_reader),
         )
-        outside_reader_counts(spec.outside_readers, spec)  # a topic it cannot wait on: refused before any run
+        check_outside_readers(spec)  # a topic it cannot wait on: refused before any run starts
         outcome = run(spec, compose=args.compose, started=started, fork_server=server)
         started = None
         results[args.scenario][preset] = outcome.metrics

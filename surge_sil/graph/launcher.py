@@ -15,7 +15,6 @@ import shutil
 import tempfile
 import threading
 import time
-from collections import Counter
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -194,18 +193,18 @@ def expected_readers(spec: RunSpec) -> dict[str, int]:
     the recorder only when the run records.
     """
     graph = [name for name in NODES if name != "recorder_node" or "recorder_node" in spec.nodes]
-    outside = outside_reader_counts(spec.outside_readers, spec)
+    check_outside_readers(spec)
+    outside = spec.outside_readers
     return {topic.name: readers_of(topic.name, graph) + outside.get(topic.name, 0) for topic in TOPICS}
 
 
-def outside_reader_counts(readers: Mapping[str, int] | Sequence[str], spec: RunSpec) -> dict[str, int]:
-    """Outside readers per topic (a list names a topic once per reader); refuses a topic the run cannot hold.
+def check_outside_readers(spec: RunSpec) -> None:
+    """Refuse an outside reader the run cannot wait for: on no topic of the graph, or a count below 0.
 
-    Only a node of this package can wait for them: not a topic of a node the run leaves out or replaces.
+    Only a node of this package can wait for one: not a topic of a node the run leaves out or replaces.
     """
-    counts = dict(readers) if isinstance(readers, Mapping) else dict(Counter(readers))
     publishers = {topic.name: topic.publisher for topic in TOPICS}
-    for topic, count in counts.items():
+    for topic, count in spec.outside_readers.items():
         if topic not in publishers:
             raise UnknownNameError("topic", topic, list(publishers))
         if spec.foreign(publishers[topic]):
@@ -215,7 +214,6 @@ def outside_reader_counts(readers: Mapping[str, int] | Sequence[str], spec: RunS
             )
         if not isinstance(count, int) or count < 0:
             raise SurgeSilError(f"readers of {topic} to wait for must be a count >= 0, got {count!r}")
-    return counts
 
 
 def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[str, Any]]:

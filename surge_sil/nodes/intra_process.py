@@ -8,10 +8,9 @@ publish order) instead. While DDS counts a reader more (``ros2 topic echo``, ``r
 subscription that is not raw), every message of that publisher goes through DDS to all its readers, the
 process's own included: the count is read before every message that would go in memory (so a reader
 DDS has just matched gets that message on), and every SLOW_POLL_NS by the Spinner (so a reader that
-has gone gives the memory way back). Each message travels one
-way only, so none is lost or delivered twice; the nodes join samples by stamp, so a switch of way between
-two samples changes nothing they compute. The payload bytes are the publisher's own: a bag records
-exactly the same messages.
+has gone gives the memory way back). Each message travels one way only, so none is lost or delivered
+twice; the nodes join samples by stamp, so a switch of way between two samples changes nothing they
+compute. The payload bytes are the publisher's own: a bag records exactly the same messages.
 """
 
 from __future__ import annotations
