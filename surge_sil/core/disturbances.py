@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.random import default_rng  # not numpy's lazy attribute: a fork server imports it once
 
 from surge_sil.core.config import WaveConfig
 
@@ -65,7 +66,7 @@ def jonswap_components(config: WaveConfig, seed: int) -> tuple[np.ndarray, np.nd
     amplitudes = np.sqrt(2 * shape * df)
     std = np.sqrt(np.sum(amplitudes**2) / 2)
     amplitudes *= (config.jonswap_hs_force / 2) / std
-    phases = np.random.default_rng([WAVE_STREAM, seed]).uniform(0, 2 * np.pi, n)
+    phases = default_rng([WAVE_STREAM, seed]).uniform(0, 2 * np.pi, n)
     return amplitudes, f, phases
 
 
@@ -75,7 +76,7 @@ class SensorNoise:
     def __init__(self, std: float, seed: int) -> None:
         self.std = std
         self.seed = seed
-        self._rng = np.random.default_rng(seed)
+        self._rng = default_rng(seed)
 
     def next(self) -> float:
         """The next sample n_k (draws even when σ = 0, so the stream position tracks the step)."""
@@ -84,4 +85,4 @@ class SensorNoise:
     @staticmethod
     def record(std: float, seed: int, samples: int) -> np.ndarray:
         """The whole record n_0 … n_{N-1} that ``samples`` calls of ``next`` would give."""
-        return std * np.random.default_rng(seed).standard_normal(samples)
+        return std * default_rng(seed).standard_normal(samples)

@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
+from numpy.random import default_rng
 
 from surge_sil.core.errors import ConfigError
 from surge_sil.core.safety import real_number
@@ -51,7 +51,7 @@ class SensorFaults:
                 raise ConfigError(f"must be an integer >= {least}, got {count!r}", key=key)
         self._p_nan, self._p_drop = float(nan_rate) * dt, float(dropout_rate) * dt
         self._nan_length, self._drop_length = nan_length, dropout_length
-        self._rng = np.random.default_rng(seed)
+        self._rng = default_rng(seed)
         self._nan_left = self._drop_left = 0
         self.nan_samples = self.dropped_samples = 0
 

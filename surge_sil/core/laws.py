@@ -9,10 +9,16 @@ description) on its module; a built-in name wins over an entry point of the same
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from collections.abc import Callable, Iterable
-from typing import Any
+from functools import cache
+from typing import TYPE_CHECKING, Any
 
 from surge_sil.core.errors import DesignError, UnknownNameError
+
+if TYPE_CHECKING:
+    from importlib.metadata import EntryPoint
 
 __all__ = [
     "BUILTIN_LAWS",
@@ -22,6 +28,7 @@ __all__ = [
     "law_parameters",
     "plugin_designer",
     "plugin_designers",
+    "plugin_entries",
 ]
 
 ENTRY_POINT_GROUP = "surge_sil.controllers"
@@ -49,12 +56,37 @@ BUILTIN_LAWS: dict[str, dict[str, str]] = {
 }
 
 
-def plugin_designers() -> dict[str, Callable[..., Any]]:
-    """Designers registered in the entry-point group by law name (built-in names left out, first one wins)."""
+def plugin_entries() -> tuple[EntryPoint, ...]:
+    """The entry points of the group, read once per state of ``sys.path`` (its entries and their mtimes).
+
+    Reading them opens every installed distribution (~50 ms with 150 of them). An install or removal
+    changes its directory's mtime, as ``importlib.metadata``'s own lookup cache assumes, so it shows.
+    """
+    return _entries(_path_state())
+
+
+def _path_state() -> tuple[tuple[str, int], ...]:
+    """Each ``sys.path`` entry with its mtime (-1: missing), the key of the entry-point cache."""
+    state = []
+    for entry in sys.path:
+        try:
+            state.append((entry, os.stat(entry or ".").st_mtime_ns))
+        except OSError:
+            state.append((entry, -1))
+    return tuple(state)
+
+
+@cache
+def _entries(path_state: tuple[tuple[str, int], ...]) -> tuple[EntryPoint, ...]:
     from importlib.metadata import entry_points  # lazy: ~25 ms of imports that built-in laws never need
 
+    return tuple(entry_points(group=ENTRY_POINT_GROUP))
+
+
+def plugin_designers() -> dict[str, Callable[..., Any]]:
+    """Designers registered in the entry-point group by law name (built-in names left out, first one wins)."""
     designers: dict[str, Callable[..., Any]] = {}
-    for entry in entry_points(group=ENTRY_POINT_GROUP):
+    for entry in plugin_entries():
         if entry.name not in BUILTIN_LAWS and entry.name not in designers:
             designers[entry.name] = entry.load()
     return designers

@@ -23,15 +23,17 @@ request for a node whose module is in ``twin`` is passed on to the twin, which f
 way. The twin dies with the server and ends when the server does.
 
 Protocol on the server's stdin/stdout, one JSON object a line: first
-``{"shared": [module, ...], "preload": [module, ...], "twin": [module, ...]}`` (the modules to import; not
-on the command line, which ``ps`` and ``/proc`` scans would take for a node's; ``shared`` and ``twin`` may
-be left out), then per node ``{"name", "module", "argv", "log", "pgid"}`` (``pgid`` null: the node leads a
-new group) -> ``{"pid": N}`` or ``{"error": "..."}``.
+``{"shared": [module, ...], "preload": [module, ...], "twin": [module, ...], "warm": [name, ...]}`` (the
+modules to import, and the ``module:function`` names the server calls once after its imports; not on the
+command line, which ``ps`` and ``/proc`` scans would take for a node's; all but ``preload`` may be left
+out), then per node ``{"name", "module", "argv", "log", "pgid"}`` (``pgid`` null: the node leads a new
+group) -> ``{"pid": N}`` or ``{"error": "..."}``.
 """
 
 from __future__ import annotations
 
 import atexit
+import contextlib
 import ctypes
 import gc
 import importlib
@@ -99,6 +101,7 @@ def serve() -> None:
     _import(plan.get("shared", []))
     twin = _Twin.start(plan["twin"], launcher) if plan.get("twin") else None
     _import(plan["preload"])
+    _call(plan.get("warm", []))
     _answer(requests, sys.stdout.fileno(), launcher, twin)
     if twin is not None:
         twin.close()
@@ -108,6 +111,17 @@ def serve() -> None:
 def _import(modules: Sequence[str]) -> None:
     for module in modules:
         importlib.import_module(module)
+
+
+def _call(functions: Sequence[str]) -> None:
+    """Call each ``module:function`` once: it fills a cache of this process, which every fork inherits.
+
+    One that fails is left to the nodes, which fill the cache themselves (and report what fails there).
+    """
+    for name in functions:
+        module, _, function = name.partition(":")
+        with contextlib.suppress(Exception):
+            getattr(importlib.import_module(module), function)()
 
 
 def _answer(requests: IO[bytes], replies: int, launcher: int, twin: _Twin | None = None) -> None:

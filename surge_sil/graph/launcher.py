@@ -40,6 +40,7 @@ from surge_sil.interface import (
     TOPIC_THRUST_CMD,
     TOPIC_TRUE_SPEED,
     TOPICS,
+    message_module,
     readers_of,
 )
 from surge_sil.interface.report import PlantReport
@@ -98,6 +99,12 @@ FORK_SERVER_SHARED = ("numpy", "rclpy", "surge_sil.nodes.base")
 #: recorder's schemas come from the disk cache (bags.schemas), and only a miss builds the store, in the
 #: recorder (nominal 10 s, ten interleaved pairs, 2026-12-17: start-up median 1.589 -> 1.442 s).
 FORK_TWIN_NODES = ("recorder_node",)
+#: Caches the fork server fills once for all its nodes and runs (``module:function``): the entry-point
+#: scan for plug-in laws (~50 ms of CPU in a controller with 150 installed distributions). With the twin's
+#: message modules and numpy.random imported in the server, the six nodes' builds took 437 ms of CPU
+#: instead of 518 (medians of three, forked as the server forks them, 2026-12-17); the server pays its
+#: part once per command, so a campaign or ``--controller all`` saves it on every run after the first.
+FORK_SERVER_WARM = ("surge_sil.core.laws:plugin_entries",)
 #: Fast DDS profile (in the package's config/) the node processes get: 50 ms writer heartbeats, see the file.
 FASTDDS_PROFILE = "fastdds_sil.xml"
 #: Environment variables through which Fast DDS 2.x (Jazzy) and 3.x read a profile file.
@@ -502,11 +509,14 @@ def start_fork_server(nodes: Sequence[str] = NODES) -> ForkServer | None:
     """
     own = [node_entry(name).module for name in nodes if name not in FORK_TWIN_NODES]
     twin = [node_entry(name).module for name in nodes if name in FORK_TWIN_NODES]
+    if twin:  # and the recorder's message types, which it would import (with their type support) when built
+        twin += sorted({message_module(topic.msgtype) for topic in TOPICS})
     return ForkServer.start(
         own,
         node_environment(os.environ, fastdds_profile()),
         shared=FORK_SERVER_SHARED,
         twin=twin,
+        warm=FORK_SERVER_WARM,
     )
 
 

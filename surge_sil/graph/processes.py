@@ -171,11 +171,13 @@ class ForkServer:
         *,
         shared: Sequence[str] = (),
         twin: Sequence[str] = (),
+        warm: Sequence[str] = (),
     ) -> ForkServer | None:
         """Start a server that imports ``modules``, with the nodes' ``env``; None where it cannot work.
 
         With ``twin``, the server imports ``shared`` and then forks a twin that imports ``twin`` (and forks
-        the nodes of those modules) while the server imports ``modules``.
+        the nodes of those modules) while the server imports ``modules``. ``warm``: ``module:function``
+        names the server calls once after its imports, to fill a cache its nodes would each fill anew.
         """
         previous = ctypes.c_int(0)
         if not forkserver.prctl(forkserver.PR_GET_CHILD_SUBREAPER, ctypes.addressof(previous)):
@@ -199,7 +201,9 @@ class ForkServer:
             return None
         server = cls(process, env, errors, bool(previous.value))
         try:
-            server._send({"shared": list(shared), "preload": list(modules), "twin": list(twin)})
+            server._send(
+                {"shared": list(shared), "preload": list(modules), "twin": list(twin), "warm": list(warm)}
+            )
         except OSError:
             pass  # the first fork says why
         return server

@@ -42,6 +42,7 @@ __all__, __getattr__, __dir__ = lazy_face(
             "TWIST_STAMPED",
             "WRENCH_STAMPED",
             "Topic",
+            "message_module",
             "readers_of",
         ),
     },

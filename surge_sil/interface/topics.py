@@ -29,6 +29,7 @@ __all__ = [
     "TWIST_STAMPED",
     "WRENCH_STAMPED",
     "Topic",
+    "message_module",
     "readers_of",
 ]
 
@@ -88,6 +89,11 @@ CONTROLLER_INPUTS: tuple[str, ...] = tuple(t.name for t in TOPICS if "controller
 
 #: Message type of every bench topic (the recorder's defaults).
 TOPIC_TYPES: dict[str, str] = {topic.name: topic.msgtype for topic in TOPICS}
+
+
+def message_module(msgtype: str) -> str:
+    """The Python module rosidl generates for the type ``pkg/msg/Name``: ``pkg.msg``."""
+    return msgtype.partition("/msg/")[0] + ".msg"
 
 
 def readers_of(topic: str, nodes: tuple[str, ...] | list[str], *, recorder: str = "recorder_node") -> int:

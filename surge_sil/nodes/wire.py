@@ -12,6 +12,7 @@ from pathlib import Path
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from surge_sil.bags.errors import UnknownMessageTypeError
+from surge_sil.interface import message_module
 
 __all__ = ["BENCH_QOS", "RECORDER_QOS", "REPLAY_QOS", "message_class"]
 
@@ -46,7 +47,7 @@ def message_class(msgtype: str) -> type:
     # a bag's type may be any text: only a ROS interface package is imported (importing runs its code)
     if separator and package.isidentifier() and name.isidentifier() and _is_interface_package(package):
         try:
-            found = getattr(importlib.import_module(f"{package}.msg"), name)
+            found = getattr(importlib.import_module(message_module(msgtype)), name)
         except (ImportError, AttributeError):
             found = None
         if isinstance(found, type):

@@ -9,10 +9,12 @@ every ``surge-sil run`` test.
 
 from __future__ import annotations
 
+import importlib
 import os
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -23,8 +25,8 @@ from surge_sil.core.config import default_config_files, load_config
 from surge_sil.core.disk_cache import CACHE_DIR_VARIABLE
 from surge_sil.core.sampled_cache import FORMAT
 from surge_sil.errors import ExitCode
-from surge_sil.graph.launcher import fastdds_profile, node_environment, start_fork_server
-from surge_sil.graph.processes import alive, node_command, proc_stat
+from surge_sil.graph.launcher import FORK_SERVER_WARM, fastdds_profile, node_environment, start_fork_server
+from surge_sil.graph.processes import ForkServer, alive, node_command, proc_stat
 from surge_sil.nodes.registry import node_entry
 
 pytestmark = pytest.mark.integration
@@ -84,6 +86,38 @@ def _children(pid: int) -> list[int]:
             except OSError:
                 continue
     return found
+
+
+PROBE = textwrap.dedent("""
+    import os
+    FILLED = []
+    def fill():
+        FILLED.append(os.getpid())
+    def broken():
+        raise RuntimeError("a cache that cannot be filled here")
+    def main():
+        print(f"filled {FILLED} in {os.getpid()}")
+        return 0
+""")
+
+
+def test_the_server_fills_a_warm_cache_once_and_every_node_it_forks_inherits_it(
+    node_processes, tmp_path: Path
+) -> None:
+    """Warm functions run once, in the server before it forks; one that raises is left to its nodes."""
+    (tmp_path / "warm_probe.py").write_text(PROBE)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    server = ForkServer.start(["warm_probe"], env, warm=["warm_probe:broken", "warm_probe:fill"])
+    assert server is not None
+    with server:
+        nodes = [node_processes.fork(name, "warm_probe", [name], server) for name in ("first", "second")]
+        for node in nodes:
+            assert node.process.wait(timeout=30) == 0
+        lines = [node.log_path.read_text().strip() for node in nodes]
+        assert lines == [f"filled [{server.process.pid}] in {node.process.pid}" for node in nodes]
+    for name in FORK_SERVER_WARM:  # the launcher's own: each names a function
+        module, _, function = name.partition(":")
+        assert callable(getattr(importlib.import_module(module), function)), name
 
 
 @pytest.mark.timeout(90)

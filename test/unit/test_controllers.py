@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.metadata
 import math
 import sys
 import textwrap
@@ -15,7 +16,7 @@ from surge_sil.core.controllers import available_laws, design, design_law, discr
 from surge_sil.core.controllers.imc import imc_filter
 from surge_sil.core.controllers.mrc import reference_model
 from surge_sil.core.errors import DesignError, UnknownNameError
-from surge_sil.core.laws import BUILTIN_LAWS
+from surge_sil.core.laws import BUILTIN_LAWS, plugin_entries
 from surge_sil.core.plant import plant_transfer_function
 
 OMEGA = np.logspace(-3, 3, 400)
@@ -186,9 +187,9 @@ def test_the_law_table_names_exactly_what_each_designer_takes(config):
     assert {spec.law for spec in config.controllers.values()} == set(BUILTIN_LAWS)
 
 
-def test_third_party_law_plugs_in_by_entry_point(tmp_path, monkeypatch, config):
-    """A real installed distribution (dist-info on sys.path) registering a law in surge_sil.controllers."""
-    package = tmp_path / "gain_law.py"
+def _install_gain_law(directory) -> None:
+    """A real distribution (module and dist-info) in ``directory`` registering law 'gain'."""
+    package = directory / "gain_law.py"
     package.write_text(
         textwrap.dedent("""
         import numpy as np
@@ -201,13 +202,31 @@ def test_third_party_law_plugs_in_by_entry_point(tmp_path, monkeypatch, config):
             return ContinuousController("gain", {"k": k}, np.array([k]), np.array([1.0]), empty)
     """)
     )
-    info = tmp_path / "gain_law-1.0.dist-info"
+    info = directory / "gain_law-1.0.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: gain-law\nVersion: 1.0\n")
     (info / "entry_points.txt").write_text("[surge_sil.controllers]\ngain = gain_law:design\n")
+
+
+def test_third_party_law_plugs_in_by_entry_point(tmp_path, monkeypatch, config):
+    """A real installed distribution (dist-info on sys.path) registering a law in surge_sil.controllers."""
+    _install_gain_law(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delitem(sys.modules, "gain_law", raising=False)
     assert "gain" in available_laws()
     ctrl = design(ControllerSpec("p", "gain", {"k": 40.0}), config.plant)
     law = discretize(ctrl, 0.005)
     assert law.step(0.5) == pytest.approx(20.0)
+
+
+def test_entry_points_are_read_once_until_a_distribution_is_installed(tmp_path, monkeypatch):
+    """The scan opens every installed distribution: once per state of sys.path, again after an install."""
+    scans = []
+    scan = importlib.metadata.entry_points
+    monkeypatch.setattr(importlib.metadata, "entry_points", lambda **kw: scans.append(kw) or scan(**kw))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    first = plugin_entries()
+    assert plugin_entries() == first and len(scans) == 1
+    assert "gain" not in [entry.name for entry in first]
+    _install_gain_law(tmp_path)  # into a directory already on sys.path: its mtime changes
+    assert "gain" in [entry.name for entry in plugin_entries()] and len(scans) == 2
