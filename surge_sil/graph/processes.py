@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from surge_sil._interrupts import interrupts_deferred
 from surge_sil.graph import forkserver
 from surge_sil.graph.errors import GraphError
 
@@ -366,7 +367,19 @@ class ProcessGroup:
                     continue
 
     def close(self) -> None:
-        """Stop everything still running, reap every child, sweep the group, close the logs."""
+        """Stop everything still running, reap every child, sweep the group, close the logs.
+
+        A Ctrl-C meanwhile (a second one, when the first ended the run) is raised once this is done: the
+        recorder's bag is finalised before the command returns, never after it.
+        """
+        notice = (
+            f"stopping the nodes first (at most {SIGINT_GRACE_S + SIGTERM_GRACE_S:g} s): "
+            "the recorder finalises its bag"
+        )
+        with interrupts_deferred(notice):
+            self._close()
+
+    def _close(self) -> None:
         self.stop(list(self.nodes))
         for node in self.nodes.values():
             try:

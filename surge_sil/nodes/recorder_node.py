@@ -40,13 +40,14 @@ from rclpy.subscription import Subscription
 from rclpy.time import Time
 
 import surge_sil
+from surge_sil._interrupts import interrupts_deferred
 from surge_sil.bags.errors import BagError
 from surge_sil.bags.schemas import is_stamped
 from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S, BagWriter
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import METADATA_PREFIX, TOPIC_CLOCK, TOPIC_TYPES, RunMetadata, cdr_stamp_ns
 from surge_sil.nodes._rclpy_compat import remove_time_source_clock_reader
-from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process, init_ros, interrupts_deferred
+from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process, init_ros
 from surge_sil.nodes.wire import RECORDER_QOS, message_class
 
 #: Seconds the recorder lets messages accumulate between wake-ups.

@@ -12,7 +12,6 @@ import faulthandler
 import os
 import signal
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -40,7 +39,6 @@ __all__ = [
     "arm_stop_watchdog",
     "exit_process",
     "init_ros",
-    "interrupts_deferred",
     "stop_requests",
 ]
 
@@ -326,29 +324,6 @@ def stop_requests() -> Iterator[StopRequests]:
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-
-
-@contextmanager
-def interrupts_deferred() -> Iterator[None]:
-    """Hold a Ctrl-C back while the block runs (finalising a bag), then raise its KeyboardInterrupt.
-
-    Only where SIGINT raises KeyboardInterrupt (a composed run's process); a node's StopRequests only
-    counts and is left as it is, and off the main thread no handler can be set (or is run) anyway.
-    """
-    if (
-        threading.current_thread() is not threading.main_thread()
-        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-    ):
-        yield
-        return
-    held: list[int] = []
-    signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    if held:
-        raise KeyboardInterrupt
 
 
 def init_ros(args: Sequence[str] | None = None) -> StopRequests:

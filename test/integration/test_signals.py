@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 import rclpy
-from conftest import default_sigint, next_domain_id
+from conftest import default_sigint, next_domain_id, processes_in_domain
 from rosbags.rosbag2 import Reader
 
 pytestmark = pytest.mark.integration
@@ -319,18 +319,21 @@ def test_sigint_ends_it_cleanly_within_two_seconds(
 
 
 @pytest.mark.parametrize("presses", [1, 2])
-def test_ctrl_c_stops_a_composed_lockstep_run_at_once_and_leaves_a_whole_bag(
-    presses: int, tmp_path: Path
+@pytest.mark.parametrize("compose", [True, False], ids=["composed", "multi-process"])
+def test_ctrl_c_stops_a_lockstep_run_at_once_and_leaves_a_whole_bag(
+    compose: bool, presses: int, tmp_path: Path
 ) -> None:
-    """A composed run's Ctrl-C: once, it ends within the grace; twice, the bag is still finalised.
+    """A run's Ctrl-C: once, it ends within the grace; twice, the bag is finalised when the command returns.
 
-    In memory a lockstep loop goes on by itself: the stop played it on for 2 s (or to its end), and a
-    second Ctrl-C during that stop left the bag without its summary and metadata.yaml.
+    Composed, a lockstep loop goes on by itself in memory: the stop played it on for 2 s (or to its end),
+    and a second Ctrl-C during that stop left the bag without its summary and metadata.yaml. Multi-process,
+    a second Ctrl-C ended the command while the recorder, its own process, was still finalising the bag.
     """
     bag, log = tmp_path / "bag", tmp_path / "run.log"
     command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "nominal", "--controller", "mrc"]
-    command += ["--compose", "--duration", "3600", "--bag", str(bag)]
-    process = start(command, next_domain_id(), log, default_sigint, tmp_path)
+    command += [*(["--compose"] if compose else []), "--duration", "3600", "--bag", str(bag)]
+    domain = next_domain_id()
+    process = start(command, domain, log, default_sigint, tmp_path)
     try:
         assert wait_until(lambda: _recorded_bytes(bag) > 20_000, 60), log.read_text()
         sent = time.monotonic()
@@ -339,6 +342,7 @@ def test_ctrl_c_stops_a_composed_lockstep_run_at_once_and_leaves_a_whole_bag(
             time.sleep(0.01)
         code = process.wait(timeout=20)
         took = time.monotonic() - sent
+        left = processes_in_domain(domain)  # the run's nodes (and fork server), when the command returned
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
@@ -346,7 +350,7 @@ def test_ctrl_c_stops_a_composed_lockstep_run_at_once_and_leaves_a_whole_bag(
     output = log.read_text()
     assert code == 130 and "Traceback" not in output, output
     assert took < GRACE_S, f"took {took:.2f} s"
-    assert (bag / "metadata.yaml").exists(), output
+    assert not left and (bag / "metadata.yaml").exists(), (left, output)
     with Reader(bag) as reader:  # an independent reader opens the finalised bag
         counts = {connection.topic: connection.msgcount for connection in reader.connections}
     loop = [counts[topic] for topic in ("/surge/true_speed", "/surge/measured_speed", "/surge/thrust_cmd")]

@@ -24,13 +24,13 @@ from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
+from surge_sil._interrupts import interrupts_deferred  # noqa: E402
 from surge_sil.interface import NS_PER_S  # noqa: E402
 from surge_sil.nodes.spinning import (  # noqa: E402
     FULL_POLL_NS,
     SLOW_POLL_NS,
     WAIT_LIMIT_NS,
     Spinner,
-    interrupts_deferred,
     stop_requests,
 )
 
