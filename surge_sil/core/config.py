@@ -137,11 +137,22 @@ def _flatten(prefix: str, node: Any, source: str, out: ParameterTable) -> None:
 
 
 def read_parameter_file(path: Path | str, node_name: str | None = None) -> ParameterTable:
-    """Flatten one ROS 2 parameter file: the ``/**`` section, then ``node_name``'s, as dotted names."""
+    """Flatten one ROS 2 parameter file: the ``/**`` section, then ``node_name``'s, as dotted names.
+
+    Without ``node_name`` the file is read for the whole graph (the offline tools, the launcher and the
+    bag's metadata), which has one configuration: a section for one node only is refused, since that node
+    would run with values nothing else (the bag's metadata included) knows of.
+    """
     source = str(path)
     document = load_yaml_file(path)
     if not isinstance(document, Mapping):
         raise ConfigError("expected a ROS 2 parameter file: a mapping of node names", source=source)
+    if node_name is None and (others := [str(key) for key in document if key != "/**"]):
+        raise ConfigError(
+            f"section '{others[0]}': surge-sil gives every node one configuration, so a file it reads has "
+            "only a '/**' section (move these parameters there)",
+            source=source,
+        )
     table: ParameterTable = {}
     sections = [key for key in ("/**", node_name, f"/{node_name}") if key and key in document]
     if not sections:

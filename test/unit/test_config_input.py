@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from surge_sil.cli import main
-from surge_sil.core.config import load_config
+from surge_sil.core.config import load_config, read_parameter_file
 from surge_sil.core.errors import ConfigError, SimulationError
 from surge_sil.core.scenarios import exogenous
 from surge_sil.errors import ExitCode
@@ -144,6 +144,23 @@ def test_an_unknown_key_in_a_section_the_config_reads_is_refused_listing_the_val
     with pytest.raises(ConfigError, match="valid|listed: ") as caught:
         load_config(extra=[extra])
     assert str(caught.value).startswith(f"{extra}, key '{key}': ")
+
+
+def test_a_section_for_one_node_is_refused_where_one_configuration_serves_the_graph(tmp_path, capsys):
+    """Its node would run with a value the others and the bag's metadata never see (wn 6 recorded as 5)."""
+    sections = {
+        name: {"ros__parameters": {"controllers": {"mrc": {"wn": wn}}}}
+        for name, wn in [
+            ("/**", 5.0),
+            ("/controller_node", 6.0),
+        ]
+    }
+    path = tmp_path / "tuned.yaml"
+    path.write_text(yaml.safe_dump(sections))
+    with pytest.raises(ConfigError, match="section '/controller_node'.*only a '/[*][*]' section"):
+        load_config(extra=[path])
+    assert "section '/controller_node'" in refusal(capsys, *SIMULATE, "--params-file", str(path))
+    assert read_parameter_file(path, "controller_node")["controllers.mrc.wn"].value == 6.0  # a node's own
 
 
 def test_every_shipped_file_and_node_only_keys_still_load():
