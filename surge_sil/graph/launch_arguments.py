@@ -12,6 +12,7 @@ import math
 import re
 import signal
 import time
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,7 @@ from surge_sil.graph.launcher import (
     MODES,
     NODES,
     RunSpec,
+    check_outside_readers,
     fastdds_profile,
     node_environment,
     node_parameters,
@@ -82,6 +84,13 @@ LAUNCH_ARGUMENTS = (
     LaunchArgument("duration", "", "simulated time [s], > 0 (empty: the scenario's)"),
     LaunchArgument(
         "bag", "", "bag directory to create, must not exist (empty: surge_sil_YYYYMMDD_HHMMSS in the cwd)"
+    ),
+    LaunchArgument(
+        "wait_for_reader",
+        "",
+        "topics, comma-separated, each once per reader of your own (ros2 topic echo, ros2 bag record) "
+        "that t = 0 waits for, so that it gets every sample from 0 (for /clock a reliable one); "
+        "as surge-sil run --wait-for-reader",
     ),
 )
 
@@ -152,7 +161,7 @@ def run_spec_from_arguments(values: Mapping[str, str], config_files: Sequence[Pa
         problems.append(f"bag:={bag}: exists already (a run never overwrites a bag; choose a new directory)")
     if problems:
         raise LaunchArgumentError("invalid launch arguments: " + "; ".join(problems))
-    return RunSpec(
+    spec = RunSpec(
         config=config,
         config_files=tuple(config_files),
         scenario=given["scenario"],
@@ -162,7 +171,17 @@ def run_spec_from_arguments(values: Mapping[str, str], config_files: Sequence[Pa
         mode=given["mode"],
         duration=duration if isinstance(duration, float) else None,
         nodes=tuple(name for name in NODES if not (external and name == "controller_node")),
+        outside_readers=Counter(
+            topic.strip() for topic in given["wait_for_reader"].split(",") if topic.strip()
+        ),
     )
+    try:
+        check_outside_readers(spec)
+    except SurgeSilError as error:
+        raise LaunchArgumentError(
+            f"invalid launch arguments: wait_for_reader:={given['wait_for_reader']}: {error}"
+        ) from None
+    return spec
 
 
 def launch_parameters(spec: RunSpec) -> dict[str, dict[str, Any]]:

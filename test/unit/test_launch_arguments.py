@@ -83,6 +83,19 @@ def test_an_existing_bag_is_refused_and_every_problem_is_in_the_one_line(tmp_pat
     assert "seed:=abc" in message and "controller:=bogus" in message
 
 
+def test_readers_of_your_own_are_waited_for_as_surge_sil_run_waits_for_them(tmp_path: Path) -> None:
+    """wait_for_reader:= gives the spec --wait-for-reader gives: the publishers wait for one more reader."""
+    plain = launch_parameters(spec_of(tmp_path))
+    spec = spec_of(tmp_path, wait_for_reader=f" /surge/true_speed, {TOPIC_CLOCK},/surge/true_speed")
+    assert spec.outside_readers == {"/surge/true_speed": 2, TOPIC_CLOCK: 1}
+    waiting = launch_parameters(spec)["plant_node"]
+    assert waiting["expected_subscribers"] == plain["plant_node"]["expected_subscribers"] + 2
+    assert waiting["expected_clock_subscribers"] == plain["plant_node"]["expected_clock_subscribers"] + 1
+    assert "wait_for_reader:=/nope: unknown topic '/nope'" in refusal(tmp_path, wait_for_reader="/nope")
+    external = refusal(tmp_path, controller=EXTERNAL_CONTROLLER, wait_for_reader="/surge/thrust_cmd")
+    assert "cannot wait for a reader of /surge/thrust_cmd" in external
+
+
 def test_the_external_mode_starts_no_controller_node_and_records_the_label(tmp_path: Path) -> None:
     spec = spec_of(tmp_path, controller=EXTERNAL_CONTROLLER, controller_label="my_pi", scenario="nominal")
     assert "controller_node" not in spec.nodes and spec.external_controller
