@@ -117,7 +117,7 @@ def test_bags_hold_every_sample_and_open_in_rosbags_and_mcap(runs: dict) -> None
         recorded = messages(bag)
         assert {topic: len(entries) for topic, entries in recorded.items()} == dict.fromkeys(TOPICS, SAMPLES)
         stamps = [t for t, _ in recorded["/surge/thrust_cmd"]]
-        assert stamps == [k * 5_000_000 for k in range(SAMPLES)]
+        assert stamps == [k * load_config().plant.dt_ns for k in range(SAMPLES)]
         (mcap_file,) = bag.glob("*.mcap")
         with mcap_file.open("rb") as stream:
             reader = make_reader(stream, decoder_factories=[DecoderFactory()])
@@ -225,7 +225,8 @@ def test_a_composed_run_gives_its_nodes_the_package_fastdds_profile_unless_the_u
 
 
 #: A reader outside the graph's process (another DDS participant): reliable, keep-all, as `ros2 bag record`
-#: subscribes; once it has the last sample, prints the sample indices it got of /surge/true_speed.
+#: subscribes; once it has the last sample (argv: seconds to wait, last index, dt in ns), prints the
+#: sample indices it got of /surge/true_speed.
 OUTSIDE_READER = """
 import sys, time, rclpy
 from geometry_msgs.msg import TwistStamped
@@ -236,7 +237,7 @@ node = rclpy.create_node("outside_reader")
 got = []
 qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 node.create_subscription(TwistStamped, "/surge/true_speed",
-                         lambda b: got.append(StampedCodec.decode(b)[0] // 5_000_000), qos, raw=True)
+                         lambda b: got.append(StampedCodec.decode(b)[0] // int(sys.argv[3])), qos, raw=True)
 print("ready", flush=True)
 end = time.monotonic() + float(sys.argv[1])
 while time.monotonic() < end and int(sys.argv[2]) not in got:
@@ -255,7 +256,7 @@ def run_then_outside_reader(tmp_path: Path, ros_env: dict[str, str], last: int, 
     try:
         time.sleep(2.0)  # the graph is up by now, and would have run some of its samples without the wait
         reader = subprocess.run(
-            [sys.executable, "-c", OUTSIDE_READER, "60", str(last)],
+            [sys.executable, "-c", OUTSIDE_READER, "60", str(last), str(load_config().plant.dt_ns)],
             env=ros_env,
             capture_output=True,
             text=True,
