@@ -89,7 +89,7 @@ LAUNCH_ARGUMENTS = (
         "wait_for_reader",
         "",
         "topics, comma-separated, each once per reader of your own (ros2 topic echo, ros2 bag record) "
-        "that t = 0 waits for, so that it gets every sample from 0 (for /clock a reliable one); "
+        f"that t = 0 waits for, so that it gets every sample from 0 (for {TOPIC_CLOCK} a reliable one); "
         "as surge-sil run --wait-for-reader",
     ),
 )
