@@ -14,11 +14,9 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import rclpy
-from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
 from surge_sil.core.config import SilConfig
@@ -27,8 +25,8 @@ from surge_sil.core.lti import use_sampled_cache
 from surge_sil.core.sampled_cache import SampledCache
 from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS, StampedCodec, decode_clock
 from surge_sil.interface.ranges import DURATION_RANGE_S
-from surge_sil.nodes._rclpy_compat import remove_time_source_clock_reader
 from surge_sil.nodes.parameters import NodeFailure, declare
+from surge_sil.nodes.sim_time import set_stamp, stamp_clock
 from surge_sil.nodes.spinning import Spinner, arm_stop_watchdog, exit_process, init_ros
 from surge_sil.nodes.wire import BENCH_QOS
 
@@ -148,9 +146,7 @@ class BenchNode(Node):
     """Base of the bench nodes: config parameters, output gating, acknowledged shutdown, a result.
 
     Simulated time: with ``use_sim_time`` the node clock is ROS time, set by ``follow_time`` from the
-    stamp of each sample the node handles (every stamp is a /clock tick t_k). rclpy's TimeSource would
-    add a second /clock reader per node, i.e. one more DDS delivery and process wake-up per sample and
-    node for a value the node already has; its reader is removed, the rest of the TimeSource stays.
+    stamp of each sample the node handles (nodes.sim_time: no /clock reader of its own).
     """
 
     def __init__(self, name: str, **node_kwargs: Any) -> None:
@@ -162,14 +158,12 @@ class BenchNode(Node):
         self._next_match_poll: int | None = None
         #: > 0: run_node spins this node in batches (Spinner batch_s); only for nodes off the critical path.
         self.spin_batch_s = 0.0
-        self._sim_clock = self.get_clock() if self.get_parameter("use_sim_time").value else None
-        if self._sim_clock is not None:
-            remove_time_source_clock_reader(self)
+        self._sim_clock = stamp_clock(self)
 
     def follow_time(self, stamp_ns: int) -> None:
         """Advance this node's sim-time clock to the stamp of the sample being handled."""
         if self._sim_clock is not None:
-            self._sim_clock.set_ros_time_override(Time(nanoseconds=stamp_ns, clock_type=ClockType.ROS_TIME))
+            set_stamp(self._sim_clock, stamp_ns)
 
     def open_when_matched(self, publishers: list[Any], expected: int, start: Callable[[], None]) -> None:
         """Call ``start`` (it creates the input subscriptions) once each publisher has ``expected`` readers.

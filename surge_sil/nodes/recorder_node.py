@@ -32,12 +32,10 @@ from collections.abc import Callable
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.clock_type import ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
-from rclpy.time import Time
 
 import surge_sil
 from surge_sil._interrupts import interrupts_deferred
@@ -46,7 +44,7 @@ from surge_sil.bags.schemas import is_stamped
 from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S, BagWriter
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import METADATA_PREFIX, TOPIC_CLOCK, TOPIC_TYPES, RunMetadata, cdr_stamp_ns
-from surge_sil.nodes._rclpy_compat import remove_time_source_clock_reader
+from surge_sil.nodes.sim_time import set_stamp, stamp_clock
 from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process, init_ros
 from surge_sil.nodes.wire import RECORDER_QOS, message_class
 
@@ -126,12 +124,7 @@ class RecorderNode(Node):
         self._next_publisher_check_ns = 0
         self._waiting_since_ns = time.monotonic_ns()
         self._waiting_logged: list[str] = []  # the topics the last 'waiting for a publisher' line named
-        # Sim time from the /clock messages it records: its TimeSource's reader of them would be a second
-        # delivery of every tick (and, composed, keep the plant's /clock on DDS).
-        self._sim_clock = None
-        if TOPIC_CLOCK in types and self.get_parameter("use_sim_time").value:
-            remove_time_source_clock_reader(self)
-            self._sim_clock = self.get_clock()
+        self._sim_clock = stamp_clock(self) if TOPIC_CLOCK in types else None  # from the /clock it records
         for topic, msgtype in types.items():  # channels in `topics` order, whenever each subscription comes
             callback = self._channel(topic, msgtype, stamped[topic])
             if wait_for_publishers and topic == TOPIC_CLOCK and len(types) > 1:
@@ -202,7 +195,7 @@ class RecorderNode(Node):
                 write(connection, stamp_ns, payload)
                 latest_stamp_ns[resolved] = stamp_ns
                 if sim_clock is not None:
-                    sim_clock.set_ros_time_override(Time(nanoseconds=stamp_ns, clock_type=ClockType.ROS_TIME))
+                    set_stamp(sim_clock, stamp_ns)
         else:
             clock = self.get_clock()
 
