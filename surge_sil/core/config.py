@@ -33,6 +33,10 @@ from surge_sil.interface.ranges import DURATION_RANGE_S
 
 CONFIG_FILES = ("plant.yaml", "scenarios.yaml", "controllers.yaml")
 PACKAGE_NAME = "surge_sil"
+#: The configuration every node shares (the offline tools read it, the bag's metadata records it): keys
+#: under these namespaces, and the two name lists. A node's own parameters are everything else.
+CONFIG_NAMESPACES = ("plant.", "reference.", "wave.", "noise.", "scenarios.", "controllers.")
+CONFIG_NAMES = ("controller_names", "scenario_names")
 #: The plant steps at 200 Hz in the study; 50x that is beyond any ROS 2 loop, and an offline run holds every
 #: sample in memory (a 50 s scenario at 1e4 Hz is already 5e5 samples).
 MAX_RATE_HZ = 1e4
@@ -140,19 +144,15 @@ def read_parameter_file(path: Path | str, node_name: str | None = None) -> Param
     """Flatten one ROS 2 parameter file: the ``/**`` section, then ``node_name``'s, as dotted names.
 
     Without ``node_name`` the file is read for the whole graph (the offline tools, the launcher and the
-    bag's metadata), which has one configuration: a section for one node only is refused, since that node
-    would run with values nothing else (the bag's metadata included) knows of.
+    bag's metadata), which has one configuration: a node's section may set that node's own parameters,
+    but a configuration value there is refused, since that node alone would run with it.
     """
     source = str(path)
     document = load_yaml_file(path)
     if not isinstance(document, Mapping):
         raise ConfigError("expected a ROS 2 parameter file: a mapping of node names", source=source)
-    if node_name is None and (others := [str(key) for key in document if key != "/**"]):
-        raise ConfigError(
-            f"section '{others[0]}': surge-sil gives every node one configuration, so a file it reads has "
-            "only a '/**' section (move these parameters there)",
-            source=source,
-        )
+    if node_name is None:
+        _refuse_node_configuration(document, source)
     table: ParameterTable = {}
     sections = [key for key in ("/**", node_name, f"/{node_name}") if key and key in document]
     if not sections:
@@ -163,6 +163,27 @@ def read_parameter_file(path: Path | str, node_name: str | None = None) -> Param
             raise ConfigError("section has no 'ros__parameters'", source=source, key=str(section))
         _flatten("", body["ros__parameters"], source, table)
     return table
+
+
+def _refuse_node_configuration(document: Mapping[Any, Any], source: str) -> None:
+    """Refuse a configuration key (``CONFIG_NAMESPACES``) in a section other than ``/**``."""
+    for section, body in document.items():
+        if (
+            section == "/**"
+            or not isinstance(body, Mapping)
+            or not isinstance(body.get("ros__parameters"), Mapping)
+        ):
+            continue
+        table: ParameterTable = {}
+        _flatten("", body["ros__parameters"], source, table)
+        for key in table:
+            if key in CONFIG_NAMES or key.startswith(CONFIG_NAMESPACES):
+                raise ConfigError(
+                    f"a configuration value in section '{section}': that node alone would run with it "
+                    "(every node, and the bag's metadata, has one configuration); put it under '/**'",
+                    source=source,
+                    key=key,
+                )
 
 
 def read_parameter_files(paths: Iterable[Path | str], node_name: str | None = None) -> ParameterTable:

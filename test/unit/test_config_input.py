@@ -146,21 +146,24 @@ def test_an_unknown_key_in_a_section_the_config_reads_is_refused_listing_the_val
     assert str(caught.value).startswith(f"{extra}, key '{key}': ")
 
 
-def test_a_section_for_one_node_is_refused_where_one_configuration_serves_the_graph(tmp_path, capsys):
-    """Its node would run with a value the others and the bag's metadata never see (wn 6 recorded as 5)."""
-    sections = {
-        name: {"ros__parameters": {"controllers": {"mrc": {"wn": wn}}}}
-        for name, wn in [
-            ("/**", 5.0),
-            ("/controller_node", 6.0),
-        ]
-    }
+def test_a_configuration_value_in_one_nodes_section_is_refused_its_own_parameters_pass(tmp_path, capsys):
+    """That node alone would run with it: the bag's metadata recorded wn 5 while the controller ran wn 6."""
     path = tmp_path / "tuned.yaml"
+    sections = {
+        "/**": {"ros__parameters": {"controllers": {"mrc": {"wn": 5.0}}}},
+        "/controller_node": {
+            "ros__parameters": {"measurement_timeout": 0.02, "controllers": {"mrc": {"wn": 6.0}}}
+        },
+    }
     path.write_text(yaml.safe_dump(sections))
-    with pytest.raises(ConfigError, match="section '/controller_node'.*only a '/[*][*]' section"):
+    with pytest.raises(ConfigError, match="in section '/controller_node'.*under '/[*][*]'") as caught:
         load_config(extra=[path])
-    assert "section '/controller_node'" in refusal(capsys, *SIMULATE, "--params-file", str(path))
+    assert caught.value.key == "controllers.mrc.wn"
+    assert "key 'controllers.mrc.wn'" in refusal(capsys, *SIMULATE, "--params-file", str(path))
     assert read_parameter_file(path, "controller_node")["controllers.mrc.wn"].value == 6.0  # a node's own
+    del sections["/controller_node"]["ros__parameters"]["controllers"]
+    path.write_text(yaml.safe_dump(sections))  # the node's own parameters only: read by that node alone
+    assert load_config(extra=[path]).controller("mrc").params["wn"] == 5.0
 
 
 def test_every_shipped_file_and_node_only_keys_still_load():
