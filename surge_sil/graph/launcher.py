@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import yaml
 
 import surge_sil
+from surge_sil._interrupts import held_interrupts
 from surge_sil.core.config import SilConfig, default_config_dir
 from surge_sil.core.errors import ConfigError, UnknownNameError
 from surge_sil.errors import SurgeSilError
@@ -689,11 +690,18 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
                     getattr(importlib.import_module(entry.module), entry.node_class)(context=context)
                 )
             roles = _roles(spec)
-            local = LocalNodes(nodes, Spinner(nodes, intra_process=True), last=[roles.recorder])
-            try:
-                failure = supervise(local, roles)
-            finally:
-                local.close()
+            # A Ctrl-C raised inside a callback would lose a message handed over in memory half-way
+            # (recorded by some readers, not others): it is raised between spin passes instead.
+            with held_interrupts() as interrupts:
+                spinner = Spinner(nodes, intra_process=True)
+                local = LocalNodes(
+                    nodes, spinner, last=[roles.recorder], interruptions=interrupts.raise_if_held
+                )
+                try:
+                    failure = supervise(local, roles)
+                finally:
+                    local.close()
+            interrupts.raise_if_held()  # one that came while the nodes were stopped
         finally:
             for node in nodes:
                 node.destroy_node()

@@ -137,12 +137,19 @@ class LocalNodes:
     """Nodes in this process on one Spinner; a finished node ends as its own process would (run_node)."""
 
     def __init__(
-        self, nodes: Sequence[Any], spinner: Any, ack_timeout_s: float = 0.5, last: Sequence[str] = ()
+        self,
+        nodes: Sequence[Any],
+        spinner: Any,
+        ack_timeout_s: float = 0.5,
+        last: Sequence[str] = (),
+        interruptions: Callable[[], None] = lambda: None,
     ) -> None:
         self.nodes = {node.get_name(): node for node in nodes}
         self.spinner = spinner
         self.ack_timeout_s = ack_timeout_s
         self.last = set(last)  # ended by ``close`` after the others (the recorder takes what they sent)
+        #: Raises a held Ctrl-C between spin passes, where no callback is half done (_interrupts).
+        self.interruptions = interruptions
         self._ended: dict[str, Ending] = {}
 
     def names(self) -> list[str]:
@@ -151,6 +158,7 @@ class LocalNodes:
 
     def advance(self, timeout_s: float) -> None:
         """One spin pass (it waits at most until the next deadline or message); end finished nodes."""
+        self.interruptions()
         self.spinner.spin_once()
         for name, node in self.nodes.items():
             if name not in self._ended and node.finished:

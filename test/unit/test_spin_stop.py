@@ -24,7 +24,7 @@ from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
-from surge_sil._interrupts import interrupts_deferred  # noqa: E402
+from surge_sil._interrupts import held_interrupts, interrupts_deferred  # noqa: E402
 from surge_sil.interface import NS_PER_S  # noqa: E402
 from surge_sil.nodes.spinning import (  # noqa: E402
     FULL_POLL_NS,
@@ -127,5 +127,21 @@ def test_a_ctrl_c_during_a_deferred_block_is_raised_once_the_block_has_run() -> 
                 os.kill(os.getpid(), signal.SIGINT)
                 time.sleep(0.05)
             assert stops.count == 1
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def test_a_held_ctrl_c_is_raised_only_where_the_holder_asks_and_only_once() -> None:
+    """A composed run raises its Ctrl-C between spin passes, never in a callback handing a message over."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with held_interrupts() as held:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # handled here: counted, not raised
+            assert held.count == 1
+            with pytest.raises(KeyboardInterrupt):
+                held.raise_if_held()
+            held.raise_if_held()  # once
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
         signal.signal(signal.SIGINT, previous)
