@@ -111,13 +111,14 @@ def test_bags_hold_every_sample_and_open_in_rosbags_and_mcap(runs: dict) -> None
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
+    dt_ns = load_config().plant.dt_ns
     for name in ("multi", "composed"):
         assert runs[name].returncode == 0, runs[name].stderr
         bag = runs["root"] / name
         recorded = messages(bag)
         assert {topic: len(entries) for topic, entries in recorded.items()} == dict.fromkeys(TOPICS, SAMPLES)
         stamps = [t for t, _ in recorded["/surge/thrust_cmd"]]
-        assert stamps == [k * load_config().plant.dt_ns for k in range(SAMPLES)]
+        assert stamps == [k * dt_ns for k in range(SAMPLES)]
         (mcap_file,) = bag.glob("*.mcap")
         with mcap_file.open("rb") as stream:
             reader = make_reader(stream, decoder_factories=[DecoderFactory()])
