@@ -28,6 +28,7 @@ from surge_sil.campaign.reports import (
 )
 from surge_sil.campaign.schedule import RunsInterruptedError, run_local, run_on_dask
 from surge_sil.campaign.store import CAMPAIGN_FILE, completed_run, read_campaign, save_record
+from surge_sil.paths import creation_refused
 
 __all__ = ["CampaignOutcome", "run_campaign"]
 
@@ -91,7 +92,9 @@ def run_campaign(
     baseline = read_campaign(plan.baseline) if plan.baseline is not None else None
     domains = parse_domains(plan.domains)
     jobs = build_jobs(plan)
-    plan.out.mkdir(parents=True, exist_ok=True)
+    refused = creation_refused(plan.out)
+    if refused is not None:
+        raise CampaignError(f"--out {plan.out}: {refused}")
     done: dict[object, RunResult] = {}
     todo: list[RunJob] = []
     for job in jobs:

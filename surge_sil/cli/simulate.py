@@ -26,6 +26,7 @@ from surge_sil.formatting import render_results
 from surge_sil.interface.ranges import SEED_RANGE
 from surge_sil.montecarlo import MAX_RUNS, SEED_CHUNK, monte_carlo, summarise_runs
 from surge_sil.parallel import ParallelMap
+from surge_sil.paths import creation_refused
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -65,11 +66,17 @@ def _refuse_existing_save(path: Path) -> None:
         raise OutputExistsError(f"--save {path}: exists already; not overwriting it (choose another path)")
     if not path.parent.is_dir():
         raise SimulationError(f"--save {path}: {path.parent} is not a directory")
+    refused = creation_refused(path.parent)
+    if refused is not None:
+        raise SimulationError(f"--save {path}: {refused}")
 
 
 def _save(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write the .npz beside ``path`` and link it into place only when complete: a failure leaves nothing."""
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as error:  # the directory went away or filled up while the runs went on
+        raise SimulationError(f"--save {path}: {error.strerror or error}") from None
     try:
         with os.fdopen(descriptor, "wb") as stream:
             np.savez_compressed(stream, **arrays)

@@ -46,6 +46,7 @@ from surge_sil.interface import (
 )
 from surge_sil.interface.report import PlantReport
 from surge_sil.nodes.registry import node_entry
+from surge_sil.paths import creation_refused
 
 if TYPE_CHECKING:  # the analyzer is imported once a run is under way (``_import_analyzer``), not here
     from surge_sil.analysis.analyzer import Run
@@ -327,18 +328,14 @@ def write_run_parameters(spec: RunSpec, directory: Path) -> tuple[list[str], Pat
 
 
 def check_new_bag(bag: Path) -> None:
-    """Refuse to overwrite: the bag directory must not exist yet (its parent is created)."""
+    """Refuse to overwrite, and a bag that could not be created: its parent is created and tried first."""
     if bag.exists():
         raise BagExistsError(
             str(bag), f"{bag}: already exists; runs never overwrite a bag, choose another --bag"
         )
-    try:
-        bag.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        where = error.filename or bag.parent
-        raise SurgeSilError(
-            f"{bag}: cannot create the directory {where}: {error.strerror or error}"
-        ) from None
+    refused = creation_refused(bag.parent)
+    if refused is not None:
+        raise SurgeSilError(f"{bag}: {refused}")
 
 
 def default_run_dir(scenario: str, controller: str, root: Path = Path("runs")) -> Path:

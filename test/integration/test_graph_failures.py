@@ -265,21 +265,25 @@ def test_a_value_the_nodes_would_refuse_is_refused_before_any_node_starts(
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("in_the_way", ["a file", "/proc"])
+@pytest.mark.parametrize("in_the_way", ["a file", "/proc/forbidden", "/proc"])
 def test_a_bag_whose_directory_cannot_be_created_is_refused_in_one_line(
     tmp_path: Path, ros_env, leftover_processes, surge_sil, in_the_way: str
 ) -> None:
+    """Before any node starts: also where the parent exists but takes no new entry (/proc, even for root)."""
     if in_the_way == "a file":
-        blocking, reason = tmp_path / "a_file", "File exists"
+        blocking = tmp_path / "a_file"
         blocking.write_text("not a directory")
+        reason = f"{blocking} is not a directory"
+    elif in_the_way == "/proc/forbidden":
+        blocking = Path(in_the_way)
+        reason = f"cannot create the directory {blocking}: No such file or directory"
     else:
-        blocking, reason = Path("/proc/forbidden"), "No such file or directory"
+        blocking = Path(in_the_way)
+        reason = f"cannot create anything in {blocking}: No such file or directory"
     bag = blocking / "bag"
     result = surge_sil("run", "--scenario", "nominal", "--duration", "0.5", "--bag", str(bag), env=ros_env)
     assert result.returncode == 2
-    assert result.stderr == (
-        f"surge-sil run: error: {bag}: cannot create the directory {blocking}: {reason}\n"
-    )
+    assert result.stderr == f"surge-sil run: error: {bag}: {reason}\n"
     assert leftover_processes() == []
 
 

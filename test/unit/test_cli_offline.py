@@ -5,8 +5,10 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -198,3 +200,24 @@ def test_simulate_on_a_dask_cluster_matches_local(surge_sil):
     local = surge_sil(*args)
     assert remote.returncode == 0, remote.stderr
     assert remote.stdout == local.stdout
+
+
+@pytest.mark.parametrize("where", ["/proc", "a file"])
+def test_an_output_directory_that_takes_no_new_entry_is_refused_before_any_run(tmp_path, surge_sil, where):
+    """`simulate --save` and `campaign --out`: one line before any work (/proc refuses root too)."""
+    if where == "a file":
+        parent = tmp_path / "a_file"
+        parent.write_text("not a directory")
+        reason = f"{parent} is not a directory"
+    else:
+        parent, reason = Path(where), "cannot create anything in /proc: No such file or directory"
+    save = surge_sil("simulate", "--scenario", "nominal", "--controller", "mrc", "--save", f"{parent}/x.npz")
+    assert save.returncode == 2
+    assert save.stderr == f"surge-sil simulate: error: --save {parent}/x.npz: {reason}\n"
+    out = parent if where == "a file" else parent / "campaign"
+    campaign = surge_sil("campaign", "--controller", "mrc", "--scenario", "nominal", "--out", str(out))
+    assert campaign.returncode == 2
+    missing = f"cannot create the directory {out}: No such file or directory"
+    expected = reason if where == "a file" else missing
+    assert campaign.stderr == f"surge-sil campaign: error: --out {out}: {expected}\n"
+    assert sorted(os.listdir(tmp_path)) == (["a_file"] if where == "a file" else [])

@@ -1,0 +1,28 @@
+"""Output directories checked before any work: a run, a campaign or a save refused up front, not after it."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+__all__ = ["creation_refused"]
+
+
+def creation_refused(directory: Path) -> str | None:
+    """Why nothing can be created in ``directory`` (made first, with its parents); None when it can.
+
+    Permissions alone do not tell (root passes every check, yet /proc refuses a new entry), so the check
+    makes and removes an empty directory there.
+    """
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        return f"{directory} is not a directory"
+    except OSError as error:
+        return f"cannot create the directory {error.filename or directory}: {error.strerror or error}"
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=directory, prefix=".surge_sil-probe-"))
+    except OSError as error:
+        return f"cannot create anything in {directory}: {error.strerror or error}"
+    return None
