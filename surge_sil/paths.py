@@ -1,4 +1,4 @@
-"""Output directories checked before any work: a run, a campaign or a save refused up front, not after it."""
+"""Output paths checked before any work: a run, campaign, tuning or save is refused up front, not after."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["creation_refused"]
+__all__ = ["creation_refused", "new_file_refused"]
 
 
 def creation_refused(directory: Path) -> str | None:
@@ -26,3 +26,11 @@ def creation_refused(directory: Path) -> str | None:
     except OSError as error:
         return f"cannot create anything in {directory}: {error.strerror or error}"
     return None
+
+
+def new_file_refused(path: Path) -> str | None:
+    """Why the file ``path`` could not be created in its directory, which must exist; None when it could."""
+    parent = path.parent
+    if not parent.is_dir():
+        return f"{parent} {'is not a directory' if os.path.lexists(parent) else 'does not exist'}"
+    return creation_refused(parent)

@@ -84,7 +84,7 @@ class BagWriter:
         except WriterError as error:
             raise BagExistsError(str(self.path)) from error
         except OSError as error:
-            raise BagWriteError(f"cannot create bag '{self.path}': {error}") from error
+            raise BagWriteError(f"cannot create bag '{self.path}': {error.strerror or error}") from error
         if not _compat.has_chunk_control(rosbag.storage):
             rosbag.abort()
             raise BagWriteError("the installed rosbags has no MCAP chunk control; rosbags 0.11.x is required")

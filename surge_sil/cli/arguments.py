@@ -11,6 +11,7 @@ from surge_sil.core.laws import DISCRETIZATION_METHODS
 from surge_sil.errors import OutputExistsError, SurgeSilError
 from surge_sil.formatting import FORMATS
 from surge_sil.interface.ranges import out_of_range
+from surge_sil.paths import new_file_refused
 
 if TYPE_CHECKING:
     from surge_sil.core.config import SilConfig
@@ -102,6 +103,11 @@ def check_range(
 
 
 def refuse_existing(path: Path | None, force: bool) -> None:
-    """Never write over an existing output file unless --force is given."""
-    if path is not None and path.exists() and not force:
+    """Never write over an existing output file unless --force is given; refuse one that cannot be made."""
+    if path is None:
+        return
+    if path.exists() and not force:
         raise OutputExistsError(f"{path}: already exists; choose another path or pass --force")
+    refused = new_file_refused(path)
+    if refused is not None:
+        raise SurgeSilError(f"{path}: {refused}")

@@ -26,7 +26,7 @@ from surge_sil.formatting import render_results
 from surge_sil.interface.ranges import SEED_RANGE
 from surge_sil.montecarlo import MAX_RUNS, SEED_CHUNK, monte_carlo, summarise_runs
 from surge_sil.parallel import ParallelMap
-from surge_sil.paths import creation_refused
+from surge_sil.paths import new_file_refused
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -64,9 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _refuse_existing_save(path: Path) -> None:
     if os.path.lexists(path):
         raise OutputExistsError(f"--save {path}: exists already; not overwriting it (choose another path)")
-    if not path.parent.is_dir():
-        raise SimulationError(f"--save {path}: {path.parent} is not a directory")
-    refused = creation_refused(path.parent)
+    refused = new_file_refused(path)
     if refused is not None:
         raise SimulationError(f"--save {path}: {refused}")
 

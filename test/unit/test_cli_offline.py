@@ -204,7 +204,7 @@ def test_simulate_on_a_dask_cluster_matches_local(surge_sil):
 
 @pytest.mark.parametrize("where", ["/proc", "a file"])
 def test_an_output_directory_that_takes_no_new_entry_is_refused_before_any_run(tmp_path, surge_sil, where):
-    """`simulate --save` and `campaign --out`: one line before any work (/proc refuses root too)."""
+    """`simulate --save`, `campaign --out`, `tune --out`: one line before any work (/proc refuses root)."""
     if where == "a file":
         parent = tmp_path / "a_file"
         parent.write_text("not a directory")
@@ -220,4 +220,16 @@ def test_an_output_directory_that_takes_no_new_entry_is_refused_before_any_run(t
     missing = f"cannot create the directory {out}: No such file or directory"
     expected = reason if where == "a file" else missing
     assert campaign.stderr == f"surge-sil campaign: error: --out {out}: {expected}\n"
+    tune = surge_sil("tune", "--method", "pso", "--budget", "60", "--out", f"{parent}/pid.yaml")
+    assert tune.returncode == 2
+    assert tune.stderr == f"surge-sil tune: error: {parent}/pid.yaml: {reason}\n"
     assert sorted(os.listdir(tmp_path)) == (["a_file"] if where == "a file" else [])
+
+
+def test_a_save_or_tuning_into_a_missing_directory_is_refused_naming_it(tmp_path, surge_sil):
+    missing = tmp_path / "missing"
+    save = surge_sil("simulate", "--scenario", "nominal", "--controller", "mrc", "--save", f"{missing}/x.npz")
+    assert save.stderr == f"surge-sil simulate: error: --save {missing}/x.npz: {missing} does not exist\n"
+    tune = surge_sil("tune", "--method", "de", "--budget", "60", "--out", f"{missing}/pid.yaml")
+    assert tune.stderr == f"surge-sil tune: error: {missing}/pid.yaml: {missing} does not exist\n"
+    assert save.returncode == tune.returncode == 2 and os.listdir(tmp_path) == []
