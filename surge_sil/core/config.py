@@ -8,6 +8,7 @@ are checked here by law and parameter names only; designing them (stability) is
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
 import reprlib
@@ -162,7 +163,27 @@ def read_parameter_file(path: Path | str, node_name: str | None = None) -> Param
         if not isinstance(body, Mapping) or "ros__parameters" not in body:
             raise ConfigError("section has no 'ros__parameters'", source=source, key=str(section))
         _flatten("", body["ros__parameters"], source, table)
+    if node_name is None:
+        _refuse_misspelt_configuration(table, source)
     return table
+
+
+def _refuse_misspelt_configuration(table: ParameterTable, source: str) -> None:
+    """Refuse a key that is a configuration key misspelt (``contollers.mrc.wn``): it would set nothing.
+
+    Keys outside the configuration are other nodes' parameters (a user's node reads ``/**`` too) and pass,
+    unless their first name is one letter or two from a configuration namespace or name list.
+    """
+    namespaces = [namespace.rstrip(".") for namespace in CONFIG_NAMESPACES]
+    for key in table:
+        head, dot, _ = key.partition(".")
+        if key in CONFIG_NAMES or (dot and head in namespaces):
+            continue
+        known = namespaces if dot else list(CONFIG_NAMES)
+        close = difflib.get_close_matches(head, known, n=1, cutoff=0.8)
+        if close:
+            meant = f"{close[0]}{dot}{key[len(head) + 1 :] if dot else ''}"
+            raise ConfigError(f"unknown parameter; did you mean '{meant}'?", source=source, key=key)
 
 
 def _refuse_node_configuration(document: Mapping[Any, Any], source: str) -> None:

@@ -166,6 +166,34 @@ def test_a_configuration_value_in_one_nodes_section_is_refused_its_own_parameter
     assert load_config(extra=[path]).controller("mrc").params["wn"] == 5.0
 
 
+@pytest.mark.parametrize(
+    ("parameters", "key", "meant"),
+    [
+        ({"contollers": {"mrc": {"wn": 6.0}}}, "contollers.mrc.wn", "controllers.mrc.wn"),
+        ({"plants": {"mass": 3.0}}, "plants.mass", "plant.mass"),
+        ({"scenario_name": ["nominal"]}, "scenario_name", "scenario_names"),
+    ],
+)
+def test_a_misspelt_configuration_key_is_refused_with_the_one_meant(tmp_path, capsys, parameters, key, meant):
+    """It would set nothing: every run would go on with the default, silently."""
+    path = tmp_path / "typo.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": parameters}}))
+    with pytest.raises(ConfigError, match=f"did you mean '{meant}'") as caught:
+        load_config(extra=[path])
+    assert caught.value.key == key
+    assert f"key '{key}': unknown parameter; did you mean '{meant}'?" in refusal(
+        capsys, *SIMULATE, "--params-file", str(path)
+    )
+
+
+def test_other_nodes_parameters_under_every_node_still_load(tmp_path):
+    """A user's own node reads '/**' too: its parameters are not the configuration's to refuse."""
+    path = tmp_path / "mine.yaml"
+    mine = {"my_gain": 3.0, "thruster": {"port": "/dev/ttyUSB0"}, "measurement_timeout": 0.2}
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": mine}}))
+    assert load_config(extra=[path]).controller("mrc").params == load_config().controller("mrc").params
+
+
 def test_every_shipped_file_and_node_only_keys_still_load():
     config_dir = load_config().files[0].rsplit("/", 1)[0]
     load_config(extra=[f"{config_dir}/rov_dropin.yaml", f"{config_dir}/tuning.yaml"])
