@@ -27,7 +27,7 @@ from surge_sil.core.safe_yaml import (
     FileTooLargeError,
     NotRegularFileError,
     decode_text,
-    load_yaml,
+    load_parameter_yaml,
     read_regular,
 )
 from surge_sil.interface.ranges import DURATION_RANGE_S
@@ -83,7 +83,7 @@ def load_yaml_file(path: Path | str) -> Any:
     """The document of a YAML file, read in bounded time and memory; a ConfigError naming the file if not."""
     text = read_yaml_text(path)
     try:
-        return load_yaml(text)
+        return load_parameter_yaml(text)
     except yaml.YAMLError as error:
         first = str(error).splitlines()[0]
         raise ConfigError(f"not a readable YAML file ({first})", source=str(path)) from None

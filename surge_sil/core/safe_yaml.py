@@ -10,8 +10,12 @@ text, so the size cap bounds everything after it.
 
 from __future__ import annotations
 
+import math
 import os
+import re
 import stat
+import sys
+from decimal import Decimal
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -23,6 +27,7 @@ __all__ = [
     "FileTooLargeError",
     "NotRegularFileError",
     "decode_text",
+    "load_parameter_yaml",
     "load_yaml",
     "open_regular",
     "read_regular",
@@ -35,6 +40,101 @@ MAX_YAML_DEPTH = 32  # parameter files nest 6 levels (/**.ros__parameters.scenar
 _SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 10-30x faster
 _OPEN = (yaml.SequenceStartEvent, yaml.MappingStartEvent)
 _CLOSE = (yaml.SequenceEndEvent, yaml.MappingEndEvent)
+
+
+class _ParameterLoader(_SAFE_LOADER):  # type: ignore[misc, valid-type]
+    """YAML whose plain scalars are typed as rcl types a parameter file's, so a node and we read one value.
+
+    PyYAML follows YAML 1.1: ``1e9`` is a string there, ``1_000``, ``1:30`` and ``0b101`` integers and
+    ``~`` null; rcl reads 1e9 as a double and the other four as strings. rcl's rules
+    (rcl_yaml_param_parser ``get_value``): the bool words, then what ``strtol(value, 0)`` reads whole
+    (decimal, 0x hex, 0 octal; outside int64 it tries a float), then what ``strtod`` reads whole without
+    overflow (also ``nan``, ``inf``, hex floats) and the ``.nan``/``.inf`` forms, else a string. A key is
+    a name, never typed (``on:`` is the key "on").
+    """
+
+    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict[Any, Any]:
+        """The mapping with its keys as written: rcl reads every key as a name."""
+        if not isinstance(node, yaml.MappingNode):
+            raise yaml.constructor.ConstructorError(None, None, "expected a mapping", node.start_mark)
+        mapping: dict[Any, Any] = {}
+        for key_node, value_node in node.value:
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise yaml.constructor.ConstructorError(
+                    None, None, "a mapping key must be a name", key_node.start_mark
+                )
+            mapping[key_node.value] = self.construct_object(value_node, deep=deep)
+        return mapping
+
+
+_TRUE = frozenset("y Y yes Yes YES true True TRUE on On ON".split())
+_FALSE = frozenset("n N no No NO false False FALSE off Off OFF".split())
+_BOOL_TAG, _INT_TAG, _FLOAT_TAG = (f"tag:surge_sil,2026:rcl-{kind}" for kind in ("bool", "int", "float"))
+_INT = re.compile(r"[-+]?(?:0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)\Z")
+_SPECIAL_FLOAT = re.compile(r"(?:[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))\Z")
+_FLOAT = re.compile(
+    r"[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+    r"|0[xX](?:[0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA-F]+)(?:[pP][-+]?[0-9]+)?"
+    r"|(?i:inf(?:inity)?|nan(?:\([0-9a-z_]*\))?))\Z"
+)
+
+
+def _strtod(text: str) -> float | str:
+    """The double ``strtod`` reads from ``text`` (matched by ``_FLOAT``), or ``text`` where it overflows."""
+    body = text.lstrip("+-")
+    if body[:2] in ("0x", "0X"):
+        value = float.fromhex(text)
+    elif body.lower().startswith("nan"):
+        value = math.nan
+    else:
+        value = float(text)
+    if math.isinf(value) and "inf" not in body.lower():
+        return text  # out of range: strtod sets ERANGE, so rcl keeps the string
+    if abs(value) < sys.float_info.min and _underflows(text, value):
+        return text  # an inexact result below the normal doubles: ERANGE as well
+    return value
+
+
+def _underflows(text: str, value: float) -> bool:
+    """Whether ``value`` (zero or a subnormal double, read from ``text``) differs from what ``text`` says."""
+    if text.lstrip("+-")[:2] in ("0x", "0X"):
+        return value == 0 and any(digit not in "0xX.+-" for digit in text.lower().split("p")[0])
+    return Decimal(text) != Decimal(value)  # exact both, and cheap for any exponent (1e-99999999)
+
+
+def _construct_bool(loader: yaml.BaseLoader, node: yaml.ScalarNode) -> bool:
+    return node.value in _TRUE
+
+
+def _construct_int(loader: yaml.BaseLoader, node: yaml.ScalarNode) -> int | float | str:
+    text = node.value
+    sign, body = (-1, text[1:]) if text[0] == "-" else (1, text.lstrip("+"))
+    if len(body) > 24:  # beyond int64 in any base: strtol overflows, then strtod decides
+        return _strtod(text)
+    base = 16 if body[:2] in ("0x", "0X") else 8 if body[:1] == "0" and len(body) > 1 else 10
+    value = sign * int(body, base)
+    return value if -(2**63) <= value < 2**63 else _strtod(text)
+
+
+def _construct_float(loader: yaml.BaseLoader, node: yaml.ScalarNode) -> float | str:
+    text = node.value
+    if not _SPECIAL_FLOAT.match(text):
+        return _strtod(text)
+    if text.lower().endswith("nan"):
+        return math.nan
+    return -math.inf if text.startswith("-") else math.inf
+
+
+_ParameterLoader.yaml_implicit_resolvers = {}
+_ParameterLoader.add_implicit_resolver("tag:yaml.org,2002:null", re.compile(r"\Z"), [""])
+_ParameterLoader.add_implicit_resolver(_BOOL_TAG, re.compile(f"(?:{'|'.join(_TRUE | _FALSE)})\\Z"), None)
+_ParameterLoader.add_implicit_resolver(_INT_TAG, _INT, None)
+_ParameterLoader.add_implicit_resolver(
+    _FLOAT_TAG, re.compile(f"{_SPECIAL_FLOAT.pattern}|{_FLOAT.pattern}"), None
+)
+_ParameterLoader.add_constructor(_BOOL_TAG, _construct_bool)
+_ParameterLoader.add_constructor(_INT_TAG, _construct_int)
+_ParameterLoader.add_constructor(_FLOAT_TAG, _construct_float)
 
 
 class NotRegularFileError(ValueError):
@@ -120,11 +220,20 @@ def decode_text(data: bytes) -> str:
 
 def load_yaml(text: str | bytes) -> Any:
     """``yaml.safe_load`` in bounded time and memory (UTF-8 bytes or text); every refusal is a YAMLError."""
+    return _load(text, _SAFE_LOADER)
+
+
+def load_parameter_yaml(text: str | bytes) -> Any:
+    """``load_yaml`` of a ROS 2 parameter file, its plain scalars typed as rcl types them for a node."""
+    return _load(text, _ParameterLoader)
+
+
+def _load(text: str | bytes, loader: type) -> Any:
     if len(text) > MAX_YAML_BYTES:
         raise yaml.YAMLError(f"{len(text)} bytes of YAML is too large (limit {MAX_YAML_BYTES})")
     text = decode_text(text) if isinstance(text, bytes) else text
     try:
         _check_events(text)
-        return yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader
+        return yaml.load(text, Loader=loader)  # noqa: S506 - safe loaders only
     except ValueError as error:  # an integer of more than sys.get_int_max_str_digits() digits
         raise yaml.YAMLError(str(error).splitlines()[0]) from None

@@ -103,8 +103,9 @@ def test_a_file_that_is_not_utf8_is_refused_naming_it(tmp_path, capsys):
 
 
 def test_an_integer_beyond_float_range_is_refused_naming_the_key(tmp_path):
+    """A node gets a string from rcl (strtol and strtod both overflow) and refuses it; so does the reader."""
     extra = parameter_file(tmp_path / "big.yaml", {"plant": {"mass": 10**400}})
-    with pytest.raises(ConfigError, match="key 'plant.mass': must be a finite float, got 1000"):
+    with pytest.raises(ConfigError, match="key 'plant.mass': expected a number, got '1000.*000'$"):
         load_config(extra=[extra])
     weights = parameter_file(
         tmp_path / "w.yaml", {"tuning": {"weights": {"itae": 10**400}, "budget": 10**400}}
@@ -113,11 +114,17 @@ def test_an_integer_beyond_float_range_is_refused_naming_the_key(tmp_path):
         load_settings(extra=[weights])
 
 
-def test_an_integer_longer_than_python_converts_is_refused_naming_the_file(tmp_path):
+def test_an_integer_longer_than_python_converts_is_refused_naming_the_key_in_milliseconds(tmp_path):
     long = tmp_path / "long.yaml"
     long.write_text("/**:\n  ros__parameters:\n    plant:\n      mass: " + "9" * 100_000 + "\n")
-    with pytest.raises(ConfigError, match="long.yaml: not a readable YAML file"):
+    started = time.perf_counter()
+    with pytest.raises(ConfigError, match="long.yaml, key 'plant.mass': expected a number, got '999"):
         load_config(extra=[long])
+    tiny = parameter_file(tmp_path / "tiny.yaml", {"plant": {"mass": "REPLACE"}})
+    tiny.write_text(tiny.read_text().replace("REPLACE", "1e-99999999"))  # exact decimal: no 10**99999999
+    with pytest.raises(ConfigError, match="key 'plant.mass': expected a number, got '1e-99999999'"):
+        load_config(extra=[tiny])
+    assert time.perf_counter() - started < 1.0
 
 
 def test_nesting_deeper_than_the_shared_limit_is_refused_not_a_recursion_error(tmp_path):

@@ -6,6 +6,7 @@ package's config, a parameter file overrides it, and a later ``-p`` overrides th
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,11 +15,12 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from rcl_interfaces.msg import SetParametersResult  # noqa: E402
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 
-from surge_sil.core.config import default_config_dir, load_config  # noqa: E402
+from surge_sil.core.config import default_config_dir, load_config, load_yaml_file  # noqa: E402
 from surge_sil.core.errors import ConfigError  # noqa: E402
 from surge_sil.nodes import parameters  # noqa: E402
 from surge_sil.nodes.parameters import declare, declare_config  # noqa: E402
@@ -172,3 +174,25 @@ def test_a_check_that_fails_refuses_the_change_and_the_node_lives_on(make_node) 
         assert accepted.successful and probe.get_parameter("timeout").value == 2.0
     finally:
         probe.destroy_node()
+
+
+#: Plain scalars where YAML 1.1 (PyYAML) and rcl disagree, and their neighbours (a node reads them as rcl).
+SCALARS = (
+    "1e9 -2E-3 1e+9 nan NaN -inf Infinity 1_000 1:30 0b101 0o17 ~ null y n Y N yes on Off true FALSE tRue "
+    "0x1F -0x10 +0x1F 017 0777 0778 08 09.5 0x1p3 0x1.8p1 +1 -0 .5 1. .inf -.inf +.inf .nan .NaN +.nan "
+    "99999999999999999999 9223372036854775807 9223372036854775808 -9223372036854775809 1e400 -1e400 "
+    "1e-400 1e-310 2e-308 2.2250738585072014e-308 0x1p-1074 0x1p-1080 0e-999 12abc 1e 1.5e 0x nan(abc) 1,5"
+).split()
+
+
+def test_parameter_files_are_typed_as_rcl_types_them_for_a_node(make_node, tmp_path: Path) -> None:
+    """The offline tools and a node read one value from one file: ``1e9`` a double, ``1:30`` a string."""
+    path = parameter_file(tmp_path / "scalars.yaml", "\n".join(f"k{i}: {v}" for i, v in enumerate(SCALARS)))
+    ours = load_yaml_file(path)["/**"]["ros__parameters"]
+    node = make_node("scalars", "--params-file", path)
+    kinds = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE}
+    for index, text in enumerate(SCALARS):
+        theirs = node.declare_parameter(f"k{index}", descriptor=ParameterDescriptor(dynamic_typing=True))
+        mine = ours[f"k{index}"]
+        assert theirs.type_ == kinds.get(type(mine), Parameter.Type.STRING), text
+        assert theirs.value == mine or (math.isnan(theirs.value) and math.isnan(mine)), text
