@@ -172,8 +172,8 @@ def _window(bag: Bag, options: AnalysisOptions, t_end: float, dt: float, notes: 
     available = float(t_end - step_time)
     if options.window is not None:
         window = options.window
-        if not window > 0:
-            raise AnalysisError(f"--window must be positive, got {window:g}")
+        if not 0 < window < math.inf:
+            raise AnalysisError(f"--window must be a finite number of s > 0, got {window:g}")
     else:
         text = RunMetadata.from_custom_data(bag.custom_data).window
         window = parse_number(text)

@@ -7,6 +7,7 @@ serialized payloads, are paced by their recorded log time divided by ``rate``, s
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -35,8 +36,10 @@ class PlaybackOptions:
         """Check the options against the bag; return the topics to play, in the bag's order."""
         if not self.rate > 0:
             raise ReplayError(f"--rate must be positive, got {self.rate:g}")
-        if self.start_offset < 0:
-            raise ReplayError(f"--start-offset must be >= 0, got {self.start_offset:g}")
+        if not 0 <= self.start_offset < math.inf:
+            raise ReplayError(
+                f"--start-offset must be a finite number of seconds >= 0, got {self.start_offset:g}"
+            )
         unknown = [topic for topic in self.topics if topic not in bag.topics]
         if unknown:
             raise ReplayError(
@@ -66,13 +69,17 @@ def playback(bag: Bag, options: PlaybackOptions) -> Iterator[Item]:
     loop_start = 0.0
     while True:
         first: int | None = None
+        last = None
         last_offset = 0.0
+        played = False
         for topic, log_time, payload in bag.raw_messages(topics):
             if first is None:
                 first = log_time
+            last = log_time
             skipped = (log_time - first) / 1e9 - options.start_offset
             if skipped < 0:
                 continue
+            played = True
             if options.clock and log_time > MAX_STAMP_NS:
                 raise ReplayError(
                     f"{bag.path}: --clock: bag time {log_time} ns on {topic} is past the last time a ROS "
@@ -80,6 +87,11 @@ def playback(bag: Bag, options: PlaybackOptions) -> Iterator[Item]:
                 )
             last_offset = loop_start + skipped / options.rate
             yield Item(log_time, last_offset, topic, payload)
+        if first is not None and last is not None and not played:  # with --loop it would spin on, silent
+            raise ReplayError(
+                f"--start-offset {options.start_offset:g} s is past the last message of the topics played, "
+                f"{(last - first) / 1e9:g} s after their first"
+            )
         if not options.loop or first is None:
             return
         loop_start = last_offset

@@ -41,7 +41,7 @@ COMMAND_TOPIC = TOPIC_THRUST_CMD
 
 
 class RegressionError(SurgeSilError):
-    """The controller node could not be started, or did not answer a sample in time."""
+    """A regression that cannot run: a bad --tolerance, a controller node that did not start or answer."""
 
 
 def _inputs_by_stamp(bag: Bag) -> dict[str, dict[int, bytes]]:
@@ -106,6 +106,8 @@ def drive(
 
 def run_regression(args: argparse.Namespace) -> int:
     """Handler of ``surge-sil replay BAG --controller P --bag OUT``."""
+    if args.tolerance is not None and not 0 <= args.tolerance < math.inf:
+        raise RegressionError(f"--tolerance must be a finite number of N >= 0, got {args.tolerance:g}")
     if args.out.exists():
         raise OutputExistsError(f"{args.out}: exists already; refusing to overwrite it")
     config_files = args.config or default_config_files()

@@ -51,13 +51,18 @@ def test_loop_repeats_with_increasing_offsets(bag) -> None:
     ("options", "message"),
     [
         (PlaybackOptions(rate=0), "--rate must be positive"),
-        (PlaybackOptions(start_offset=-1), "--start-offset"),
+        (PlaybackOptions(start_offset=-1), "--start-offset must be a finite"),
+        (PlaybackOptions(start_offset=float("nan")), "--start-offset must be a finite"),
+        (PlaybackOptions(start_offset=float("inf")), "--start-offset must be a finite"),
+        (PlaybackOptions(start_offset=1.5), "--start-offset 1.5 s is past the last message .* 0.99 s after"),
+        (PlaybackOptions(start_offset=1.5, loop=True), "--start-offset 1.5 s is past the last message"),
         (PlaybackOptions(topics=("/nope",)), "no topic /nope; the bag has: /surge/true_speed"),
     ],
 )
 def test_bad_options_are_refused_with_a_clear_message(bag, options: PlaybackOptions, message: str) -> None:
+    """An offset past the end is refused: with --loop, passes that played nothing spun on, unstoppable."""
     with pytest.raises(ReplayError, match=message):
-        list(playback(bag, options))
+        list(itertools.islice(playback(bag, options), 1))
 
 
 def test_clock_payload_is_a_valid_clock_message() -> None:

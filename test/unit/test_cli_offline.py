@@ -233,3 +233,29 @@ def test_a_save_or_tuning_into_a_missing_directory_is_refused_naming_it(tmp_path
     tune = surge_sil("tune", "--method", "de", "--budget", "60", "--out", f"{missing}/pid.yaml")
     assert tune.stderr == f"surge-sil tune: error: {missing}/pid.yaml: {missing} does not exist\n"
     assert save.returncode == tune.returncode == 2 and os.listdir(tmp_path) == []
+
+
+REGRESSION = ("--controller", "mrc", "--bag", "OUT")
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["replay", "BAG", *REGRESSION, "--tolerance", "nan"], "--tolerance must be"),
+        (["replay", "BAG", *REGRESSION, "--tolerance", "-1"], "--tolerance must be"),
+        (["analyze", "BAG", "--window", "1e400"], "--window must be a finite number of s > 0, got inf"),
+        (["replay", "BAG", "--start-offset", "5", "--loop", "--delay", "0"], "--start-offset 5 s is past"),
+    ],
+)
+def test_values_no_run_can_use_are_refused_before_any_work(tmp_path, surge_sil, ros_env, args, message):
+    """A NaN tolerance had failed the regression after running it; --loop past the end never returned."""
+    from surge_sil.analysis.synthetic import write_signal_bag
+
+    bag = tmp_path / "bag"
+    topics = ("/surge/reference", "/surge/true_speed", "/surge/thrust_cmd")
+    write_signal_bag(bag, np.arange(100, dtype=np.int64) * 10_000_000, dict.fromkeys(topics, np.ones(100)))
+    words = [str(bag) if word == "BAG" else str(tmp_path / "out") if word == "OUT" else word for word in args]
+    done = surge_sil(*words, env=ros_env, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    assert sorted(os.listdir(tmp_path)) == ["bag"]
