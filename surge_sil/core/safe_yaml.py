@@ -1,7 +1,8 @@
 """Untrusted YAML in bounded time and memory: regular files only, a size cap, no aliases, a depth limit.
 
 The one home of these bounds for every YAML the package reads: parameter and campaign files
-(``core.config``) and bag metadata (``bags.integrity``). ``open_regular`` refuses FIFOs, devices and
+(``core.config``, through ``load_parameter_yaml``, which types values as rcl does for a node) and bag
+metadata (``bags.integrity``). ``open_regular`` refuses FIFOs, devices and
 directories before a read can block; ``load_yaml`` refuses aliases (a 1 KB alias bomb expands to
 gigabytes once built; rcl's parameter-file parser refuses aliases too) and deep nesting from the libyaml
 event stream, before anything is constructed. Without aliases a document's tree is never larger than its
@@ -109,9 +110,10 @@ def _construct_bool(loader: yaml.BaseLoader, node: yaml.ScalarNode) -> bool:
 def _construct_int(loader: yaml.BaseLoader, node: yaml.ScalarNode) -> int | float | str:
     text = node.value
     sign, body = (-1, text[1:]) if text[0] == "-" else (1, text.lstrip("+"))
-    if len(body) > 24:  # beyond int64 in any base: strtol overflows, then strtod decides
-        return _strtod(text)
-    base = 16 if body[:2] in ("0x", "0X") else 8 if body[:1] == "0" and len(body) > 1 else 10
+    hexadecimal = body[:2] in ("0x", "0X")
+    if len((body[2:] if hexadecimal else body).lstrip("0")) > 22:  # past int64 in any base: strtol
+        return _strtod(text)  # overflows, then strtod decides (and int() never sees a huge string)
+    base = 16 if hexadecimal else 8 if body[:1] == "0" and len(body) > 1 else 10
     value = sign * int(body, base)
     return value if -(2**63) <= value < 2**63 else _strtod(text)
 
