@@ -24,8 +24,6 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from surge_sil.campaign.model import CampaignError, Entry, Plan, RunJob
 from surge_sil.core.config import (
     CONFIG_FILES,
@@ -37,6 +35,7 @@ from surge_sil.core.config import (
 )
 from surge_sil.core.config import short_repr as _shown  # a refusal quotes what it refuses, cut short
 from surge_sil.core.errors import ConfigError, SurgeSilError, UnknownNameError
+from surge_sil.core.safe_yaml import dump_parameter_yaml
 from surge_sil.interface.ranges import (
     DURATION_RANGE_S,
     REAL_TIME_FACTOR_RANGE,
@@ -305,7 +304,7 @@ def _texts(paths: Sequence[Path]) -> tuple[tuple[str, str], ...]:
 
 def _inline_file(entry: Entry) -> tuple[str, str]:
     """An entry's inline ``params`` as a parameter file that overrides its preset."""
-    text = yaml.safe_dump(
+    text = dump_parameter_yaml(
         {"/**": {"ros__parameters": {"controllers": {entry.preset: dict(entry.params)}}}}, sort_keys=True
     )
     return f"entry_{entry.label}.yaml", text

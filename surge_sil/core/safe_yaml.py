@@ -28,6 +28,7 @@ __all__ = [
     "FileTooLargeError",
     "NotRegularFileError",
     "decode_text",
+    "dump_parameter_yaml",
     "load_parameter_yaml",
     "load_yaml",
     "open_regular",
@@ -70,7 +71,7 @@ class _ParameterLoader(_SAFE_LOADER):  # type: ignore[misc, valid-type]
 
 _TRUE = frozenset("y Y yes Yes YES true True TRUE on On ON".split())
 _FALSE = frozenset("n N no No NO false False FALSE off Off OFF".split())
-_BOOL_TAG, _INT_TAG, _FLOAT_TAG = (f"tag:surge_sil,2026:rcl-{kind}" for kind in ("bool", "int", "float"))
+_BOOL_TAG, _INT_TAG, _FLOAT_TAG = (f"tag:yaml.org,2002:{kind}" for kind in ("bool", "int", "float"))
 _INT = re.compile(r"[-+]?(?:0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)\Z")
 _SPECIAL_FLOAT = re.compile(r"(?:[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))\Z")
 _FLOAT = re.compile(
@@ -137,6 +138,17 @@ _ParameterLoader.add_implicit_resolver(
 _ParameterLoader.add_constructor(_BOOL_TAG, _construct_bool)
 _ParameterLoader.add_constructor(_INT_TAG, _construct_int)
 _ParameterLoader.add_constructor(_FLOAT_TAG, _construct_float)
+
+
+class _ParameterDumper(yaml.SafeDumper):
+    """Writes parameter files that rcl reads back as written: strings rcl would type are quoted.
+
+    The emitter quotes a string its resolvers would read as something else; with rcl's resolvers that is
+    ``y``, ``1e5``, ``nan`` or ``08`` too, which PyYAML's own would have left plain.
+    """
+
+
+_ParameterDumper.yaml_implicit_resolvers = _ParameterLoader.yaml_implicit_resolvers
 
 
 class NotRegularFileError(ValueError):
@@ -228,6 +240,11 @@ def load_yaml(text: str | bytes) -> Any:
 def load_parameter_yaml(text: str | bytes) -> Any:
     """``load_yaml`` of a ROS 2 parameter file, its plain scalars typed as rcl types them for a node."""
     return _load(text, _ParameterLoader)
+
+
+def dump_parameter_yaml(document: Any, *, sort_keys: bool = True) -> str:
+    """``yaml.safe_dump`` of a parameter file that a node (rcl) and ``load_parameter_yaml`` read as given."""
+    return yaml.dump(document, Dumper=_ParameterDumper, sort_keys=sort_keys)
 
 
 def _load(text: str | bytes, loader: type) -> Any:

@@ -21,12 +21,11 @@ from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import yaml
-
 import surge_sil
 from surge_sil._interrupts import held_interrupts
 from surge_sil.core.config import SilConfig, default_config_dir
 from surge_sil.core.errors import ConfigError, UnknownNameError
+from surge_sil.core.safe_yaml import dump_parameter_yaml
 from surge_sil.errors import SurgeSilError
 from surge_sil.graph.errors import BagExistsError, GraphError
 from surge_sil.graph.placement import LoopClaim, claim_loop_cpu, held_cpus, side_cpus
@@ -317,7 +316,7 @@ def write_run_parameters(spec: RunSpec, directory: Path) -> tuple[list[str], Pat
     sections = node_parameters(spec, report_file)
     run_file = directory / "run.yaml"
     run_file.write_text(
-        yaml.safe_dump(
+        dump_parameter_yaml(
             {f"/{name}": {"ros__parameters": params} for name, params in sections.items()}, sort_keys=False
         )
     )

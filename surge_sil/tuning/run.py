@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from surge_sil.core.config import SilConfig, load_yaml_file
+from surge_sil.core.safe_yaml import dump_parameter_yaml
 from surge_sil.core.simulate import simulate
 from surge_sil.parallel import ParallelMap, chunked
 from surge_sil.tuning.cost import COST_METRICS, Cost, scenario_cost
@@ -138,7 +138,9 @@ def write_preset(path: Path | str, result: TuneResult) -> Path:
         f"load with --params-file {path.name}\n"
     )
     try:
-        path.write_text(header + yaml.safe_dump(preset_document(result.name, result.gains), sort_keys=False))
+        path.write_text(
+            header + dump_parameter_yaml(preset_document(result.name, result.gains), sort_keys=False)
+        )
     except OSError as error:
         raise TuningError(f"cannot write the preset to {path}: {error.strerror}") from None
     return path

@@ -22,6 +22,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 
 from surge_sil.core.config import default_config_dir, load_config, load_yaml_file  # noqa: E402
 from surge_sil.core.errors import ConfigError  # noqa: E402
+from surge_sil.core.safe_yaml import dump_parameter_yaml  # noqa: E402
 from surge_sil.nodes import parameters  # noqa: E402
 from surge_sil.nodes.parameters import declare, declare_config  # noqa: E402
 
@@ -198,3 +199,15 @@ def test_parameter_files_are_typed_as_rcl_types_them_for_a_node(make_node, tmp_p
         mine = ours[f"k{index}"]
         assert theirs.type_ == kinds.get(type(mine), Parameter.Type.STRING), text
         assert theirs.value == mine or (math.isnan(theirs.value) and math.isnan(mine)), text
+
+
+def test_parameter_files_we_write_reach_a_node_as_written(make_node, tmp_path: Path) -> None:
+    """run.yaml, a campaign entry's and a tuned preset's file: PyYAML left ``y``, ``1e5``, ``nan`` plain."""
+    values = {f"s{i}": text for i, text in enumerate(SCALARS)}
+    values.update(number=1e-05, integer=-(2**63), flag=False, gains=[0.5, 2.0], infinite=float("inf"))
+    path = tmp_path / "written.yaml"
+    path.write_text(dump_parameter_yaml({"/**": {"ros__parameters": values}}))
+    node = make_node("written", "--params-file", str(path))
+    for name, value in values.items():
+        got = node.declare_parameter(name, descriptor=ParameterDescriptor(dynamic_typing=True)).value
+        assert got == value, name
