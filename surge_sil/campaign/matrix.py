@@ -289,7 +289,9 @@ def load_campaign_file(path: Path) -> dict[str, Any]:
         else:
             types, kind, convert = _PLAIN_KEYS[key]
             if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
-                raise CampaignError(f"{path}: {key} must be {kind}, got {_shown(value)}")
+                quote = " (YAML, as rcl, reads off, no, on, yes unquoted as true or false: write 'off')"
+                hint = quote if isinstance(value, bool) and str in types else ""
+                raise CampaignError(f"{path}: {key} must be {kind}, got {_shown(value)}{hint}")
             fields[key] = convert(value)
     return fields
 

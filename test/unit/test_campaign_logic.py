@@ -277,6 +277,17 @@ def test_campaign_and_parameter_files_must_be_bounded_utf8_regular_files(
             build_jobs(plan)
 
 
+def test_campaign_file_values_are_typed_as_parameter_files_are(tmp_path: Path) -> None:
+    """YAML 1.1 read ``seeds: 5:8`` as the seed 308 (base 60), and ``off`` is a bool there as in rcl."""
+    campaign = tmp_path / "c.yaml"
+    campaign.write_text("scenarios: [nominal]\ncontrollers: [mrc]\nseeds: 5:8\nduration: 1e0\n")
+    fields = load_campaign_file(campaign)
+    assert fields["seeds"] == (5, 6, 7) and fields["duration"] == 1.0
+    campaign.write_text("scenarios: [nominal]\ncontrollers: [mrc]\ncpu_affinity: off\n")
+    with pytest.raises(CampaignError, match="cpu_affinity must be a name, got False .*write 'off'"):
+        load_campaign_file(campaign)
+
+
 @pytest.mark.parametrize(
     ("field", "value"),
     [
