@@ -8,7 +8,6 @@ are checked here by law and parameter names only; designing them (stability) is
 
 from __future__ import annotations
 
-import difflib
 import math
 import os
 import reprlib
@@ -172,18 +171,42 @@ def _refuse_misspelt_configuration(table: ParameterTable, source: str) -> None:
     """Refuse a key that is a configuration key misspelt (``contollers.mrc.wn``): it would set nothing.
 
     Keys outside the configuration are other nodes' parameters (a user's node reads ``/**`` too) and pass,
-    unless their first name is one letter or two from a configuration namespace or name list.
+    unless their first name is one edit (a letter missing, extra, changed or two swapped) from a
+    configuration namespace or name list; such a parameter of a node's own belongs in its node's section.
     """
     namespaces = [namespace.rstrip(".") for namespace in CONFIG_NAMESPACES]
     for key in table:
-        head, dot, _ = key.partition(".")
+        head, dot, rest = key.partition(".")
         if key in CONFIG_NAMES or (dot and head in namespaces):
             continue
-        known = namespaces if dot else list(CONFIG_NAMES)
-        close = difflib.get_close_matches(head, known, n=1, cutoff=0.8)
+        close = [name for name in (namespaces if dot else CONFIG_NAMES) if _one_edit_apart(head, name)]
         if close:
-            meant = f"{close[0]}{dot}{key[len(head) + 1 :] if dot else ''}"
-            raise ConfigError(f"unknown parameter; did you mean '{meant}'?", source=source, key=key)
+            meant = f"{close[0]}{dot}{rest}"
+            raise ConfigError(
+                f"unknown parameter; did you mean '{meant}'? (a node's own parameter goes in its section)",
+                source=source,
+                key=key,
+            )
+
+
+def _one_edit_apart(word: str, other: str) -> bool:
+    """Whether ``word`` is ``other`` misspelt: a letter extra, two neighbours swapped, one missing or changed.
+
+    The last two only for names of six letters or more: a short name one letter short or off is often a
+    word of its own (``plan``, ``save``, not ``plant``, ``wave``).
+    """
+    if word == other or abs(len(word) - len(other)) > 1:
+        return False
+    start = 0
+    while start < min(len(word), len(other)) and word[start] == other[start]:
+        start += 1
+    a, b = word[start:], other[start:]
+    long = len(other) >= 6
+    return (
+        a[1:] == b  # extra
+        or (len(a) >= 2 and a[0] == b[1] and a[1] == b[0] and a[2:] == b[2:])  # swapped
+        or (long and (a[1:] == b[1:] or a == b[1:]))  # changed, missing
+    )
 
 
 def _refuse_node_configuration(document: Mapping[Any, Any], source: str) -> None:

@@ -179,6 +179,8 @@ def test_a_configuration_value_in_one_nodes_section_is_refused_its_own_parameter
         ({"contollers": {"mrc": {"wn": 6.0}}}, "contollers.mrc.wn", "controllers.mrc.wn"),
         ({"plants": {"mass": 3.0}}, "plants.mass", "plant.mass"),
         ({"scenario_name": ["nominal"]}, "scenario_name", "scenario_names"),
+        ({"controlers": {"mrc": {"wn": 6.0}}}, "controlers.mrc.wn", "controllers.mrc.wn"),
+        ({"nosie": {"sigma": 0.1}}, "nosie.sigma", "noise.sigma"),
     ],
 )
 def test_a_misspelt_configuration_key_is_refused_with_the_one_meant(tmp_path, capsys, parameters, key, meant):
@@ -197,6 +199,7 @@ def test_other_nodes_parameters_under_every_node_still_load(tmp_path):
     """A user's own node reads '/**' too: its parameters are not the configuration's to refuse."""
     path = tmp_path / "mine.yaml"
     mine = {"my_gain": 3.0, "thruster": {"port": "/dev/ttyUSB0"}, "measurement_timeout": 0.2}
+    mine.update(controller_gains=[1.0, 2.0], plan={"file": "a.yaml"}, save={"dir": "/tmp"}, noisy=True)
     path.write_text(yaml.safe_dump({"/**": {"ros__parameters": mine}}))
     assert load_config(extra=[path]).controller("mrc").params == load_config().controller("mrc").params
 
