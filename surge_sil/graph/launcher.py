@@ -22,14 +22,21 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import surge_sil
-from surge_sil._interrupts import held_interrupts
+from surge_sil._interrupts import held_interrupts, later_interrupts_held
 from surge_sil.core.config import SilConfig, default_config_dir
 from surge_sil.core.errors import ConfigError, UnknownNameError
 from surge_sil.core.safe_yaml import dump_parameter_yaml
 from surge_sil.errors import SurgeSilError
 from surge_sil.graph.errors import BagExistsError, GraphError
 from surge_sil.graph.placement import LoopClaim, claim_loop_cpu, held_cpus, side_cpus
-from surge_sil.graph.processes import ForkServer, ProcessGroup, alive, group_members, node_command
+from surge_sil.graph.processes import (
+    STOP_NOTICE,
+    ForkServer,
+    ProcessGroup,
+    alive,
+    group_members,
+    node_command,
+)
 from surge_sil.graph.supervisor import OWNER_EXIT_S, Ending, LocalNodes, ProcessNodes, RunRoles, supervise
 from surge_sil.interface import (
     TOPIC_CLOCK,
@@ -544,20 +551,22 @@ def run_processes(
         if "recorder_node" in spec.nodes:  # the analyzer's imports (~0.08 s) while the nodes run, not after
             threading.Thread(target=_import_analyzer, name="surge-sil-analyzer", daemon=True).start()
 
-    try:
-        _start_nodes(spec, group, ros_args, env, fork_server)
-        failure = supervise(
-            ProcessNodes(group, report_file),
-            _roles(spec),
-            at_t0,
-            lambda e: _plant_failure(e, report_file),
-            placed.follow if placed else lambda: None,
-        )
-    finally:
-        pids = [node.process.pid for node in group.nodes.values()]
-        group.close()
-        if placed is not None:
-            placed.release()
+    # a second Ctrl-C is held from the instant the first is raised, not only once close() holds it
+    with later_interrupts_held(STOP_NOTICE):
+        try:
+            _start_nodes(spec, group, ros_args, env, fork_server)
+            failure = supervise(
+                ProcessNodes(group, report_file),
+                _roles(spec),
+                at_t0,
+                lambda e: _plant_failure(e, report_file),
+                placed.follow if placed else lambda: None,
+            )
+        finally:
+            pids = [node.process.pid for node in group.nodes.values()]
+            group.close()
+            if placed is not None:
+                placed.release()
     if placed is not None:
         placement = placed.summary()
     else:

@@ -30,6 +30,11 @@ from surge_sil.graph.errors import GraphError
 #: Seconds a node gets to exit after SIGINT (it waits for acknowledgements first), then after SIGTERM.
 SIGINT_GRACE_S = 5.0
 SIGTERM_GRACE_S = 2.0
+#: What a Ctrl-C while the nodes are being stopped prints (once): the command waits for them.
+STOP_NOTICE = (
+    f"stopping the nodes first (at most {SIGINT_GRACE_S + SIGTERM_GRACE_S:g} s): "
+    "the recorder finalises its bag"
+)
 POLL_S = 0.01
 
 
@@ -372,11 +377,7 @@ class ProcessGroup:
         A Ctrl-C meanwhile (a second one, when the first ended the run) is raised once this is done: the
         recorder's bag is finalised before the command returns, never after it.
         """
-        notice = (
-            f"stopping the nodes first (at most {SIGINT_GRACE_S + SIGTERM_GRACE_S:g} s): "
-            "the recorder finalises its bag"
-        )
-        with interrupts_deferred(notice):
+        with interrupts_deferred(STOP_NOTICE):
             self._close()
 
     def _close(self) -> None:

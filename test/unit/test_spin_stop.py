@@ -24,7 +24,7 @@ from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
-from surge_sil._interrupts import held_interrupts, interrupts_deferred  # noqa: E402
+from surge_sil._interrupts import held_interrupts, interrupts_deferred, later_interrupts_held  # noqa: E402
 from surge_sil.interface import NS_PER_S  # noqa: E402
 from surge_sil.nodes.spinning import (  # noqa: E402
     FULL_POLL_NS,
@@ -142,6 +142,32 @@ def test_a_held_ctrl_c_is_raised_only_where_the_holder_asks_and_only_once() -> N
             with pytest.raises(KeyboardInterrupt):
                 held.raise_if_held()
             held.raise_if_held()  # once
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def test_after_a_first_ctrl_c_the_next_ones_are_held_at_once_and_a_stop_holds_them_before_it(capsys) -> None:
+    """A multi-process run: no window between the first Ctrl-C and the stop that finalises the bag."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt), later_interrupts_held("stopping first"):
+            with interrupts_deferred():  # a stop at a run's normal end: its Ctrl-C waits for it, then raises
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+            raise AssertionError("the held Ctrl-C was not raised after the stop")
+        assert capsys.readouterr().err == ""
+        with pytest.raises(KeyboardInterrupt), later_interrupts_held("stopping first"):
+            try:
+                os.kill(os.getpid(), signal.SIGINT)  # the first: raised at once
+                time.sleep(0.05)
+            finally:  # unwinding, before and inside the stop: the second and third only count
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+                with interrupts_deferred():
+                    os.kill(os.getpid(), signal.SIGINT)
+                    time.sleep(0.05)
+        assert capsys.readouterr().err == "stopping first\n"
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
         signal.signal(signal.SIGINT, previous)
