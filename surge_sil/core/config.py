@@ -167,18 +167,23 @@ def read_parameter_file(path: Path | str, node_name: str | None = None) -> Param
     return table
 
 
+def _is_configuration_key(key: str) -> bool:
+    """Whether ``key`` is the configuration every node shares (``CONFIG_NAMESPACES``, ``CONFIG_NAMES``)."""
+    return key in CONFIG_NAMES or key.startswith(CONFIG_NAMESPACES)
+
+
 def _refuse_misspelt_configuration(table: ParameterTable, source: str) -> None:
     """Refuse a key that is a configuration key misspelt (``contollers.mrc.wn``): it would set nothing.
 
     Keys outside the configuration are other nodes' parameters (a user's node reads ``/**`` too) and pass,
-    unless their first name is one edit (a letter missing, extra, changed or two swapped) from a
-    configuration namespace or name list; such a parameter of a node's own belongs in its node's section.
+    unless their first name is one edit (``_one_edit_apart``) from a configuration namespace or name
+    list; such a parameter of a node's own belongs in its node's section.
     """
     namespaces = [namespace.rstrip(".") for namespace in CONFIG_NAMESPACES]
     for key in table:
-        head, dot, rest = key.partition(".")
-        if key in CONFIG_NAMES or (dot and head in namespaces):
+        if _is_configuration_key(key):
             continue
+        head, dot, rest = key.partition(".")
         close = [name for name in (namespaces if dot else CONFIG_NAMES) if _one_edit_apart(head, name)]
         if close:
             meant = f"{close[0]}{dot}{rest}"
@@ -221,7 +226,7 @@ def _refuse_node_configuration(document: Mapping[Any, Any], source: str) -> None
         table: ParameterTable = {}
         _flatten("", body["ros__parameters"], source, table)
         for key in table:
-            if key in CONFIG_NAMES or key.startswith(CONFIG_NAMESPACES):
+            if _is_configuration_key(key):
                 raise ConfigError(
                     f"a configuration value in section '{section}': that node alone would run with it "
                     "(every node, and the bag's metadata, has one configuration); put it under '/**'",
