@@ -31,6 +31,7 @@ from surge_sil.interface import (
     RunMetadata,
 )
 from surge_sil.interface.metadata import parse_number
+from surge_sil.interface.ranges import out_of_range
 
 __all__ = [
     "AnalysisError",
@@ -172,8 +173,8 @@ def _window(bag: Bag, options: AnalysisOptions, t_end: float, dt: float, notes: 
     available = float(t_end - step_time)
     if options.window is not None:
         window = options.window
-        if not 0 < window < math.inf:
-            raise AnalysisError(f"--window must be a finite number of s > 0, got {window:g}")
+        if reason := out_of_range("--window", window, (0.0, math.inf), above_low=True, unit=" s"):
+            raise AnalysisError(reason)
     else:
         text = RunMetadata.from_custom_data(bag.custom_data).window
         window = parse_number(text)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from surge_sil.bags.reader import Bag
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import MAX_STAMP_NS, TOPIC_CLOCK
+from surge_sil.interface.ranges import out_of_range
 
 DEFAULT_DELAY_S = 2.0  # longest wait for subscribers to match before playing
 
@@ -36,10 +37,8 @@ class PlaybackOptions:
         """Check the options against the bag; return the topics to play, in the bag's order."""
         if not self.rate > 0:
             raise ReplayError(f"--rate must be positive, got {self.rate:g}")
-        if not 0 <= self.start_offset < math.inf:
-            raise ReplayError(
-                f"--start-offset must be a finite number of seconds >= 0, got {self.start_offset:g}"
-            )
+        if reason := out_of_range("--start-offset", self.start_offset, (0.0, math.inf), unit=" s"):
+            raise ReplayError(reason)
         unknown = [topic for topic in self.topics if topic not in bag.topics]
         if unknown:
             raise ReplayError(

@@ -35,6 +35,7 @@ from surge_sil.interface import (
     cdr_stamp_ns,
     decode_fixed,
 )
+from surge_sil.interface.ranges import out_of_range
 
 STARTUP_TIMEOUT_S = 30.0
 COMMAND_TOPIC = TOPIC_THRUST_CMD
@@ -106,8 +107,10 @@ def drive(
 
 def run_regression(args: argparse.Namespace) -> int:
     """Handler of ``surge-sil replay BAG --controller P --bag OUT``."""
-    if args.tolerance is not None and not 0 <= args.tolerance < math.inf:
-        raise RegressionError(f"--tolerance must be a finite number of N >= 0, got {args.tolerance:g}")
+    if args.tolerance is not None and (
+        reason := out_of_range("--tolerance", args.tolerance, (0.0, math.inf), unit=" N")
+    ):
+        raise RegressionError(reason)
     if args.out.exists():
         raise OutputExistsError(f"{args.out}: exists already; refusing to overwrite it")
     config_files = args.config or default_config_files()

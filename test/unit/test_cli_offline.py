@@ -243,7 +243,7 @@ REGRESSION = ("--controller", "mrc", "--bag", "OUT")
     [
         (["replay", "BAG", *REGRESSION, "--tolerance", "nan"], "--tolerance must be"),
         (["replay", "BAG", *REGRESSION, "--tolerance", "-1"], "--tolerance must be"),
-        (["analyze", "BAG", "--window", "1e400"], "--window must be a finite number of s > 0, got inf"),
+        (["analyze", "BAG", "--window", "1e400"], "--window must be a finite number > 0 s, got inf"),
         (["replay", "BAG", "--start-offset", "5", "--loop", "--delay", "0"], "--start-offset 5 s is past"),
     ],
 )
