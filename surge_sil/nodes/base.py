@@ -23,9 +23,15 @@ from surge_sil.core.config import SilConfig
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.core.lti import use_sampled_cache
 from surge_sil.core.sampled_cache import SampledCache
+from surge_sil.errors import ExitCode
 from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS, StampedCodec, decode_clock
 from surge_sil.interface.ranges import DURATION_RANGE_S
-from surge_sil.nodes.parameters import NodeFailure, declare
+from surge_sil.nodes.parameters import (
+    NodeFailure,
+    StartupParameterError,
+    declare,
+    refuse_unknown_command_line_parameters,
+)
 from surge_sil.nodes.sim_time import set_stamp, stamp_clock
 from surge_sil.nodes.spinning import Spinner, arm_stop_watchdog, exit_process, init_ros
 from surge_sil.nodes.wire import BENCH_QOS
@@ -279,7 +285,7 @@ class ClockDrivenSource(BenchNode):
             read_only=True,
         )
         if self.tick_topic == TOPIC_LOCKSTEP_TICKS and not self.lookahead:
-            raise NodeFailure(
+            raise StartupParameterError(
                 f"tick_topic {TOPIC_LOCKSTEP_TICKS} has a tick every tick_period samples only; "
                 f"it needs lookahead >= tick_period (or tick_topic {TOPIC_CLOCK})"
             )
@@ -341,6 +347,11 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
         use_sampled_cache(SampledCache.from_environment())  # a node's systems without importing scipy
         with stops.interrupting():
             node = factory()
+        try:
+            refuse_unknown_command_line_parameters(node, sys.argv if args is None else args)
+        except StartupParameterError:
+            node.destroy_node()
+            raise
     except KeyboardInterrupt:  # a signal while it was being built: nothing ran, nothing to finalise
         rclpy.try_shutdown()
         return 0
@@ -348,7 +359,7 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
         program = sys.argv[0].rsplit("/", 1)[-1] if sys.argv else "node"
         print(f"{program}: error: {error}", file=sys.stderr)
         rclpy.try_shutdown()
-        return error.exit_code if isinstance(error, SurgeSilError) else NodeFailure.exit_code
+        return error.exit_code if isinstance(error, SurgeSilError) else ExitCode.USAGE
     spinner = Spinner([node], stops, batch_s=node.spin_batch_s)
     try:
         spinner.spin_until(lambda: node.finished)

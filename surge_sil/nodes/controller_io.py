@@ -43,7 +43,7 @@ from surge_sil.core.safety import (
     finite_command,
 )
 from surge_sil.interface import FRAME_ID, NS_PER_S, StampedCodec, cdr_frame_id
-from surge_sil.nodes.parameters import NodeFailure, float_range
+from surge_sil.nodes.parameters import StartupParameterError, float_range
 from surge_sil.nodes.wire import BENCH_QOS
 
 MEASUREMENT_TYPES = ("twist", "odometry", "float64")
@@ -119,7 +119,7 @@ class ControllerIO:
         self.enable_service = node.create_service(SetBool, "~/enable", self._on_enable)
 
     def configure(self, law: DiscreteController) -> None:
-        """Check every option and safety parameter and build the supervisor; NodeFailure says why not."""
+        """Check every option and safety parameter, then build the supervisor; the error says why not."""
         value = self._value
         for name, choices in (
             ("measurement_type", MEASUREMENT_TYPES),
@@ -129,19 +129,19 @@ class ControllerIO:
             ("input_reliability", RELIABILITIES),
         ):
             if value(name) not in choices:
-                raise NodeFailure(
+                raise StartupParameterError(
                     f"parameter '{name}': unknown value '{value(name)}'; valid: {', '.join(choices)}"
                 )
         self.measurement_type, self.reference_type = value("measurement_type"), value("reference_type")
         self.command_type, self.sync, self.frame_id = value("command_type"), value("sync"), value("frame_id")
         if self.sync == "stamp" and "float64" in (self.measurement_type, self.reference_type):
-            raise NodeFailure(
+            raise StartupParameterError(
                 "sync 'stamp' needs stamped inputs; a float64 measurement or reference needs sync 'latest'"
             )
         options = [self.node.get_parameter(n) for n in ("command_sign", "command_scale", "status_rate")]
         reason = self._reason(options, None, check_limits=False)
         if reason:
-            raise NodeFailure(f"parameter {reason}")
+            raise StartupParameterError(f"parameter {reason}")
         self.command_sign, self.command_scale = float(value("command_sign")), float(value("command_scale"))
         self.status_period_ns = self._status_period(float(value("status_rate")))
         try:
@@ -149,7 +149,7 @@ class ControllerIO:
             armed = bool(value("start_armed"))  # as built: a fresh law needs no reset on the first activate
             self.supervisor = SafetySupervisor.from_settings(law, self.dt, settings, armed=armed)
         except ConfigError as error:
-            raise NodeFailure(f"safety parameters: {error}") from None
+            raise StartupParameterError(f"safety parameters: {error}") from None
         self.input_qos = (
             BENCH_QOS
             if value("input_reliability") == "reliable"

@@ -25,8 +25,9 @@ shutdown (from any state) publishes 0 N once if active, releases everything and 
 
 from __future__ import annotations
 
+import functools
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -50,13 +51,14 @@ from surge_sil.nodes._rclpy_compat import destroy_lifecycle_state_machine
 from surge_sil.nodes.base import STOP_ACK_TIMEOUT_S, BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.controller_io import ControllerIO
 from surge_sil.nodes.parameters import (
-    NodeFailure,
+    StartupParameterError,
     accept,
     check_finite,
     declare,
     declare_config,
     guarded_check,
     refuse,
+    refuse_unknown_command_line_parameters,
 )
 from surge_sil.nodes.wire import BENCH_QOS
 
@@ -69,7 +71,8 @@ FAILURE = TransitionCallbackReturn.FAILURE
 class ControllerNode(LifecycleNodeMixin, BenchNode):
     """u_k = C_d(r_k − y_m,k) for every sample, with bumpless run-time swaps of the law; a managed node."""
 
-    def __init__(self, **node_kwargs: Any) -> None:
+    def __init__(self, command_line: Sequence[str] = (), **node_kwargs: Any) -> None:
+        """``command_line``: argv, whose ``-p`` names must be this node's (before autostart)."""
         BenchNode.__init__(self, "controller_node", **node_kwargs)
         LifecycleNodeMixin.__init__(self, enable_communication_interface=True)
         self.state_label = "unconfigured"  # our own record of the lifecycle state (set by the callbacks)
@@ -127,10 +130,11 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         self._guard_change_state()
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        refuse_unknown_command_line_parameters(self, command_line)
         self.autostarting = bool(autostart)
         if self.autostarting:
             if self.trigger_configure() != SUCCESS:
-                raise self.refusal or NodeFailure("configure failed")
+                raise self.refusal or StartupParameterError("configure failed")
             self.trigger_activate()
             self.autostarting = False
 
@@ -258,11 +262,11 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         for key, value in gains.items():
             reason = check_finite(Parameter(GAINS_PREFIX + key, value=value))
             if reason:
-                raise NodeFailure(f"parameter {reason}")
+                raise StartupParameterError(f"parameter {reason}")
         given = {k: v for k, v in gains.items() if v != self.gain_defaults.get(k)}
         reason = self._gain_problem(given, {**gains, **self.gain_defaults})
         if reason:
-            raise NodeFailure(reason)
+            raise StartupParameterError(reason)
         return self.build_law(name, law, gains, method)
 
     # --- law -------------------------------------------------------------------------------------
@@ -509,7 +513,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``controller_node``."""
-    return run_node(ControllerNode, args)
+    return run_node(functools.partial(ControllerNode, sys.argv if args is None else args), args)
 
 
 if __name__ == "__main__":

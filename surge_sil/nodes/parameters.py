@@ -8,6 +8,7 @@ and names the key.
 
 from __future__ import annotations
 
+import difflib
 import functools
 import math
 from collections.abc import Callable, Iterable, Sequence
@@ -30,6 +31,7 @@ from surge_sil.errors import ExitCode
 
 __all__ = [
     "NodeFailure",
+    "StartupParameterError",
     "accept",
     "check_choice",
     "check_finite",
@@ -40,13 +42,20 @@ __all__ = [
     "int_range",
     "package_defaults",
     "refuse",
+    "refuse_unknown_command_line_parameters",
 ]
 
 
 class NodeFailure(SurgeSilError):  # noqa: N818 - name used by the nodes and controller_io
-    """A node cannot go on (a participant is missing, a parameter is invalid): a graph failure."""
+    """A node cannot go on (a participant is missing, a peer broke the contract): a graph failure."""
 
     exit_code = ExitCode.GRAPH_FAILED
+
+
+class StartupParameterError(SurgeSilError):
+    """A node's start-up parameter is invalid: the user's to fix, so it exits 2 as any bad value does."""
+
+    exit_code = ExitCode.USAGE
 
 
 #: The name lists that say which ``scenarios.*`` / ``controllers.*`` sections exist.
@@ -236,8 +245,55 @@ def declare(
         descriptor.integer_range = [int_range(*integer)]
     value = node.declare_parameter(name, default, descriptor).value
     if choices and value not in choices:
-        raise NodeFailure(f"parameter '{name}': unknown value '{value}'; valid: {', '.join(choices)}")
+        valid = ", ".join(choices)
+        raise StartupParameterError(f"parameter '{name}': unknown value '{value}'; valid: {valid}")
     return value
+
+
+#: The ``--ros-args`` options that take one argument (rcl's); a parameter override is ``-p``/``--param``.
+_ROS_OPTIONS_WITH_ARGUMENT = frozenset(
+    {"-p", "--param", "-r", "--remap", "--params-file", "-e", "--enclave", "--log-level", "--log-config-file",
+     "--log-file-name"}
+)  # fmt: skip
+
+
+def command_line_parameters(argv: Sequence[str], node_name: str) -> list[str]:
+    """The parameter names ``-p``/``--param`` set for ``node_name`` in ``argv``'s ``--ros-args`` sections."""
+    names: list[str] = []
+    in_ros_args, index = False, 0
+    while index < len(argv):
+        token = argv[index]
+        if token == "--ros-args":
+            in_ros_args = True
+        elif token == "--":
+            in_ros_args = False
+        elif in_ros_args and token in _ROS_OPTIONS_WITH_ARGUMENT and index + 1 < len(argv):
+            index += 1
+            if token in ("-p", "--param"):
+                target, _, name = argv[index].partition(":=")[0].rpartition(":")
+                if target.lstrip("/").rsplit("/", 1)[-1] in ("", "*", "**", node_name):
+                    names.append(name)
+        index += 1
+    return names
+
+
+def refuse_unknown_command_line_parameters(node: Node, argv: Sequence[str]) -> None:
+    """Refuse a ``-p`` name ``node`` never declared: rclpy ignores it, so the run would use the default.
+
+    A parameter file may hold other nodes' parameters (``/**`` reaches every node), so only the command
+    line's overrides, which a user typed for this node, are held to its names.
+    """
+    declared = node.list_parameters([], 0).names
+    for name in command_line_parameters(argv, node.get_name()):
+        if node.has_parameter(name):
+            continue
+        nearest = [n for n in declared if n.endswith("." + name)]
+        nearest = nearest or difflib.get_close_matches(name, declared, cutoff=0.75)
+        hint = f"; did you mean {' or '.join(repr(n) for n in nearest)}?" if nearest else ""
+        raise StartupParameterError(
+            f"-p {name}: {node.get_name()} has no parameter '{name}'{hint} "
+            f"(`ros2 param list /{node.get_name()}` lists them)"
+        )
 
 
 def refuse(reason: str) -> SetParametersResult:

@@ -28,7 +28,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
@@ -44,6 +44,7 @@ from surge_sil.bags.schemas import is_stamped
 from surge_sil.bags.writer import DEFAULT_CHUNK_MESSAGES, DEFAULT_CHUNK_PERIOD_S, BagWriter
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import METADATA_PREFIX, TOPIC_CLOCK, TOPIC_TYPES, RunMetadata, cdr_stamp_ns
+from surge_sil.nodes.parameters import refuse_unknown_command_line_parameters
 from surge_sil.nodes.sim_time import set_stamp, stamp_clock
 from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process, init_ros
 from surge_sil.nodes.wire import RECORDER_QOS, message_class
@@ -71,7 +72,8 @@ class RecorderNode(Node):
     exit_code = 0
     failure: str | None = None
 
-    def __init__(self, **node_kwargs: object) -> None:
+    def __init__(self, command_line: Sequence[str] = (), **node_kwargs: object) -> None:
+        """``command_line``: argv, whose ``-p`` names must be this node's (checked before the bag)."""
         super().__init__("recorder_node", **node_kwargs)
         declare = self._declare
         topics = declare("topics", list(TOPIC_TYPES), "topics to record (before remapping)")
@@ -108,6 +110,7 @@ class RecorderNode(Node):
         self.level_tolerance_ns = self._sample_period_ns(metadata["dt"]) or 0
         classes = {topic: message_class(msgtype) for topic, msgtype in types.items()}
         stamped = {topic: is_stamped(msgtype) for topic, msgtype in types.items()}  # unknown types fail here
+        refuse_unknown_command_line_parameters(self, command_line)
 
         self.writer = BagWriter(
             bag_path,
@@ -334,7 +337,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         stops = init_ros(args)
         with stops.interrupting():
-            node = RecorderNode()
+            node = RecorderNode(sys.argv if args is None else args)
     except KeyboardInterrupt:  # a signal while it was being built: no bag was created yet
         rclpy.try_shutdown()
         return 0

@@ -23,6 +23,7 @@ from rclpy.parameter import Parameter
 from surge_sil.bags.reader import Bag, open_bag
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import CLOCK, TOPIC_CLOCK, encode_clock
+from surge_sil.nodes.parameters import refuse_unknown_command_line_parameters
 from surge_sil.nodes.playback import DEFAULT_DELAY_S, PlaybackOptions, playback
 from surge_sil.nodes.spinning import exit_process, init_ros
 from surge_sil.nodes.wire import REPLAY_QOS, message_class
@@ -142,6 +143,7 @@ def main(args: list[str] | None = None) -> int:
         stops = init_ros(args)  # rclpy's own handler off: the node owns the shutdown, after the last publish
         with stops.interrupting():
             node = ReplayNode()
+        refuse_unknown_command_line_parameters(node, sys.argv if args is None else args)
         sent = node.play(lambda: stops.count > 0)
         verb = "stopped by a signal after" if stops.count else "replayed"
         node.get_logger().info(f"{verb} {sent} messages from {node.bag.path}")

@@ -24,7 +24,7 @@ from surge_sil.core.faults import FAULT_PARAMETERS, SensorFaults
 from surge_sil.interface import TOPIC_MEASURED_SPEED, TOPIC_TRUE_SPEED, StampedCodec
 from surge_sil.interface.ranges import SEED_RANGE
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
-from surge_sil.nodes.parameters import NodeFailure, declare, declare_config
+from surge_sil.nodes.parameters import StartupParameterError, declare, declare_config
 from surge_sil.nodes.wire import BENCH_QOS
 
 
@@ -61,7 +61,7 @@ class SensorNode(BenchNode):
         try:
             self.faults = SensorFaults.from_parameters(config.plant.dt, faults)
         except ConfigError as error:
-            raise NodeFailure(f"fault injection: {error}") from None
+            raise StartupParameterError(f"fault injection: {error}") from None
         self.grid = SampleGrid(config)
         self.codec = StampedCodec()
         self.join = StampJoin([TOPIC_TRUE_SPEED])

@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from surge_sil.bags.reader import open_bag
 from surge_sil.core.config import default_config_files, load_config
 from surge_sil.core.simulate import simulate
+from surge_sil.errors import ExitCode
 from surge_sil.graph.launcher import RunSpec, write_run_parameters
 from surge_sil.graph.processes import node_command
 from surge_sil.nodes.wire import BENCH_QOS
@@ -312,20 +313,27 @@ def test_a_preset_that_cannot_be_designed_stops_the_run_and_leaves_no_bag(
 
 @pytest.mark.timeout(90)
 @pytest.mark.parametrize(
-    ("node", "parameter", "exit_code"),
+    ("node", "parameter"),
     [
-        ("wave_node", "lookahead:=-1", 7),  # outside the descriptor's integer range
-        ("reference_node", "tick_topic:=/surge/lockstep_ticks", 7),  # sparse ticks without a lookahead
-        ("controller_node", "reference_lookahead:=abc", 7),  # wrong type
-        ("plant_node", "step_timeout:=0.0", 7),
-        ("recorder_node", "chunk_messages:=abc", 2),
-        ("replay_node", "rate:=fast", 2),
+        ("wave_node", "lookahead:=-1"),  # outside the descriptor's integer range
+        ("reference_node", "tick_topic:=/surge/lockstep_ticks"),  # sparse ticks without a lookahead
+        ("controller_node", "reference_lookahead:=abc"),  # wrong type
+        ("controller_node", "sync:=never"),  # not one of its names
+        ("plant_node", "step_timeout:=0.0"),
+        ("plant_node", "mode:=warp"),
+        ("plant_node", "duration:=nan"),
+        ("sensor_node", "fault_dropout_rate:=-1.0"),
+        ("recorder_node", "chunk_messages:=abc"),
+        ("replay_node", "rate:=fast"),
+        ("plant_node", "rate_hz:=100"),  # no such parameter (plant.rate_hz): rclpy alone would ignore it
+        ("controller_node", "controler:=imc"),  # refused before autostart configures a law
+        ("recorder_node", "chunk_message:=5"),  # refused before the bag is created
     ],
 )
-def test_a_bad_start_up_parameter_ends_a_node_in_one_line(
-    tmp_path: Path, ros_env, node: str, parameter: str, exit_code: int
+def test_a_bad_start_up_parameter_ends_a_node_in_one_line_with_the_usage_code(
+    tmp_path: Path, ros_env, node: str, parameter: str
 ) -> None:
-    """The value rclpy refuses at declaration ends the node with one line, not a traceback."""
+    """A value the node or rclpy refuses at start-up is the user's to fix: exit 2, one line, no traceback."""
     files = [item for path in default_config_files() for item in ("--params-file", str(path))]
     extra = ["-p", f"bag_path:={tmp_path / 'bag'}"] if node == "recorder_node" else []
     result = subprocess.run(
@@ -333,6 +341,7 @@ def test_a_bad_start_up_parameter_ends_a_node_in_one_line(
         env=ros_env, capture_output=True, text=True, timeout=60, check=False,
     )  # fmt: skip
     output = (result.stdout + result.stderr).strip()
-    assert result.returncode == exit_code, output
+    assert result.returncode == ExitCode.USAGE, output
     assert "Traceback" not in output
     assert parameter.split(":=")[0] in output.splitlines()[-1]
+    assert not (tmp_path / "bag").exists()

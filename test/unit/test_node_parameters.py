@@ -24,7 +24,13 @@ from surge_sil.core.config import default_config_dir, load_config, load_yaml_fil
 from surge_sil.core.errors import ConfigError  # noqa: E402
 from surge_sil.core.safe_yaml import dump_parameter_yaml  # noqa: E402
 from surge_sil.nodes import parameters  # noqa: E402
-from surge_sil.nodes.parameters import declare, declare_config  # noqa: E402
+from surge_sil.nodes.parameters import (  # noqa: E402
+    StartupParameterError,
+    command_line_parameters,
+    declare,
+    declare_config,
+    refuse_unknown_command_line_parameters,
+)
 
 CONFIG = default_config_dir()
 
@@ -211,3 +217,51 @@ def test_parameter_files_we_write_reach_a_node_as_written(make_node, tmp_path: P
     for name, value in values.items():
         got = node.declare_parameter(name, descriptor=ParameterDescriptor(dynamic_typing=True)).value
         assert got == value, name
+
+
+@pytest.mark.parametrize(
+    "arguments",
+    [
+        ["--ros-args", "-p", "a:=1", "--param", "b.c:=x"],
+        ["--ros-args", "-p", "plant_node:a:=1", "-p", "wave_node:b:=2"],  # rcl's node-name prefix
+        ["--ros-args", "-r", "__node:=hull", "-p", "hull:a:=1", "-p", "plant_node:b:=2"],  # renamed node
+        ["--ros-args", "-r", "in:=out", "--log-level", "warn", "-p", "a:=[1, 2]"],
+        ["--ros-args", "-p", "a:=1", "--", "-p", "b:=2", "--ros-args", "-p", "c:=3"],  # `--` ends a section
+        ["-p", "a:=1", "--ros-args", "-p", "b:=2"],  # before --ros-args: the program's own
+    ],
+)
+def test_the_command_line_parameter_names_are_those_rcl_gives_the_node(
+    context: Context, arguments: list[str]
+) -> None:
+    """What ``-p`` sets for a node, against rcl's own override table for that node (no file given)."""
+    node = Node(
+        "plant_node",
+        context=context,
+        cli_args=arguments,
+        automatically_declare_parameters_from_overrides=True,
+    )
+    try:
+        built_in = {"use_sim_time", "start_type_description_service"}
+        assert command_line_parameters(["prog", *arguments], node.get_name()) == [
+            name for name in node._parameters if name not in built_in
+        ]
+    finally:
+        node.destroy_node()
+
+
+def test_a_command_line_name_the_node_never_declared_is_refused_naming_the_nearest(
+    make_node, tmp_path: Path
+) -> None:
+    """An undeclared override is ignored by rclpy; a ``-p`` typed for the node is refused, a file's is not."""
+    others = parameter_file(tmp_path / "graph.yaml", "bag_path: run.mcap\nstep_timeout: 2.0")
+    arguments = ("--params-file", others, "-p", "plant.mass:=3.0", "-p", "rate_hz:=100")
+    node = make_node("plant_node", *arguments)
+    declare_config(node)
+    with pytest.raises(StartupParameterError) as refused:
+        refuse_unknown_command_line_parameters(node, ["plant_node", "--ros-args", *arguments])
+    assert str(refused.value) == (
+        "-p rate_hz: plant_node has no parameter 'rate_hz'; did you mean 'plant.rate_hz'? "
+        "(`ros2 param list /plant_node` lists them)"
+    )
+    assert refused.value.exit_code == 2
+    refuse_unknown_command_line_parameters(node, ["plant_node", "--ros-args", *arguments[:4]])  # passes
