@@ -14,15 +14,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from surge_sil.core.errors import SurgeSilError
-from surge_sil.errors import ExitCode
+from surge_sil.errors import ExitCode, OutputExistsError
+from surge_sil.paths import creation_refused
 
 __all__ = ["OutputExistsError", "OutputPathError", "check_outputs", "write_atomic"]
-
-
-class OutputExistsError(SurgeSilError):
-    """An output file or bag is in the way; outputs are only replaced with --force (bags never)."""
-
-    exit_code = ExitCode.OUTPUT_EXISTS
 
 
 class OutputPathError(SurgeSilError):
@@ -42,6 +37,9 @@ def _require_directory_possible(path: Path, what: str) -> None:
 
 def _check_file(path: Path, force: bool, what: str) -> None:
     _require_directory_possible(path, what)
+    refused = creation_refused(path.parent)  # e.g. /proc: its parent exists, yet takes no new file
+    if refused:
+        raise OutputPathError(f"{what} {path}: {refused}")
     if path.is_dir():
         raise OutputPathError(f"{what} {path}: is a directory; give a file name")
     if os.path.lexists(path):
@@ -61,6 +59,9 @@ def check_outputs(plots: Path | None, report: Path | None, figure_names: Sequenc
         _require_directory_possible(plots, "--plots")
         if os.path.lexists(plots) and not plots.is_dir():
             raise OutputPathError(f"--plots {plots}: exists and is not a directory")
+        refused = creation_refused(plots)
+        if refused:
+            raise OutputPathError(f"--plots {plots}: {refused}")
         for name in figure_names:
             _check_file(plots / f"{name}.png", force, "--plots")
             if report is not None and os.path.abspath(plots / f"{name}.png") == os.path.abspath(report):

@@ -15,6 +15,8 @@ import pytest
 
 from surge_sil.core.metrics import METRIC_KEYS
 
+REPO_BAGS = Path(__file__).resolve().parents[2] / "bags"
+
 
 def test_simulate_json_single_seed_shape(surge_sil):
     done = surge_sil(
@@ -223,6 +225,13 @@ def test_an_output_directory_that_takes_no_new_entry_is_refused_before_any_run(t
     tune = surge_sil("tune", "--method", "pso", "--budget", "60", "--out", f"{parent}/pid.yaml")
     assert tune.returncode == 2
     assert tune.stderr == f"surge-sil tune: error: {parent}/pid.yaml: {reason}\n"
+    report = surge_sil("analyze", str(REPO_BAGS / "mrc"), "--report", f"{parent}/r.html")
+    assert report.returncode == 2 and report.stdout == ""  # before the analysis, not when writing it
+    assert report.stderr == f"surge-sil analyze: error: --report {parent}/r.html: {reason}\n"
+    plots = surge_sil("analyze", str(REPO_BAGS / "mrc"), "--plots", str(out))
+    plots_reason = "exists and is not a directory" if where == "a file" else missing
+    assert plots.stderr == f"surge-sil analyze: error: --plots {out}: {plots_reason}\n"
+    assert plots.returncode == 2
     assert sorted(os.listdir(tmp_path)) == (["a_file"] if where == "a file" else [])
 
 
