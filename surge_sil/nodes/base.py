@@ -26,6 +26,7 @@ from surge_sil.core.sampled_cache import SampledCache
 from surge_sil.errors import ExitCode
 from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS, StampedCodec, decode_clock
 from surge_sil.interface.ranges import DURATION_RANGE_S
+from surge_sil.nodes._rclpy_compat import rcl_error
 from surge_sil.nodes.parameters import (
     NodeFailure,
     StartupParameterError,
@@ -55,6 +56,9 @@ ACK_TIMEOUT_S = 2.0
 STOP_ACK_TIMEOUT_S = 0.5
 #: A source with lookahead sleeps this long after each drain so its ticks arrive in batches [s].
 SOURCE_BATCH_S = 0.010
+#: Longest a publish waits for room in a keep-all writer whose reader is too slow or stuck [s]; then the
+#: node fails naming the topic (lockstep drops no sample, so it can only slow down to the reader's pace).
+READER_STALL_S = 30.0
 
 
 @runtime_checkable
@@ -164,7 +168,43 @@ class BenchNode(Node):
         self._next_match_poll: int | None = None
         #: > 0: run_node spins this node in batches (Spinner batch_s); only for nodes off the critical path.
         self.spin_batch_s = 0.0
+        #: Whether a stop was requested (run_node's signals): a publish waiting for a reader gives up then.
+        self.stop_requested: Callable[[], bool] = lambda: False
         self._sim_clock = stamp_clock(self)
+        self._stalled_topics: set[str] = set()
+
+    def send(self, publisher: Any, message: Any) -> None:
+        """Publish ``message``; while a reader's queue is full, wait for room instead of dying.
+
+        A keep-all writer holds every sample until each reader has acknowledged it; once its history is
+        full (a reader ~5000 samples behind) rmw_fastrtps fails the write after 100 ms with "cannot publish
+        data", which killed the node. Retrying paces the run to the slowest reader, losing nothing.
+        """
+        try:
+            publisher.publish(message)
+        except rcl_error() as error:
+            self._wait_for_room(publisher, message, error)
+
+    def _wait_for_room(self, publisher: Any, message: Any, error: Exception) -> None:
+        topic = publisher.topic_name
+        if topic not in self._stalled_topics:
+            self._stalled_topics.add(topic)
+            self.get_logger().warning(
+                f"{topic}: a reader is too slow to keep up, its queue is full; the run now goes at its pace"
+            )
+        deadline = time.monotonic() + READER_STALL_S
+        while not self.stop_requested():
+            if time.monotonic() > deadline:
+                raise NodeFailure(
+                    f"{topic}: a reader acknowledged nothing for {READER_STALL_S:g} s with the writer's "
+                    f"queue full (stuck, or far too slow): the run cannot go on without dropping samples "
+                    f"({str(error).split(', at ')[0]})"
+                )
+            try:
+                publisher.publish(message)  # blocks up to 100 ms for room, then raises again
+                return
+            except rcl_error() as again:
+                error = again
 
     def follow_time(self, stamp_ns: int) -> None:
         """Advance this node's sim-time clock to the stamp of the sample being handled."""
@@ -317,7 +357,7 @@ class ClockDrivenSource(BenchNode):
         self.create_subscription(Clock, self.tick_topic, self._on_tick, BENCH_QOS, raw=True)
 
     def _publish(self, k: int) -> None:
-        self.publisher.publish(self.codec.encode(self.grid.stamp(k), self.value_at(k)))
+        self.send(self.publisher, self.codec.encode(self.grid.stamp(k), self.value_at(k)))
         self.last_sample = k
 
     def _publish_through(self, k: int) -> None:
@@ -360,15 +400,22 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
         print(f"{program}: error: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return error.exit_code if isinstance(error, SurgeSilError) else ExitCode.USAGE
+    node.stop_requested = lambda: stops.count > 0
     spinner = Spinner([node], stops, batch_s=node.spin_batch_s)
     try:
-        spinner.spin_until(lambda: node.finished)
+        stalled = False
+        try:
+            spinner.spin_until(lambda: node.finished)
+        except NodeFailure as failure:  # a reader stuck for READER_STALL_S: its reason, no traceback
+            node.fail(str(failure))
+            stalled = True
         arm_stop_watchdog()
         if not node.finished:  # stopped by a signal: handle what already arrived, then send what is computed
             spinner.drain()
-        node.complete_pending()
+        if not stalled:  # sending more would only wait for the stuck reader again
+            node.complete_pending()
         node.end_run()  # e.g. the plant's report: the run is over, whatever the readers still acknowledge
-        node.wait_for_acks(ACK_TIMEOUT_S if node.finished else STOP_ACK_TIMEOUT_S)
+        node.wait_for_acks(STOP_ACK_TIMEOUT_S if stalled or not node.finished else ACK_TIMEOUT_S)
     finally:
         spinner.shutdown()
         node.destroy_node()

@@ -24,7 +24,6 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
@@ -43,6 +42,7 @@ from surge_sil.core.safety import (
     finite_command,
 )
 from surge_sil.interface import FRAME_ID, NS_PER_S, StampedCodec, cdr_frame_id
+from surge_sil.nodes.base import BenchNode
 from surge_sil.nodes.parameters import StartupParameterError, float_range
 from surge_sil.nodes.wire import BENCH_QOS
 
@@ -74,7 +74,7 @@ class ControllerIO:
         "command_scale",
     )
 
-    def __init__(self, node: Node, dt: float, dt_ns: int, lifecycle_state: Callable[[], str]) -> None:
+    def __init__(self, node: BenchNode, dt: float, dt_ns: int, lifecycle_state: Callable[[], str]) -> None:
         """Declare the parameters and create ``~/enable`` and ``~/status``; ``configure`` checks and arms."""
         self.node = node
         self.dt = dt
@@ -305,9 +305,9 @@ class ControllerIO:
         """Publish ``command`` stamped ``stamp_ns`` as the configured type; the last non-finite guard."""
         value = finite_command(self.command_sign * self.command_scale * finite_command(command.u))
         if self.command_type == "wrench":
-            publisher.publish(self.codec.encode(stamp_ns, value))
+            self.node.send(publisher, self.codec.encode(stamp_ns, value))
         else:
-            publisher.publish(Float64(data=value))
+            self.node.send(publisher, Float64(data=value))
         self.published += 1
 
     def command_message_type(self) -> type:

@@ -60,7 +60,7 @@ from surge_sil.nodes.parameters import (
     refuse,
     refuse_unknown_command_line_parameters,
 )
-from surge_sil.nodes.wire import BENCH_QOS
+from surge_sil.nodes.wire import BENCH_QOS, REALTIME_QOS
 
 CUSTOM = "custom"
 GAINS_PREFIX = "gains."
@@ -184,7 +184,9 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
             # references ahead, and there a stall pauses the run, which its stamp-based watchdog never sees.
             prepare_sampling()
         self._fill_sampled_cache(self.law.method)
-        self.publisher = self.create_publisher(self.io.command_message_type(), TOPIC_THRUST_CMD, BENCH_QOS)
+        # sync 'latest' (real time, a vehicle): a slow reader of the command must never stall the loop
+        qos = BENCH_QOS if self.io.sync == "stamp" else REALTIME_QOS
+        self.publisher = self.create_publisher(self.io.command_message_type(), TOPIC_THRUST_CMD, qos)
         self.join = StampJoin([TOPIC_REFERENCE, TOPIC_MEASURED_SPEED])
         self.open_when_matched([self.publisher], self.expected_readers, self._listen)
         self.state_label = "inactive"

@@ -278,22 +278,23 @@ def command_line_parameters(argv: Sequence[str], node_name: str) -> list[str]:
 
 
 def refuse_unknown_command_line_parameters(node: Node, argv: Sequence[str]) -> None:
-    """Refuse a ``-p`` name ``node`` never declared: rclpy ignores it, so the run would use the default.
+    """Refuse a ``-p`` name that misspells one of ``node``'s: rclpy ignores it, the run used the default.
 
-    A parameter file may hold other nodes' parameters (``/**`` reaches every node), so only the command
-    line's overrides, which a user typed for this node, are held to its names.
+    Only the command line's overrides are held to the node's names (a parameter file's ``/**`` reaches
+    every node), and of those only a near miss (``rate_hz`` for ``plant.rate_hz``, ``controler``): a
+    name another node has, such as ``scenario`` given to every node, passes as rclpy lets it.
     """
     declared = node.list_parameters([], 0).names
     for name in command_line_parameters(argv, node.get_name()):
         if node.has_parameter(name):
             continue
         nearest = [n for n in declared if n.endswith("." + name)]
-        nearest = nearest or difflib.get_close_matches(name, declared, cutoff=0.75)
-        hint = f"; did you mean {' or '.join(repr(n) for n in nearest)}?" if nearest else ""
-        raise StartupParameterError(
-            f"-p {name}: {node.get_name()} has no parameter '{name}'{hint} "
-            f"(`ros2 param list /{node.get_name()}` lists them)"
-        )
+        nearest = nearest or difflib.get_close_matches(name, declared, cutoff=0.8)
+        if nearest:
+            raise StartupParameterError(
+                f"-p {name}: {node.get_name()} has no parameter '{name}'; did you mean "
+                f"{' or '.join(repr(n) for n in nearest)}? (`ros2 param list /{node.get_name()}` lists them)"
+            )
 
 
 def refuse(reason: str) -> SetParametersResult:

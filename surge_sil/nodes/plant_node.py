@@ -59,7 +59,7 @@ from surge_sil.nodes.scheduling import (
     policy_name,
     take_realtime_scheduling,
 )
-from surge_sil.nodes.wire import BENCH_QOS
+from surge_sil.nodes.wire import BENCH_QOS, REALTIME_QOS
 
 MODES = ("lockstep", "realtime")
 CONNECT_POLL_NS = 2_000_000
@@ -187,13 +187,14 @@ class PlantNode(BenchNode):
         self.samples = round((duration or scenario.duration) / self.grid.dt) + 1
         self.plant = Plant(self.config.plant)
         self.codec = StampedCodec()
-        self.clock_publisher = self.create_publisher(Clock, TOPIC_CLOCK, BENCH_QOS)
+        output_qos = BENCH_QOS if self.mode == "lockstep" else REALTIME_QOS  # real time waits for no reader
+        self.clock_publisher = self.create_publisher(Clock, TOPIC_CLOCK, output_qos)
         self.tick_publisher = (
             self.create_publisher(Clock, TOPIC_LOCKSTEP_TICKS, BENCH_QOS)
             if self.mode == "lockstep" and self.tick_period > 0
             else None
         )
-        self.speed_publisher = self.create_publisher(TwistStamped, TOPIC_TRUE_SPEED, BENCH_QOS)
+        self.speed_publisher = self.create_publisher(TwistStamped, TOPIC_TRUE_SPEED, output_qos)
         self.command_subscription = self.create_subscription(
             WrenchStamped, TOPIC_THRUST_CMD, self._on_command, BENCH_QOS, raw=True
         )
@@ -264,11 +265,11 @@ class PlantNode(BenchNode):
         stamp = self.grid.stamp(k)
         self.follow_time(stamp)
         # y_k first: the sensor -> controller chain is the critical path; /clock feeds the parallel ones.
-        self.speed_publisher.publish(self.codec.encode(stamp, self.plant.output()))
+        self.send(self.speed_publisher, self.codec.encode(stamp, self.plant.output()))
         clock = encode_clock(stamp)
-        self.clock_publisher.publish(clock)
+        self.send(self.clock_publisher, clock)
         if self.tick_publisher is not None and k % self.tick_period == 0:
-            self.tick_publisher.publish(clock)
+            self.send(self.tick_publisher, clock)
         self.k = k
         now = time.monotonic_ns()
         self.publish_ns[k] = now

@@ -88,7 +88,7 @@ class SensorNode(BenchNode):
             fault = self.faults.next()
             if fault != "drop":
                 value = math.nan if fault == "nan" else measured
-                self.publisher.publish(self.codec.encode(self.grid.stamp(k), value))
+                self.send(self.publisher, self.codec.encode(self.grid.stamp(k), value))
 
 
 def main(args: list[str] | None = None) -> int:

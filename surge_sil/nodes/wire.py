@@ -14,12 +14,22 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from surge_sil.bags.errors import UnknownMessageTypeError
 from surge_sil.interface import message_module
 
-__all__ = ["BENCH_QOS", "RECORDER_QOS", "REPLAY_QOS", "message_class"]
+__all__ = ["BENCH_QOS", "REALTIME_QOS", "RECORDER_QOS", "REPLAY_QOS", "message_class"]
 
 #: Lockstep needs every message: reliable, keep-all, volatile (nodes wait for matching instead of latching).
 BENCH_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_ALL,
     depth=1,  # ignored with KEEP_ALL; QoSProfile requires it
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: Outputs of a loop on the wall clock (the plant in real time, a controller taking the latest inputs):
+#: reliable, but the last 1000 samples only (5 s at 200 Hz), so a stuck reader loses its oldest samples
+#: instead of stalling the loop (a keep-all writer blocks once its history is full, then fails the publish).
+REALTIME_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )

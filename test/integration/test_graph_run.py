@@ -226,8 +226,9 @@ def test_a_composed_run_gives_its_nodes_the_package_fastdds_profile_unless_the_u
 
 
 #: A reader outside the graph's process (another DDS participant): reliable, keep-all, as `ros2 bag record`
-#: subscribes; once it has the last sample (argv: seconds to wait, last index, dt in ns), prints the
-#: sample indices it got of /surge/true_speed.
+#: subscribes; once it has the last sample, or nothing came for 5 s (argv: seconds to wait, last index, dt
+#: in ns, seconds to take nothing after the first sample), prints the sample indices it got of
+#: /surge/true_speed.
 OUTSIDE_READER = """
 import sys, time, rclpy
 from geometry_msgs.msg import TwistStamped
@@ -241,15 +242,24 @@ node.create_subscription(TwistStamped, "/surge/true_speed",
                          lambda b: got.append(StampedCodec.decode(b)[0] // int(sys.argv[3])), qos, raw=True)
 print("ready", flush=True)
 end = time.monotonic() + float(sys.argv[1])
-while time.monotonic() < end and int(sys.argv[2]) not in got:
+while not got and time.monotonic() < end:
     rclpy.spin_once(node, timeout_sec=0.1)
+time.sleep(float(sys.argv[4]))  # a stalled reader: its queue and the writer's fill up meanwhile
+last_news = time.monotonic()
+while time.monotonic() < end and int(sys.argv[2]) not in got and time.monotonic() - last_news < 5:
+    count = len(got)
+    rclpy.spin_once(node, timeout_sec=0.1)
+    last_news = time.monotonic() if len(got) != count else last_news
 print(*got)
 """
 
 
-def run_then_outside_reader(tmp_path: Path, ros_env: dict[str, str], last: int, *options: str) -> list[int]:
+def run_then_outside_reader(
+    tmp_path: Path, ros_env: dict[str, str], last: int, *options: str, stall_s: float = 0.0
+) -> list[int]:
     """The sample indices an outside reader got of a noise_wave run told to wait for it, started 2 s after."""
-    duration = str(last * load_config().plant.dt)
+    plant = load_config().plant
+    duration, dt_ns = str(last * plant.dt), plant.dt_ns
     command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "noise_wave", *options]
     command += ["--duration", duration, "--wait-for-reader", "/surge/true_speed"]
     command += ["--bag", str(tmp_path / "bag")]
@@ -257,7 +267,7 @@ def run_then_outside_reader(tmp_path: Path, ros_env: dict[str, str], last: int, 
     try:
         time.sleep(2.0)  # the graph is up by now, and would have run some of its samples without the wait
         reader = subprocess.run(
-            [sys.executable, "-c", OUTSIDE_READER, "60", str(last), str(load_config().plant.dt_ns)],
+            [sys.executable, "-c", OUTSIDE_READER, "60", str(last), str(dt_ns), str(stall_s)],
             env=ros_env,
             capture_output=True,
             text=True,
@@ -287,6 +297,25 @@ def test_a_reader_outside_the_graph_that_the_run_waits_for_gets_each_sample_once
     last = 2000  # 10 s at 200 Hz
     got = run_then_outside_reader(tmp_path, ros_env, last, *(["--compose"] if compose else []))
     assert got == list(range(last + 1)), f"{len(got)} samples, from {got[:1]}"
+
+
+@pytest.mark.timeout(240)
+def test_a_stalled_outside_reader_slows_a_lockstep_run_down_instead_of_killing_its_plant(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """A reader taking nothing for 6 s holds the run back; every sample is recorded, its own have no gap.
+
+    Once its queue and the writer's were full (~10,000 samples) rmw_fastrtps failed the plant's publish
+    after 100 ms: the run ended with exit 7 and "cannot publish data". Now the plant waits for room. (A
+    reader slower than the run can still lose the tail at the plant's exit, 2 s after its last sample.)
+    """
+    last = 20_000  # 100 s at 200 Hz: more than both queues hold
+    started = time.monotonic()
+    got = run_then_outside_reader(tmp_path, ros_env, last, stall_s=6.0)
+    assert time.monotonic() - started > 8.0  # the reader's stall held the run (2 s before it, 6 s of it)
+    assert len(got) > 10_300 and got == list(range(len(got))), f"{len(got)} samples, from {got[:1]}"
+    counts = {topic: len(stamps) for topic, stamps in messages(tmp_path / "bag").items()}
+    assert counts == dict.fromkeys(TOPICS, last + 1)
 
 
 def test_a_reader_is_waited_for_only_on_a_topic_of_this_packages_nodes(ros_env: dict[str, str]) -> None:

@@ -252,9 +252,13 @@ def test_the_command_line_parameter_names_are_those_rcl_gives_the_node(
 def test_a_command_line_name_the_node_never_declared_is_refused_naming_the_nearest(
     make_node, tmp_path: Path
 ) -> None:
-    """An undeclared override is ignored by rclpy; a ``-p`` typed for the node is refused, a file's is not."""
+    """An undeclared override is ignored by rclpy; a ``-p`` near one of the node's names is refused.
+
+    A file's names, and a ``-p`` of another node's (``autostart``, ``gains.kp``), pass.
+    """
     others = parameter_file(tmp_path / "graph.yaml", "bag_path: run.mcap\nstep_timeout: 2.0")
-    arguments = ("--params-file", others, "-p", "plant.mass:=3.0", "-p", "rate_hz:=100")
+    arguments = ("--params-file", others, "-p", "autostart:=false", "-p", "gains.kp:=1.0")
+    arguments += ("-p", "plant.mass:=3.0", "-p", "rate_hz:=100")
     node = make_node("plant_node", *arguments)
     declare_config(node)
     with pytest.raises(StartupParameterError) as refused:
@@ -264,4 +268,25 @@ def test_a_command_line_name_the_node_never_declared_is_refused_naming_the_neare
         "(`ros2 param list /plant_node` lists them)"
     )
     assert refused.value.exit_code == 2
-    refuse_unknown_command_line_parameters(node, ["plant_node", "--ros-args", *arguments[:4]])  # passes
+    refuse_unknown_command_line_parameters(node, ["plant_node", "--ros-args", *arguments[:-2]])  # passes
+
+
+@pytest.mark.parametrize(("sync", "history"), [("stamp", "KEEP_ALL"), ("latest", "KEEP_LAST")])
+def test_a_controller_on_the_wall_clock_keeps_no_command_for_a_slow_reader(
+    context: Context, sync: str, history: str
+) -> None:
+    """Lockstep ('stamp') loses no command; 'latest' (real time, a vehicle) keeps the last 1000 only.
+
+    A keep-all writer blocks once a stuck reader has let its history fill, and then fails the publish:
+    the command loop of a vehicle must neither stall nor die for a reader of its command.
+    """
+    from rclpy.qos import HistoryPolicy
+
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    node = ControllerNode(context=context, parameter_overrides=[Parameter("sync", value=sync)])
+    try:
+        assert node.state_label == "active"
+        assert node.publisher.qos_profile.history == HistoryPolicy[history]
+    finally:
+        node.destroy_node()
