@@ -226,7 +226,7 @@ def test_a_composed_run_gives_its_nodes_the_package_fastdds_profile_unless_the_u
 
 
 #: A reader outside the graph's process (another DDS participant): reliable, keep-all, as `ros2 bag record`
-#: subscribes; once it has the last sample, or nothing came for 5 s (argv: seconds to wait, last index, dt
+#: subscribes; once it has the last sample, or nothing came for 3 s (argv: seconds to wait, last index, dt
 #: in ns, seconds to take nothing after the first sample), prints the sample indices it got of
 #: /surge/true_speed.
 OUTSIDE_READER = """
@@ -246,7 +246,7 @@ while not got and time.monotonic() < end:
     rclpy.spin_once(node, timeout_sec=0.1)
 time.sleep(float(sys.argv[4]))  # a stalled reader: its queue and the writer's fill up meanwhile
 last_news = time.monotonic()
-while time.monotonic() < end and int(sys.argv[2]) not in got and time.monotonic() - last_news < 5:
+while time.monotonic() < end and int(sys.argv[2]) not in got and time.monotonic() - last_news < 3:
     count = len(got)
     rclpy.spin_once(node, timeout_sec=0.1)
     last_news = time.monotonic() if len(got) != count else last_news
@@ -305,11 +305,12 @@ def test_a_stalled_outside_reader_slows_a_lockstep_run_down_instead_of_killing_i
 ) -> None:
     """A reader taking nothing for 6 s holds the run back; every sample is recorded, its own have no gap.
 
-    Once its queue and the writer's were full (~10,000 samples) rmw_fastrtps failed the plant's publish
-    after 100 ms: the run ended with exit 7 and "cannot publish data". Now the plant waits for room. (A
-    reader slower than the run can still lose the tail at the plant's exit, 2 s after its last sample.)
+    Once its queue and the writer's were full (more than 14,000 samples here) rmw_fastrtps failed the
+    plant's publish after 100 ms: the run ended with exit 7 and "cannot publish data". Now the plant
+    waits for room. (A reader slower than the run can still lose the tail at the plant's exit, 2 s after
+    its last sample.)
     """
-    last = 20_000  # 100 s at 200 Hz: more than both queues hold
+    last = 20_000  # 100 s at 200 Hz: more than both queues hold (70 s is not)
     started = time.monotonic()
     got = run_then_outside_reader(tmp_path, ros_env, last, stall_s=6.0)
     assert time.monotonic() - started > 8.0  # the reader's stall held the run (2 s before it, 6 s of it)
