@@ -353,7 +353,8 @@ class PlantNode(BenchNode):
         missing = [topics[name] for name in self.stepper.missing()]
         self.fail(
             f"step timeout: waited {self.step_timeout:g} s for {' and '.join(missing)} stamped "
-            f"t = {self.grid.time(k):.3f} s (sample {k} of {self.samples}); is its node running?"
+            f"t = {self.grid.time(k):.3f} s (sample {k} of {self.samples}); is its node running, or "
+            "waiting for a stuck reader of what it publishes (its log says so)?"
         )
 
     # --- end -------------------------------------------------------------------------------------
