@@ -698,6 +698,9 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
             # A Ctrl-C raised inside a callback would lose a message handed over in memory half-way
             # (recorded by some readers, not others): it is raised between spin passes instead.
             with held_interrupts() as interrupts:
+                for node in nodes:
+                    if hasattr(node, "stop_requested"):  # a publish waiting for a stuck reader gives up
+                        node.stop_requested = lambda: interrupts.count > 0
                 spinner = Spinner(nodes, intra_process=True)
                 local = LocalNodes(
                     nodes, spinner, last=[roles.recorder], interruptions=interrupts.raise_if_held

@@ -9,6 +9,8 @@ compose == multi-process), and no process of the graph is left once the command 
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -16,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_surge_sil
+from conftest import default_sigint, run_surge_sil
 from rosbags.rosbag2 import Reader
 
 from surge_sil.core.config import load_config
@@ -317,6 +319,44 @@ def test_a_stalled_outside_reader_slows_a_lockstep_run_down_instead_of_killing_i
     assert len(got) > 10_300 and got == list(range(len(got))), f"{len(got)} samples, from {got[:1]}"
     counts = {topic: len(stamps) for topic, stamps in messages(tmp_path / "bag").items()}
     assert counts == dict.fromkeys(TOPICS, last + 1)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("compose", [False, True], ids=["multi-process", "composed"])
+def test_a_ctrl_c_while_the_run_waits_for_a_stuck_reader_ends_it_at_once(
+    tmp_path: Path, ros_env: dict[str, str], compose: bool
+) -> None:
+    """A publish waiting for room gives up on a stop request: exit 130 within 2 s, the bag finalised.
+
+    Composed, the wait ran out its 30 s first (the Ctrl-C is held until the spin pass ends).
+    """
+    bag = tmp_path / "bag"
+    reader = subprocess.Popen(
+        [sys.executable, "-c", OUTSIDE_READER, "90", "20000", str(load_config().plant.dt_ns), "90"],
+        env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "noise_wave", "--duration", "100"]
+    command += ["--wait-for-reader", "/surge/true_speed", "--bag", str(bag)]
+    command += ["--compose"] if compose else []
+    run = subprocess.Popen(
+        command, env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        start_new_session=True, preexec_fn=default_sigint,
+    )  # fmt: skip
+    try:
+        time.sleep(12.0)  # the queues fill within ~7 s of t = 0: the plant is waiting for room by now
+        assert run.poll() is None, run.communicate()[1]
+        signalled = time.monotonic()
+        os.killpg(run.pid, signal.SIGINT)
+        _, errors = run.communicate(timeout=30)
+        stopped_s = time.monotonic() - signalled
+    finally:
+        run.kill()
+        run.wait()
+        reader.kill()
+        reader.wait()
+    assert run.returncode == 130, errors
+    assert stopped_s < 2.0 and errors.strip().endswith("surge-sil run: interrupted"), (stopped_s, errors)
+    assert (bag / "metadata.yaml").is_file()
 
 
 def test_a_reader_is_waited_for_only_on_a_topic_of_this_packages_nodes(ros_env: dict[str, str]) -> None:
