@@ -177,8 +177,8 @@ class BenchNode(Node):
         """Publish ``message``; while a reader's queue is full, wait for room instead of dying.
 
         A keep-all writer holds every sample until each reader has acknowledged it; once its history is
-        full (a reader ~5000 samples behind) rmw_fastrtps fails the write after 100 ms with "cannot publish
-        data", which killed the node. Retrying paces the run to the slowest reader, losing nothing.
+        full (a reader more than 14,000 samples behind, here) rmw_fastrtps fails the write after 100 ms
+        with "cannot publish data", which killed the node. Retrying paces the run to the slowest reader.
         """
         try:
             publisher.publish(message)

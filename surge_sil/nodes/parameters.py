@@ -35,6 +35,7 @@ __all__ = [
     "accept",
     "check_choice",
     "check_finite",
+    "command_line_parameters",
     "declare",
     "declare_config",
     "float_range",
