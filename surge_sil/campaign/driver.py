@@ -103,6 +103,12 @@ def run_campaign(
             done[job.key] = previous
         else:
             todo.append(job)
+    slots = min(plan.jobs, len(todo))
+    if not plan.scheduler and len(domains) < slots:  # a slot holds its domain for the whole campaign
+        raise CampaignError(
+            f"--jobs {plan.jobs} runs {slots} graphs at once, each in a ROS domain of its own, but "
+            f"--domains {domains} has {len(domains)}: give a range of at least {slots}"
+        )
     if on_start is not None:
         on_start(len(jobs), len(done))
 

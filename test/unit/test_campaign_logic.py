@@ -306,6 +306,16 @@ def test_run_settings_out_of_range_are_refused_before_any_run(tmp_path: Path, fi
     assert not plan.out.exists()
 
 
+def test_fewer_domains_than_jobs_are_refused_before_any_run(tmp_path: Path) -> None:
+    """Each slot holds its domain for the whole campaign: the second slot had waited 600 s for one."""
+    from surge_sil.campaign.driver import run_campaign
+
+    plan = Plan(entries=parse_entries(["mrc"]), scenarios=("nominal",), seeds=(0, 1), out=tmp_path / "out")
+    with pytest.raises(CampaignError, match=r"--jobs 2 runs 2 graphs at once, .* --domains 45-45 has 1"):
+        run_campaign(replace(plan, jobs=2, domains="45"))
+    assert not (plan.out / "campaign.json").exists()
+
+
 def test_a_matrix_beyond_the_run_limit_is_refused(tmp_path: Path) -> None:
     seeds = tuple(range(MAX_RUNS // 2 + 1))
     plan = Plan(entries=parse_entries(["mrc", "imc"]), scenarios=("nominal",), seeds=seeds, out=tmp_path)
