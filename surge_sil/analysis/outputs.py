@@ -35,9 +35,10 @@ def _require_directory_possible(path: Path, what: str) -> None:
             return
 
 
-def _check_file(path: Path, force: bool, what: str) -> None:
+def _check_file(path: Path, force: bool, what: str, *, probe_directory: bool = True) -> None:
+    """``probe_directory``: whether the file's directory still needs ``creation_refused``."""
     _require_directory_possible(path, what)
-    refused = creation_refused(path.parent)  # e.g. /proc: its parent exists, yet takes no new file
+    refused = creation_refused(path.parent) if probe_directory else None  # e.g. /proc takes no file
     if refused:
         raise OutputPathError(f"{what} {path}: {refused}")
     if path.is_dir():
@@ -63,7 +64,7 @@ def check_outputs(plots: Path | None, report: Path | None, figure_names: Sequenc
         if refused:
             raise OutputPathError(f"--plots {plots}: {refused}")
         for name in figure_names:
-            _check_file(plots / f"{name}.png", force, "--plots")
+            _check_file(plots / f"{name}.png", force, "--plots", probe_directory=False)  # probed above
             if report is not None and os.path.abspath(plots / f"{name}.png") == os.path.abspath(report):
                 raise OutputPathError(f"--report {report} is a figure that --plots writes; choose another")
 

@@ -24,6 +24,7 @@ __all__ = [
     "new_wait_set",
     "raw_take",
     "rcl_error",
+    "rcl_message",
     "remove_time_source_clock_reader",
     "route_publish",
     "unroute_publish",
@@ -49,6 +50,11 @@ def rcl_error() -> type[Exception]:
     from rclpy.impl.implementation_singleton import rclpy_implementation
 
     return rclpy_implementation.RCLError
+
+
+def rcl_message(error: Exception) -> str:
+    """An rcl error's message without the ``, at file.c:line`` trail rcl appends for each layer."""
+    return str(error).split(", at ")[0]
 
 
 def raw_take(subscription: Subscription) -> Callable[[], RawTake]:

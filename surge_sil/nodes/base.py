@@ -26,7 +26,7 @@ from surge_sil.core.sampled_cache import SampledCache
 from surge_sil.errors import ExitCode
 from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS, StampedCodec, decode_clock
 from surge_sil.interface.ranges import DURATION_RANGE_S
-from surge_sil.nodes._rclpy_compat import rcl_error
+from surge_sil.nodes._rclpy_compat import rcl_error, rcl_message
 from surge_sil.nodes.parameters import (
     NodeFailure,
     StartupParameterError,
@@ -168,6 +168,8 @@ class BenchNode(Node):
         self._next_match_poll: int | None = None
         #: > 0: run_node spins this node in batches (Spinner batch_s); only for nodes off the critical path.
         self.spin_batch_s = 0.0
+        #: Whether the node checked its ``-p`` names itself while it was built (before acting on them).
+        self.command_line_checked = False
         #: Whether a stop was requested (run_node's signals): a publish waiting for a reader gives up then.
         self.stop_requested: Callable[[], bool] = lambda: False
         self._sim_clock = stamp_clock(self)
@@ -198,7 +200,7 @@ class BenchNode(Node):
                 raise NodeFailure(
                     f"{topic}: a reader acknowledged nothing for {READER_STALL_S:g} s with the writer's "
                     f"queue full (stuck, or far too slow): the run cannot go on without dropping samples "
-                    f"({str(error).split(', at ')[0]})"
+                    f"({rcl_message(error)})"
                 )
             try:
                 publisher.publish(message)  # blocks up to 100 ms for room, then raises again
@@ -388,7 +390,8 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
         with stops.interrupting():
             node = factory()
         try:
-            refuse_unknown_command_line_parameters(node, sys.argv if args is None else args)
+            if not node.command_line_checked:
+                refuse_unknown_command_line_parameters(node, sys.argv if args is None else args)
         except StartupParameterError:
             node.destroy_node()
             raise

@@ -131,6 +131,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         refuse_unknown_command_line_parameters(self, command_line)
+        self.command_line_checked = True
         self.autostarting = bool(autostart)
         if self.autostarting:
             if self.trigger_configure() != SUCCESS:

@@ -25,7 +25,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from surge_sil.errors import ExitCode, SurgeSilError
 from surge_sil.interface import NS_PER_S
-from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take, rcl_error
+from surge_sil.nodes._rclpy_compat import new_wait_set, raw_take, rcl_error, rcl_message
 from surge_sil.nodes.intra_process import LocalRoutes
 
 __all__ = [
@@ -333,7 +333,7 @@ def init_ros(args: Sequence[str] | None = None) -> StopRequests:
         arguments = list(args) if args is not None else None
         rclpy.init(args=arguments, signal_handler_options=SignalHandlerOptions.NO)
     except rcl_error() as error:  # e.g. an unreadable --params-file: one line, not a traceback
-        raise RosArgumentsError(f"ROS arguments: {str(error).split(', at ')[0]}") from None
+        raise RosArgumentsError(f"ROS arguments: {rcl_message(error)}") from None
     return stops
 
 

@@ -124,11 +124,13 @@ def test_time_source_clock_reader_is_removed_and_the_clock_stays_ros_time(contex
 def test_rcl_error_is_what_rclpy_init_raises_for_an_unreadable_params_file(tmp_path) -> None:
     import rclpy
 
-    from surge_sil.nodes._rclpy_compat import rcl_error
+    from surge_sil.nodes._rclpy_compat import rcl_error, rcl_message
 
     context = rclpy.Context()
-    with pytest.raises(rcl_error(), match="params file"):
+    with pytest.raises(rcl_error(), match="params file") as raised:
         rclpy.init(args=["--ros-args", "--params-file", str(tmp_path / "missing.yaml")], context=context)
+    assert ", at " in str(raised.value) and ", at " not in rcl_message(raised.value)  # rcl's file:line trail
+    assert "params file" in rcl_message(raised.value)
 
 
 @pytest.mark.skipif(not os.path.isdir("/dev/shm"), reason="Fast DDS shared memory lives in /dev/shm")
