@@ -6,9 +6,10 @@ package's parameter files (share/surge_sil/config) plus the run's parameters fro
 ``surge-sil run`` uses (graph.launcher.node_parameters: expected readers, lookahead, run metadata), and
 the environment it gives (its Fast DDS profile unless you set your own), so a launch bag scores like a
 ``surge-sil run`` bag. ``controller:=external`` starts no controller_node: run
-your own (README "Your own controller"). The launch ends when the plant finishes the run; a node that
-exits non-zero ends it at once with a line naming the node and its last error line (or the signal that
-killed it), and exit 1.
+your own (README "Your own controller"). In lockstep every node ends by itself after the run's last
+sample, once its readers have it (a slow one of yours too), and the launch ends with them; in real time
+the plant's end shuts the launch down. A node that exits non-zero ends it at once with a line naming the
+node and its last error line (or the signal that killed it), and exit 1.
 """
 
 import os
@@ -71,7 +72,7 @@ def _graph(context: LaunchContext) -> list:
             last_error[node_of.get(id(event.action), event.action.name)] = errors[-1]
 
     def on_exit(event: ProcessExited, exit_context: LaunchContext) -> list | None:
-        """The plant's clean end shuts the launch down; any non-zero exit during the run fails it."""
+        """In real time the plant's clean end shuts the launch down; any non-zero exit fails it."""
         name = node_of.get(id(event.action), event.action.name)
         if exit_context.is_shutdown:  # exits caused by the shutdown's SIGINT are not news
             return None
@@ -80,9 +81,9 @@ def _graph(context: LaunchContext) -> list:
             exit_context.launch_configurations["sigterm_timeout"] = FAILURE_SIGTERM_S
             reason = exit_reason(event.returncode, last_error.get(name))
             raise NodeExitedError(f"{name} exited with code {event.returncode}: {reason}")
-        if name == "plant_node":
+        if name == "plant_node" and spec.mode != "lockstep":
             return [EmitEvent(event=Shutdown(reason="the plant finished the run"))]
-        return None  # the recorder ends by itself after the final lockstep sample
+        return None  # in lockstep each node ends by itself after the final sample: the launch ends then
 
     return [
         RegisterEventHandler(OnProcessIO(on_stderr=remember_error)),

@@ -12,6 +12,7 @@ import contextlib
 import json
 import os
 import shutil
+import sys
 import tempfile
 import threading
 import time
@@ -37,7 +38,7 @@ from surge_sil.graph.processes import (
     group_members,
     node_command,
 )
-from surge_sil.graph.supervisor import OWNER_EXIT_S, Ending, LocalNodes, ProcessNodes, RunRoles, supervise
+from surge_sil.graph.supervisor import EXIT_AFTER_RUN_S, Ending, LocalNodes, ProcessNodes, RunRoles, supervise
 from surge_sil.interface import (
     TOPIC_CLOCK,
     TOPIC_DISTURBANCE,
@@ -50,6 +51,7 @@ from surge_sil.interface import (
     message_module,
     readers_of,
 )
+from surge_sil.interface.ranges import READER_STALL_S
 from surge_sil.interface.report import PlantReport
 from surge_sil.nodes.registry import node_entry
 from surge_sil.paths import creation_refused
@@ -266,7 +268,10 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
     }
     if report_file is not None:
         plant["report_file"] = str(report_file)
-    source = {"lookahead": lookahead}
+    # In lockstep the sources, sensor and controller end by themselves once they have published the last
+    # sample, so no signal cuts short a reader still taking the tail (a plot, `ros2 bag record`).
+    ending = {"exit_after_sample": spec.samples - 1 if spec.mode == "lockstep" else -1}
+    source = {"lookahead": lookahead, **ending}
     tick_topic = {name: TOPIC_LOCKSTEP_TICKS if name in ticked else TOPIC_CLOCK for name in TICKED_SOURCES}
     if spec.duration is not None:
         plant["duration"] = source["duration"] = float(spec.duration)
@@ -297,7 +302,11 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
             "tick_topic": tick_topic["wave_node"],
             "expected_subscribers": readers[TOPIC_DISTURBANCE],
         },
-        "sensor_node": {"seed": spec.seed, "expected_subscribers": readers[TOPIC_MEASURED_SPEED]},
+        "sensor_node": {
+            "seed": spec.seed,
+            "expected_subscribers": readers[TOPIC_MEASURED_SPEED],
+            **ending,
+        },
         "reference_node": {
             **source,
             "tick_topic": tick_topic["reference_node"],
@@ -311,6 +320,7 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
             "discretization": spec.discretization,
             "expected_subscribers": readers[TOPIC_THRUST_CMD],
             "reference_lookahead": lookahead,
+            **ending,
         },
         "recorder_node": recorder,
     }
@@ -561,6 +571,7 @@ def run_processes(
                 at_t0,
                 lambda e: _plant_failure(e, report_file),
                 placed.follow if placed else lambda: None,
+                _tail_notice,
             )
         finally:
             pids = [node.process.pid for node in group.nodes.values()]
@@ -605,9 +616,22 @@ def _start_nodes(
 
 
 def _roles(spec: RunSpec) -> RunRoles:
-    """The plant owns the loop; the recorder records; every other node is a source stopped at the end."""
+    """The plant owns the loop; the recorder records; the sources end by themselves in lockstep (ours)."""
     lockstep = spec.mode == "lockstep"
-    return RunRoles(owner="plant_node", sources=SOURCES, recorder="recorder_node", lockstep=lockstep)
+    ending = tuple(name for name in SOURCES if lockstep and not spec.foreign(name))
+    return RunRoles(
+        owner="plant_node", sources=SOURCES, recorder="recorder_node", lockstep=lockstep, self_ending=ending
+    )
+
+
+def _tail_notice(names: list[str]) -> None:
+    """Say why a complete run has not returned yet: its nodes wait for a reader outside the graph."""
+    print(
+        f"surge-sil: the run is complete; {', '.join(names)} {'waits' if len(names) == 1 else 'wait'} up "
+        f"to {READER_STALL_S:g} s for a slow reader outside the graph to take the last samples (Ctrl-C "
+        "stops the wait)",
+        file=sys.stderr,
+    )
 
 
 def _raise_design_error(spec: RunSpec, log_dir: Path | None) -> None:
@@ -632,7 +656,7 @@ def _raise_design_error(spec: RunSpec, log_dir: Path | None) -> None:
 def _plant_failure(ending: Ending | None, report_file: Path) -> str:
     """Why the plant ended badly: the reason in its report, else its last log line."""
     if ending is None:
-        return f"plant_node did not exit within {OWNER_EXIT_S:g} s of the end of the run"
+        return f"plant_node did not exit within {EXIT_AFTER_RUN_S:g} s of the end of the run"
     report = PlantReport.read(report_file)
     return f"plant_node failed: {(report.reason if report is not None else '') or ending.reason}"
 

@@ -6,7 +6,9 @@ replay regression (a controller process driven by a node in this process) all go
 1. running: until the loop's owner (the plant, or the regression's driver) is done, or a node ends early
    (a failure, except the recorder, which stops by itself after the final sample);
 2. finishing: in lockstep the recorder gets ``RECORDER_FINISH_S`` to see the final sample; then the
-   sources are stopped, the loop's owner gets ``OWNER_EXIT_S`` to exit cleanly, then the recorder.
+   sources that do not end by themselves are stopped; the loop's owner, then the sources that end by
+   themselves, get ``READER_STALL_S`` (a slow reader taking the tail) and ``OWNER_EXIT_S`` more to exit;
+   then the recorder.
 
 ``Participants`` is what the state machine needs of a set of nodes; ``ProcessNodes`` and ``LocalNodes``
 implement it, ``Graph`` combines them.
@@ -21,9 +23,11 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from surge_sil.graph.processes import ProcessGroup
+from surge_sil.interface.ranges import READER_STALL_S
 from surge_sil.interface.report import PlantReport
 
 __all__ = [
+    "EXIT_AFTER_RUN_S",
     "OWNER_EXIT_S",
     "RECORDER_FINISH_S",
     "Ending",
@@ -37,10 +41,15 @@ __all__ = [
 
 #: Seconds the recorder gets to see the final sample on every topic after the plant is done.
 RECORDER_FINISH_S = 10.0
-#: Seconds the loop's owner gets to shut down (acknowledged publishers, report) once the run is over.
+#: Seconds the loop's owner gets to shut down (report, destroyed node) once the run is over, on top of its
+#: READER_STALL_S for slow readers to take the last samples.
 OWNER_EXIT_S = 10.0
+#: Seconds the owner and the self-ending sources get to exit once the run is over.
+EXIT_AFTER_RUN_S = READER_STALL_S + OWNER_EXIT_S
 #: Longest wait of one step of the running phase [s].
 POLL_S = 0.01
+#: Seconds after the run's end before the nodes still waiting for their readers are named (``on_tail``).
+TAIL_NOTICE_S = 3.0
 
 
 @dataclass(frozen=True)
@@ -54,12 +63,17 @@ class Ending:
 
 @dataclass(frozen=True)
 class RunRoles:
-    """Who is who in a run: the loop's owner, the recorder (if any) and the nodes stopped at the end."""
+    """Who is who in a run: the loop's owner, the recorder (if any), the other nodes (``sources``).
+
+    ``self_ending`` sources end by themselves after the run's last sample (our lockstep nodes: no signal
+    cuts a slow reader's tail short); the others are stopped once the owner is done.
+    """
 
     owner: str
     sources: tuple[str, ...]
     recorder: str | None = None
     lockstep: bool = True
+    self_ending: tuple[str, ...] = ()
 
 
 class Participants(Protocol):
@@ -151,6 +165,7 @@ class LocalNodes:
         #: Raises a held Ctrl-C between spin passes, where no callback is half done (_interrupts).
         self.interruptions = interruptions
         self._ended: dict[str, Ending] = {}
+        self._complete: list[Any] = []  # nodes that finished their part: ``close`` waits for their readers
 
     def names(self) -> list[str]:
         """The nodes' names."""
@@ -197,13 +212,19 @@ class LocalNodes:
             for name in running:
                 if name in self.last:
                     self._end(name)
+        deadline = time.monotonic() + READER_STALL_S  # one wait for all: a slow reader takes every topic
+        for node in self._complete:
+            node.wait_for_readers(max(0.0, deadline - time.monotonic()))
         self.spinner.shutdown()
 
     def _end(self, name: str) -> None:
         node = self.nodes[name]
         node.complete_pending()
         node.end_run()
-        node.wait_for_acks(self.ack_timeout_s)
+        if node.finished and node.exit_code == 0:  # a slow reader's tail is waited for after the run
+            self._complete.append(node)
+        else:
+            node.wait_for_acks(self.ack_timeout_s)
         self._ended[name] = Ending(name, node.exit_code, node.failure or "")
 
 
@@ -265,20 +286,22 @@ def supervise(
     on_start: Callable[[], None] = lambda: None,
     owner_failure: Callable[[Ending | None], str] | None = None,
     while_running: Callable[[], None] = lambda: None,
+    on_tail: Callable[[list[str]], None] = lambda names: None,
 ) -> str | None:
     """Run the state machine to the end; the reason the run failed, None when it ended cleanly.
 
     ``on_start`` is called once the owner reports "running" (t = 0), ``while_running`` at every poll
     after that until the owner is done (it must be quick: it delays the poll). The owner is done when it
     reports "ok" (before it waits for its readers' last acknowledgements and exits) or has ended with code 0.
-    ``owner_failure`` words an owner that ended badly (default: its exit code and reason).
+    ``owner_failure`` words an owner that ended badly (default: its exit code and reason). ``on_tail``
+    gets the owner and self-ending nodes still running TAIL_NOTICE_S after the end (a slow reader's tail).
     """
 
     def owner_failed(ending: Ending | None) -> str:
         if owner_failure is not None:
             return owner_failure(ending)
         if ending is None:
-            return f"{roles.owner} did not exit within {OWNER_EXIT_S:g} s of the end of the run"
+            return f"{roles.owner} did not exit within {EXIT_AFTER_RUN_S:g} s of the end of the run"
         return f"{roles.owner} failed: {ending.reason}"
 
     started = False
@@ -295,7 +318,7 @@ def supervise(
                 if ending.code != 0:
                     return owner_failed(ending)
                 early = "owner done"
-            elif not (ending.name == roles.recorder and ending.code == 0):
+            elif not (ending.code == 0 and ending.name in (roles.recorder, *roles.self_ending)):
                 return f"{ending.name} exited with code {ending.code} before the run ended: {ending.reason}"
         if early:
             break
@@ -308,9 +331,17 @@ def supervise(
     recorder = roles.recorder if roles.recorder in participants.names() else None
     if recorder is not None and roles.lockstep and not _wait(participants, [recorder], RECORDER_FINISH_S):
         participants.stop([recorder])
-    participants.stop(roles.sources)  # the owner may still be shutting down meanwhile
-    owner_ok = _wait(participants, [roles.owner], OWNER_EXIT_S)
+    # the owner may still be shutting down meanwhile
+    participants.stop([name for name in roles.sources if name not in roles.self_ending])
+    deadline = time.monotonic() + EXIT_AFTER_RUN_S
+    by_themselves = [name for name in roles.self_ending if name in participants.names()]
+    if not _wait(participants, [roles.owner, *by_themselves], TAIL_NOTICE_S):
+        ended = {e.name for e in participants.ended()}
+        on_tail([name for name in (roles.owner, *by_themselves) if name not in ended])
+    owner_ok = _wait(participants, [roles.owner], max(0.0, deadline - time.monotonic()))
     owner = _ending(participants, roles.owner)
+    _wait(participants, by_themselves, max(0.0, deadline - time.monotonic()))
+    participants.stop(by_themselves)  # a no-op for those that ended
     if recorder is not None:
         participants.stop([recorder])  # a no-op once it has ended
         ending = _ending(participants, recorder)

@@ -25,7 +25,7 @@ from surge_sil.core.lti import use_sampled_cache
 from surge_sil.core.sampled_cache import SampledCache
 from surge_sil.errors import ExitCode
 from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS, StampedCodec, decode_clock
-from surge_sil.interface.ranges import DURATION_RANGE_S
+from surge_sil.interface.ranges import DURATION_RANGE_S, LAST_SAMPLE_RANGE, READER_STALL_S
 from surge_sil.nodes._rclpy_compat import rcl_error, rcl_message
 from surge_sil.nodes.parameters import (
     NodeFailure,
@@ -34,7 +34,7 @@ from surge_sil.nodes.parameters import (
     refuse_unknown_command_line_parameters,
 )
 from surge_sil.nodes.sim_time import set_stamp, stamp_clock
-from surge_sil.nodes.spinning import Spinner, arm_stop_watchdog, exit_process, init_ros
+from surge_sil.nodes.spinning import STOP_WATCHDOG_S, Spinner, arm_stop_watchdog, exit_process, init_ros
 from surge_sil.nodes.wire import BENCH_QOS
 
 __all__ = [
@@ -50,15 +50,15 @@ __all__ = [
 
 #: How often a node re-checks whether its outputs have matched their readers [ns].
 MATCH_POLL_NS = 2_000_000
-#: On shutdown, how long the readers may take to acknowledge everything the node published, in all [s].
+#: On shutdown after a failure, how long the readers may take to acknowledge everything the node published,
+#: in all [s]; after a complete run, how long before the node says it is waiting for a slow reader.
 ACK_TIMEOUT_S = 2.0
 #: The same after a SIGINT/SIGTERM: the process must be gone within 2 s of the signal [s].
 STOP_ACK_TIMEOUT_S = 0.5
 #: A source with lookahead sleeps this long after each drain so its ticks arrive in batches [s].
 SOURCE_BATCH_S = 0.010
-#: Longest a publish waits for room in a keep-all writer whose reader is too slow or stuck [s]; then the
-#: node fails naming the topic (lockstep drops no sample, so it can only slow down to the reader's pace).
-READER_STALL_S = 30.0
+#: How long one wait for a writer's acknowledgements lasts before the stop request is looked at again [s].
+ACK_POLL_S = 0.1
 
 
 @runtime_checkable
@@ -83,6 +83,10 @@ class RunNode(Protocol):
 
     def wait_for_acks(self, timeout_s: float = ACK_TIMEOUT_S) -> None:
         """Let readers acknowledge what the node published."""
+        ...
+
+    def wait_for_readers(self, limit_s: float = READER_STALL_S) -> None:
+        """The run is complete: let every reader take what the node published, a slow one too."""
         ...
 
 
@@ -172,8 +176,28 @@ class BenchNode(Node):
         self.command_line_checked = False
         #: Whether a stop was requested (run_node's signals): a publish waiting for a reader gives up then.
         self.stop_requested: Callable[[], bool] = lambda: False
+        #: The run's last sample (``exit_after_sample``): once it is out the node is finished; -1: never.
+        self.exit_after_sample = -1
         self._sim_clock = stamp_clock(self)
         self._stalled_topics: set[str] = set()
+
+    def declare_exit_after_sample(self) -> None:
+        """Declare ``exit_after_sample``: a lockstep node ends by itself; no signal cuts its readers short."""
+        self.exit_after_sample = declare(
+            self,
+            "exit_after_sample",
+            -1,
+            "the run's last sample: once the node has published it, it exits as soon as every reader has "
+            f"taken what it published (a slow one gets up to {READER_STALL_S:g} s); -1 = run until stopped "
+            "(surge-sil run's lockstep sets it)",
+            read_only=True,
+            integer=LAST_SAMPLE_RANGE,
+        )
+
+    def sent_sample(self, k: int) -> None:
+        """Sample k is out; after the run's last one (``exit_after_sample``) the node is finished."""
+        if 0 <= self.exit_after_sample <= k:
+            self.finished = True
 
     def send(self, publisher: Any, message: Any) -> None:
         """Publish ``message``; while a reader's queue is full, wait for room instead of dying.
@@ -275,6 +299,33 @@ class BenchNode(Node):
         for publisher in self.publishers:
             publisher.wait_for_all_acked(Duration(nanoseconds=max(0, deadline - time.monotonic_ns())))
 
+    def wait_for_readers(self, limit_s: float = READER_STALL_S) -> None:
+        """The run is complete: wait until every reader has acknowledged what this node published.
+
+        A reader slower than the run (a plot, ``ros2 topic echo``) is still taking the tail when the run
+        ends; it is named after ACK_TIMEOUT_S. The wait ends after ``limit_s`` or on a stop request.
+        """
+        start = time.monotonic()
+        behind, told = list(self.publishers), False
+        while behind and not self.stop_requested() and (left := start + limit_s - time.monotonic()) > 0:
+            wait = Duration(nanoseconds=int(min(left, ACK_POLL_S) * NS_PER_S))
+            behind = [publisher for publisher in behind if not publisher.wait_for_all_acked(wait)]
+            if behind and not told and time.monotonic() - start >= ACK_TIMEOUT_S:
+                told = True
+                self.get_logger().info(
+                    f"the run is complete; waiting up to {limit_s:g} s for a slow reader of "
+                    f"{_topics(behind)} to take its last samples (Ctrl-C ends the wait)"
+                )
+        if behind:
+            why = "the wait was stopped" if self.stop_requested() else f"after {limit_s:g} s"
+            self.get_logger().warning(
+                f"{_topics(behind)}: a reader had not taken the run's last samples ({why}); it misses them"
+            )
+
+
+def _topics(publishers: Sequence[Any]) -> str:
+    return ", ".join(sorted({publisher.topic_name for publisher in publishers}))
+
 
 class ClockDrivenSource(BenchNode):
     """A node that answers clock ticks on the sample grid with stamped values (wave, reference).
@@ -318,6 +369,7 @@ class ClockDrivenSource(BenchNode):
             read_only=True,
             floating=DURATION_RANGE_S,
         )
+        self.declare_exit_after_sample()
         self.start_when_acked = declare(
             self,
             "start_when_acked",
@@ -377,6 +429,7 @@ class ClockDrivenSource(BenchNode):
             self._publish_through(min(k + self.lookahead, self.last_of_run))
         else:
             self._publish(k)  # the tick's own sample only, as a bag player's sparse /clock expects
+        self.sent_sample(self.last_sample)  # on a tick: the run has started (a short one is all out at once)
 
 
 def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None) -> int:
@@ -418,7 +471,12 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
         if not stalled:  # sending more would only wait for the stuck reader again
             node.complete_pending()
         node.end_run()  # e.g. the plant's report: the run is over, whatever the readers still acknowledge
-        node.wait_for_acks(STOP_ACK_TIMEOUT_S if stalled or not node.finished else ACK_TIMEOUT_S)
+        if node.finished and node.exit_code == 0:  # a slow reader still gets the tail (not on a stop)
+            arm_stop_watchdog(READER_STALL_S + STOP_WATCHDOG_S)
+            node.wait_for_readers()
+            arm_stop_watchdog()
+        else:
+            node.wait_for_acks(STOP_ACK_TIMEOUT_S if stalled or not node.finished else ACK_TIMEOUT_S)
     finally:
         spinner.shutdown()
         node.destroy_node()

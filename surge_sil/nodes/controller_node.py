@@ -111,6 +111,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
             read_only=True,
             integer=(0, 100_000),
         )
+        self.declare_exit_after_sample()
         autostart = declare(
             self,
             "autostart",
@@ -469,6 +470,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
             command = self.io.update(stamp, reference, measurement)
             if k != self.zeroed_sample:
                 self.io.publish(self.publisher, stamp, command)
+            self.sent_sample(k)
 
     def _catch_up(self, k: int, measured: bool) -> None:
         """Real time only: sample k arrived while an earlier one still waits for its measurement.

@@ -276,6 +276,9 @@ class RecorderNode(Node):
     def wait_for_acks(self, timeout_s: float = 0.0) -> None:
         """RunNode: the recorder publishes nothing to be acknowledged."""
 
+    def wait_for_readers(self, limit_s: float = 0.0) -> None:
+        """RunNode: the recorder publishes nothing to be acknowledged."""
+
     def destroy_node(self) -> None:
         """Finalise the bag if nothing has yet, then destroy the node.
 

@@ -53,6 +53,7 @@ class SensorNode(BenchNode):
             read_only=True,
             integer=(0, 1000),
         )
+        self.declare_exit_after_sample()
         self.noise = SensorNoise(scenario.noise_std, seed)
         faults = {
             name: declare(self, name, default, text, read_only=True)
@@ -89,6 +90,7 @@ class SensorNode(BenchNode):
             if fault != "drop":
                 value = math.nan if fault == "nan" else measured
                 self.send(self.publisher, self.codec.encode(self.grid.stamp(k), value))
+            self.sent_sample(k)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -309,14 +309,13 @@ def test_a_stalled_outside_reader_slows_a_lockstep_run_down_instead_of_killing_i
 
     Once its queue and the writer's were full (more than 14,000 samples here) rmw_fastrtps failed the
     plant's publish after 100 ms: the run ended with exit 7 and "cannot publish data". Now the plant
-    waits for room. (A reader slower than the run can still lose the tail at the plant's exit, 2 s after
-    its last sample.)
+    waits for room, and at the end for the reader to take the tail.
     """
     last = 20_000  # 100 s at 200 Hz: more than both queues hold (70 s is not)
     started = time.monotonic()
     got = run_then_outside_reader(tmp_path, ros_env, last, stall_s=6.0)
     assert time.monotonic() - started > 8.0  # the reader's stall held the run (2 s before it, 6 s of it)
-    assert len(got) > 10_300 and got == list(range(len(got))), f"{len(got)} samples, from {got[:1]}"
+    assert got == list(range(last + 1)), f"{len(got)} samples, from {got[:1]}"
     counts = {topic: len(stamps) for topic, stamps in messages(tmp_path / "bag").items()}
     assert counts == dict.fromkeys(TOPICS, last + 1)
 
@@ -357,6 +356,118 @@ def test_a_ctrl_c_while_the_run_waits_for_a_stuck_reader_ends_it_at_once(
     assert run.returncode == 130, errors
     assert stopped_s < 2.0 and errors.strip().endswith("surge-sil run: interrupted"), (stopped_s, errors)
     assert (bag / "metadata.yaml").is_file()
+
+
+#: A reader outside the graph that falls behind a lockstep run: reliable, keep-all (argv: dt in ns, last
+#: index, seconds it takes nothing after its first sample, its topics); once each topic has the last
+#: sample, or nothing came for 3 s, prints a line per topic: its name, then the indices it got.
+BEHIND_READER = """
+import sys, time, rclpy
+from surge_sil.interface.codecs import cdr_stamp_ns
+from surge_sil.interface.topics import TOPIC_TYPES
+from surge_sil.nodes.wire import message_class
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+rclpy.init()
+node = rclpy.create_node("behind_reader")
+dt_ns, last = int(sys.argv[1]), int(sys.argv[2])
+qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+got = {topic: [] for topic in sys.argv[4:]}
+for topic in got:
+    node.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
+                             lambda payload, got=got[topic]: got.append(cdr_stamp_ns(payload) // dt_ns),
+                             qos, raw=True)
+print("ready", flush=True)
+end = time.monotonic() + 60
+while not any(got.values()) and time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.1)
+time.sleep(float(sys.argv[3]))  # busy elsewhere: the run ends meanwhile, its last samples not yet taken
+last_news = time.monotonic()
+while time.monotonic() - last_news < 3 and any(last not in indices for indices in got.values()):
+    count = sum(map(len, got.values()))
+    rclpy.spin_once(node, timeout_sec=0.1)
+    last_news = time.monotonic() if sum(map(len, got.values())) != count else last_news
+for topic, indices in got.items():
+    print(topic, *indices)
+"""
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize(
+    ("compose", "topics"),
+    [
+        # each kind of writer in one of the two (the plant, the controller, the sensor, a source)
+        (False, ["/surge/true_speed", "/surge/thrust_cmd", "/surge/disturbance"]),
+        (True, ["/surge/measured_speed", "/surge/reference"]),
+    ],
+    ids=["multi-process", "composed"],
+)
+def test_a_reader_behind_at_the_end_of_a_lockstep_run_still_gets_its_last_samples(
+    tmp_path: Path, ros_env: dict[str, str], compose: bool, topics: list[str]
+) -> None:
+    """Every node waits for its readers to take the tail before it exits: a reader behind has every sample.
+
+    A reader's queue holds ~5000 samples here; the rest wait in the writer, and went with it: the sources
+    were stopped by the supervisor's SIGINT and waited 0.5 s for their readers, the plant 2 s (this
+    reader got 5159-6117 of 10001 a topic).
+    """
+    last = 10_000  # 50 s at 200 Hz: more than a reader's queue holds, less than holds the run back
+    reader = subprocess.Popen(
+        [sys.executable, "-c", BEHIND_READER, str(load_config().plant.dt_ns), str(last), "3", *topics],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert reader.stdout is not None and reader.stdout.readline() == "ready\n"
+        run = run_surge_sil(
+            *("run", "--scenario", "noise_wave", "--duration", "50", "--bag", str(tmp_path / "bag")),
+            *(option for topic in topics for option in ("--wait-for-reader", topic)),
+            *(["--compose"] if compose else []),
+            env=ros_env,
+        )
+        lines, errors = reader.communicate(timeout=120)
+    finally:
+        reader.kill()
+        reader.wait()
+    assert run.returncode == 0, run.stderr
+    got = {topic: [int(k) for k in indices] for topic, *indices in map(str.split, lines.splitlines())}
+    assert {topic: len(indices) for topic, indices in got.items()} == dict.fromkeys(topics, last + 1), errors
+    assert all(indices == list(range(last + 1)) for indices in got.values())
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("compose", [False, True], ids=["multi-process", "composed"])
+def test_a_ctrl_c_while_a_complete_run_waits_for_a_stuck_readers_tail_ends_it_at_once(
+    tmp_path: Path, ros_env: dict[str, str], compose: bool
+) -> None:
+    """A complete run whose reader takes nothing more says it waits for it, and a Ctrl-C ends the wait."""
+    bag = tmp_path / "bag"
+    reader = subprocess.Popen(
+        [sys.executable, "-c", OUTSIDE_READER, "90", "10000", str(load_config().plant.dt_ns), "90"],
+        env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "noise_wave", "--duration", "50"]
+    command += ["--wait-for-reader", "/surge/true_speed", "--bag", str(bag)]
+    command += ["--compose"] if compose else []
+    run = subprocess.Popen(
+        command, env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        start_new_session=True, preexec_fn=default_sigint,
+    )  # fmt: skip
+    try:
+        assert run.stderr is not None
+        lines = []  # until the run says it is complete and waits (the reader is stuck after its first sample)
+        while not lines or ("the run is complete" not in lines[-1] and lines[-1]):
+            lines.append(run.stderr.readline())
+        assert (bag / "metadata.yaml").is_file(), lines  # the recorder has it all: the bag is finalised
+        signalled = time.monotonic()
+        os.killpg(run.pid, signal.SIGINT)
+        _, errors = run.communicate(timeout=30)
+        stopped_s = time.monotonic() - signalled
+    finally:
+        run.kill()
+        run.wait()
+        reader.kill()
+        reader.wait()
+    assert "/surge/true_speed" in lines[-1] if compose else "plant_node" in lines[-1], lines
+    assert run.returncode == 130 and stopped_s < 2.0, (run.returncode, stopped_s, errors)
 
 
 def test_a_reader_is_waited_for_only_on_a_topic_of_this_packages_nodes(ros_env: dict[str, str]) -> None:
