@@ -50,7 +50,8 @@ def campaign(out: Path, jobs: int, args: argparse.Namespace) -> tuple[float, flo
 
 def main() -> None:
     """Measure both settings alternately and print the throughput ratio."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    # no abbreviations: bench_graph.py's --domain N, typed here, was taken as --domains N (one domain)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--controller", default="mrc,pid_woa")
     parser.add_argument("--scenario", default="nominal")
     parser.add_argument("--seeds", default="0:4")
