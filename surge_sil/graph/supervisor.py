@@ -4,7 +4,8 @@
 replay regression (a controller process driven by a node in this process) all go through ``supervise``:
 
 1. running: until the loop's owner (the plant, or the regression's driver) is done, or a node ends early
-   (a failure, except the recorder, which stops by itself after the final sample);
+   (a failure, except the recorder and the self-ending sources: they stop by themselves after the final
+   sample);
 2. finishing: in lockstep the recorder gets ``RECORDER_FINISH_S`` to see the final sample; then the
    sources that do not end by themselves are stopped; the loop's owner, then the sources that end by
    themselves, get ``READER_STALL_S`` (a slow reader taking the tail) and ``OWNER_EXIT_S`` more to exit;
