@@ -14,6 +14,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -320,6 +322,44 @@ def test_a_stalled_outside_reader_slows_a_lockstep_run_down_instead_of_killing_i
     assert counts == dict.fromkeys(TOPICS, last + 1)
 
 
+@contextmanager
+def stuck_reader_beside_a_run(
+    ros_env: dict[str, str], bag: Path, duration_s: int, compose: bool
+) -> Iterator[subprocess.Popen[str]]:
+    """A run told to wait for a reader of /surge/true_speed that takes nothing after its first sample.
+
+    The run is in a session of its own, with SIGINT as a terminal leaves it (``interrupt``); stderr piped.
+    Both are killed at the end of the block.
+    """
+    last = str(round(duration_s / load_config().plant.dt))
+    reader = subprocess.Popen(
+        [sys.executable, "-c", OUTSIDE_READER, "90", last, str(load_config().plant.dt_ns), "90"],
+        env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "noise_wave"]
+    command += ["--duration", str(duration_s), "--wait-for-reader", "/surge/true_speed", "--bag", str(bag)]
+    command += ["--compose"] if compose else []
+    run = subprocess.Popen(
+        command, env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        start_new_session=True, preexec_fn=default_sigint,
+    )  # fmt: skip
+    try:
+        yield run
+    finally:
+        run.kill()
+        run.wait()
+        reader.kill()
+        reader.wait()
+
+
+def interrupt(run: subprocess.Popen[str]) -> tuple[str, float]:
+    """Ctrl-C the run's session: (its stderr from now on, seconds from the signal to its exit)."""
+    signalled = time.monotonic()
+    os.killpg(run.pid, signal.SIGINT)
+    _, errors = run.communicate(timeout=30)
+    return errors, time.monotonic() - signalled
+
+
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("compose", [False, True], ids=["multi-process", "composed"])
 def test_a_ctrl_c_while_the_run_waits_for_a_stuck_reader_ends_it_at_once(
@@ -330,29 +370,10 @@ def test_a_ctrl_c_while_the_run_waits_for_a_stuck_reader_ends_it_at_once(
     Composed, the wait ran out its 30 s first (the Ctrl-C is held until the spin pass ends).
     """
     bag = tmp_path / "bag"
-    reader = subprocess.Popen(
-        [sys.executable, "-c", OUTSIDE_READER, "90", "20000", str(load_config().plant.dt_ns), "90"],
-        env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "noise_wave", "--duration", "100"]
-    command += ["--wait-for-reader", "/surge/true_speed", "--bag", str(bag)]
-    command += ["--compose"] if compose else []
-    run = subprocess.Popen(
-        command, env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-        start_new_session=True, preexec_fn=default_sigint,
-    )  # fmt: skip
-    try:
+    with stuck_reader_beside_a_run(ros_env, bag, 100, compose) as run:
         time.sleep(12.0)  # the queues fill within ~7 s of t = 0: the plant is waiting for room by now
         assert run.poll() is None, run.communicate()[1]
-        signalled = time.monotonic()
-        os.killpg(run.pid, signal.SIGINT)
-        _, errors = run.communicate(timeout=30)
-        stopped_s = time.monotonic() - signalled
-    finally:
-        run.kill()
-        run.wait()
-        reader.kill()
-        reader.wait()
+        errors, stopped_s = interrupt(run)
     assert run.returncode == 130, errors
     assert stopped_s < 2.0 and errors.strip().endswith("surge-sil run: interrupted"), (stopped_s, errors)
     assert (bag / "metadata.yaml").is_file()
@@ -440,32 +461,13 @@ def test_a_ctrl_c_while_a_complete_run_waits_for_a_stuck_readers_tail_ends_it_at
 ) -> None:
     """A complete run whose reader takes nothing more says it waits for it, and a Ctrl-C ends the wait."""
     bag = tmp_path / "bag"
-    reader = subprocess.Popen(
-        [sys.executable, "-c", OUTSIDE_READER, "90", "10000", str(load_config().plant.dt_ns), "90"],
-        env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    command = [sys.executable, "-m", "surge_sil.cli", "run", "--scenario", "noise_wave", "--duration", "50"]
-    command += ["--wait-for-reader", "/surge/true_speed", "--bag", str(bag)]
-    command += ["--compose"] if compose else []
-    run = subprocess.Popen(
-        command, env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-        start_new_session=True, preexec_fn=default_sigint,
-    )  # fmt: skip
-    try:
+    with stuck_reader_beside_a_run(ros_env, bag, 50, compose) as run:
         assert run.stderr is not None
         lines = []  # until the run says it is complete and waits (the reader is stuck after its first sample)
         while not lines or ("the run is complete" not in lines[-1] and lines[-1]):
             lines.append(run.stderr.readline())
         assert (bag / "metadata.yaml").is_file(), lines  # the recorder has it all: the bag is finalised
-        signalled = time.monotonic()
-        os.killpg(run.pid, signal.SIGINT)
-        _, errors = run.communicate(timeout=30)
-        stopped_s = time.monotonic() - signalled
-    finally:
-        run.kill()
-        run.wait()
-        reader.kill()
-        reader.wait()
+        errors, stopped_s = interrupt(run)
     assert "/surge/true_speed" in lines[-1] if compose else "plant_node" in lines[-1], lines
     assert run.returncode == 130 and stopped_s < 2.0, (run.returncode, stopped_s, errors)
 
