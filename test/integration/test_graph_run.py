@@ -428,8 +428,8 @@ def test_a_reader_behind_at_the_end_of_a_lockstep_run_still_gets_its_last_sample
     """Every node waits for its readers to take the tail before it exits: a reader behind has every sample.
 
     A reader's queue holds ~5000 samples here; the rest wait in the writer, and went with it: the sources
-    were stopped by the supervisor's SIGINT and waited 0.5 s for their readers, the plant 2 s (this
-    reader got 5159-6117 of 10001 a topic).
+    were stopped by the supervisor's SIGINT and waited 0.5 s for their readers, the plant 2 s (on that
+    code this reader got 5828 of 10001 samples of a topic multi-process, 6296 composed).
     """
     last = 10_000  # 50 s at 200 Hz: more than a reader's queue holds, less than holds the run back
     reader = subprocess.Popen(
