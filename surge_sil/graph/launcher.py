@@ -268,10 +268,11 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
     }
     if report_file is not None:
         plant["report_file"] = str(report_file)
-    # In lockstep the sources, sensor and controller end by themselves once they have published the last
+    # In lockstep our sources, sensor and controller end by themselves once they have published the last
     # sample, so no signal cuts short a reader still taking the tail (a plot, `ros2 bag record`).
-    ending = {"exit_after_sample": spec.samples - 1 if spec.mode == "lockstep" else -1}
-    source = {"lookahead": lookahead, **ending}
+    ending = self_ending_nodes(spec)
+    last = {name: spec.samples - 1 if name in ending else -1 for name in SOURCES}
+    source = {"lookahead": lookahead}
     tick_topic = {name: TOPIC_LOCKSTEP_TICKS if name in ticked else TOPIC_CLOCK for name in TICKED_SOURCES}
     if spec.duration is not None:
         plant["duration"] = source["duration"] = float(spec.duration)
@@ -300,16 +301,18 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
             "seed": spec.seed,
             **source,
             "tick_topic": tick_topic["wave_node"],
+            "exit_after_sample": last["wave_node"],
             "expected_subscribers": readers[TOPIC_DISTURBANCE],
         },
         "sensor_node": {
             "seed": spec.seed,
             "expected_subscribers": readers[TOPIC_MEASURED_SPEED],
-            **ending,
+            "exit_after_sample": last["sensor_node"],
         },
         "reference_node": {
             **source,
             "tick_topic": tick_topic["reference_node"],
+            "exit_after_sample": last["reference_node"],
             "expected_subscribers": readers[TOPIC_REFERENCE],
             # a controller of the user's holds the latest reference: r_0 must be there before t = 0 (ours
             # takes r_k by stamp and waits for it)
@@ -320,7 +323,7 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
             "discretization": spec.discretization,
             "expected_subscribers": readers[TOPIC_THRUST_CMD],
             "reference_lookahead": lookahead,
-            **ending,
+            "exit_after_sample": last["controller_node"],
         },
         "recorder_node": recorder,
     }
@@ -615,12 +618,19 @@ def _start_nodes(
             own.close()
 
 
+def self_ending_nodes(spec: RunSpec) -> tuple[str, ...]:
+    """The sources that end by themselves after the last sample (``exit_after_sample``): ours, in lockstep."""
+    return tuple(name for name in SOURCES if spec.mode == "lockstep" and not spec.foreign(name))
+
+
 def _roles(spec: RunSpec) -> RunRoles:
-    """The plant owns the loop; the recorder records; the sources end by themselves in lockstep (ours)."""
-    lockstep = spec.mode == "lockstep"
-    ending = tuple(name for name in SOURCES if lockstep and not spec.foreign(name))
+    """The plant owns the loop; the recorder records; our sources end by themselves in lockstep."""
     return RunRoles(
-        owner="plant_node", sources=SOURCES, recorder="recorder_node", lockstep=lockstep, self_ending=ending
+        owner="plant_node",
+        sources=SOURCES,
+        recorder="recorder_node",
+        lockstep=spec.mode == "lockstep",
+        self_ending=self_ending_nodes(spec),
     )
 
 
