@@ -90,7 +90,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--step-timeout",
         type=float,
         default=STEP_TIMEOUT_S,
-        help="wall seconds the plant waits for a command/disturbance before failing",
+        help="wall seconds the plant waits for a command/disturbance before failing (not while a node "
+        "of the graph says its publish waits for a slow reader)",
     )
     parser.add_argument(
         "--connect-timeout",

@@ -38,6 +38,7 @@ __all__, __getattr__, __dir__ = lazy_face(
             "TOPIC_THRUST_CMD",
             "TOPIC_TRUE_SPEED",
             "TOPIC_TYPES",
+            "TOPIC_WRITER_STALLS",
             "TOPICS",
             "TWIST_STAMPED",
             "WRENCH_STAMPED",

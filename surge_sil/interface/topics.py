@@ -26,6 +26,7 @@ __all__ = [
     "TOPIC_THRUST_CMD",
     "TOPIC_TRUE_SPEED",
     "TOPIC_TYPES",
+    "TOPIC_WRITER_STALLS",
     "TWIST_STAMPED",
     "WRENCH_STAMPED",
     "Topic",
@@ -51,6 +52,10 @@ TOPIC_CLOCK = "/clock"
 #: Sparse lockstep ticks (rosgraph_msgs/Clock, t_k every ``tick_period`` samples) that ``surge-sil run``'s
 #: sources keep their lookahead by instead of every /clock tick; not recorded (a bag's /clock has them all).
 TOPIC_LOCKSTEP_TICKS = "/surge/lockstep_ticks"
+#: A node of the graph whose publish waits for room (a slow reader outside the graph) says so here
+#: (diagnostic_msgs/DiagnosticStatus, WARN, about every 100 ms while it waits); the lockstep plant's step
+#: timeout waits with it. Not recorded, and no bench node's output: only a waiting node creates its writer.
+TOPIC_WRITER_STALLS = "/surge/writer_stalls"
 
 #: Frame of every stamped bench message (the vehicle body).
 FRAME_ID = "base_link"

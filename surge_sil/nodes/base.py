@@ -24,7 +24,14 @@ from surge_sil.core.errors import SurgeSilError
 from surge_sil.core.lti import use_sampled_cache
 from surge_sil.core.sampled_cache import SampledCache
 from surge_sil.errors import ExitCode
-from surge_sil.interface import NS_PER_S, TOPIC_CLOCK, TOPIC_LOCKSTEP_TICKS, StampedCodec, decode_clock
+from surge_sil.interface import (
+    NS_PER_S,
+    TOPIC_CLOCK,
+    TOPIC_LOCKSTEP_TICKS,
+    TOPIC_WRITER_STALLS,
+    StampedCodec,
+    decode_clock,
+)
 from surge_sil.interface.ranges import DURATION_RANGE_S, LAST_SAMPLE_RANGE, READER_STALL_S
 from surge_sil.nodes._rclpy_compat import rcl_error, rcl_message
 from surge_sil.nodes.parameters import (
@@ -35,7 +42,7 @@ from surge_sil.nodes.parameters import (
 )
 from surge_sil.nodes.sim_time import set_stamp, stamp_clock
 from surge_sil.nodes.spinning import STOP_WATCHDOG_S, Spinner, arm_stop_watchdog, exit_process, init_ros
-from surge_sil.nodes.wire import BENCH_QOS
+from surge_sil.nodes.wire import BENCH_QOS, STALL_QOS
 
 __all__ = [
     "ACK_TIMEOUT_S",
@@ -180,6 +187,9 @@ class BenchNode(Node):
         self.exit_after_sample = -1
         self._sim_clock = stamp_clock(self)
         self._stalled_topics: set[str] = set()
+        self._stall_publisher: Any = None  # created by the first wait for room (no endpoint until then)
+        #: Subscriptions the Spinner leaves to its slow path (rare words; the node may take them itself).
+        self.slow_subscriptions: tuple[Any, ...] = ()
 
     def declare_exit_after_sample(self) -> None:
         """Declare ``exit_after_sample``: a lockstep node ends by itself; no signal cuts its readers short."""
@@ -220,6 +230,7 @@ class BenchNode(Node):
             )
         deadline = time.monotonic() + READER_STALL_S
         while not self.stop_requested():
+            self._say_stalled(topic)
             if time.monotonic() > deadline:
                 raise NodeFailure(
                     f"{topic}: a reader acknowledged nothing for {READER_STALL_S:g} s with the writer's "
@@ -231,6 +242,21 @@ class BenchNode(Node):
                 return
             except rcl_error() as again:
                 error = again
+
+    def _say_stalled(self, topic: str) -> None:
+        """Say on TOPIC_WRITER_STALLS that ``topic`` waits for a reader: the plant's step timeout waits."""
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue  # only a waiting node needs them
+
+        if self._stall_publisher is None:
+            self._stall_publisher = self.create_publisher(DiagnosticStatus, TOPIC_WRITER_STALLS, STALL_QOS)
+        self._stall_publisher.publish(
+            DiagnosticStatus(
+                level=DiagnosticStatus.WARN,
+                name=self.get_fully_qualified_name(),
+                message=f"waiting for a slow reader of {topic}",
+                values=[KeyValue(key="topic", value=topic)],
+            )
+        )
 
     def follow_time(self, stamp_ns: int) -> None:
         """Advance this node's sim-time clock to the stamp of the sample being handled."""

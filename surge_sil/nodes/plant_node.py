@@ -2,7 +2,9 @@
 
 Lockstep (default): publishes /clock and y_k on /surge/true_speed stamped t_k = k·dt, then waits for the
 command u_k and the disturbance d_k stamped t_k (buffered by stamp, never by arrival order) before it
-steps to t_{k+1}; after ``step_timeout`` s of waiting it names the missing topic(s) and exits non-zero.
+steps to t_{k+1}; after ``step_timeout`` s of waiting it names the missing topic(s) and exits non-zero,
+unless a node says on TOPIC_WRITER_STALLS that its publish waits for a slow reader (each word restarts
+the timeout; that node gives up by itself after READER_STALL_S).
 A command stamped anything but the t_k it waits for ends the run at once with a line naming the
 contract (LOCKSTEP_COMMAND_RULE). The last sample N-1 still gets its command; the plant does not step
 after it. Before k = 0 it waits until its readers and writers are matched (``expected_subscribers``,
@@ -31,6 +33,7 @@ from dataclasses import replace
 from typing import Any, Protocol
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
@@ -46,11 +49,18 @@ from surge_sil.interface import (
     TOPIC_MEASURED_SPEED,
     TOPIC_THRUST_CMD,
     TOPIC_TRUE_SPEED,
+    TOPIC_WRITER_STALLS,
     StampedCodec,
     encode_clock,
 )
-from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, TIMEOUT_RANGE_S
+from surge_sil.interface.ranges import (
+    DURATION_RANGE_S,
+    READER_STALL_S,
+    REAL_TIME_FACTOR_RANGE,
+    TIMEOUT_RANGE_S,
+)
 from surge_sil.interface.report import PlantReport
+from surge_sil.nodes._rclpy_compat import raw_take
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, guarded_check, refuse
 from surge_sil.nodes.scheduling import (
@@ -59,7 +69,7 @@ from surge_sil.nodes.scheduling import (
     policy_name,
     take_realtime_scheduling,
 )
-from surge_sil.nodes.wire import BENCH_QOS, REALTIME_QOS
+from surge_sil.nodes.wire import BENCH_QOS, REALTIME_QOS, STALL_QOS
 
 MODES = ("lockstep", "realtime")
 CONNECT_POLL_NS = 2_000_000
@@ -114,7 +124,8 @@ class PlantNode(BenchNode):
             self,
             "step_timeout",
             5.0,
-            "wall seconds to wait for u_k and d_k before giving up",
+            "wall seconds to wait for u_k and d_k before giving up; restarted by each word on "
+            f"{TOPIC_WRITER_STALLS} (a node whose publish waits for a slow reader)",
             floating=TIMEOUT_RANGE_S,
         )
         self.connect_timeout = declare(
@@ -201,6 +212,13 @@ class PlantNode(BenchNode):
         self.disturbance_subscription = self.create_subscription(
             WrenchStamped, TOPIC_DISTURBANCE, self._on_disturbance, BENCH_QOS, raw=True
         )
+        self.stall_subscription = None
+        if self.mode == "lockstep":  # heard on the slow path and looked at when the step times out
+            self.stall_subscription = self.create_subscription(
+                DiagnosticStatus, TOPIC_WRITER_STALLS, self._on_writer_stall, STALL_QOS
+            )
+            self.slow_subscriptions = (self.stall_subscription,)
+        self._stalls_logged: set[tuple[str, str]] = set()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.k = -1  # last sample published; -1 while connecting
@@ -258,6 +276,19 @@ class PlantNode(BenchNode):
         sample = self._sample_of(payload, TOPIC_DISTURBANCE)
         if sample is not None:
             self.stepper.on_disturbance(*sample)  # by stamp: a source with lookahead publishes ahead
+
+    def _on_writer_stall(self, status: DiagnosticStatus) -> None:
+        """A node waits for room to publish what this step waits for: restart the step timeout."""
+        if self.k < 0 or self.finished:
+            return
+        self.waiting_since = time.monotonic_ns()
+        topic = next((value.value for value in status.values if value.key == "topic"), "its output")
+        if (status.name, topic) not in self._stalls_logged:
+            self._stalls_logged.add((status.name, topic))
+            self.get_logger().warning(
+                f"{status.name} waits for a slow reader of {topic}: the step timeout waits with it "
+                f"(that node gives up after {READER_STALL_S:g} s without room)"
+            )
 
     # --- publishing ------------------------------------------------------------------------------
     def publish_sample(self, k: int) -> None:
@@ -344,7 +375,19 @@ class PlantNode(BenchNode):
         else:
             self.next_event = now_ns + CONNECT_POLL_NS
 
+    def _stall_word_waiting(self) -> bool:
+        """Whether a stall word is queued (the slow path takes them each second); each restarts the wait."""
+        if self.stall_subscription is None:
+            return False
+        take, heard = raw_take(self.stall_subscription), False
+        while (word := take()) is not None:
+            self._on_writer_stall(word[0])
+            heard = True
+        return heard
+
     def _time_out(self) -> None:
+        if self._stall_word_waiting():
+            return
         k = self.k
         topics = {
             TOPIC_THRUST_CMD: self.command_subscription.topic_name,  # as remapped
@@ -354,7 +397,7 @@ class PlantNode(BenchNode):
         self.fail(
             f"step timeout: waited {self.step_timeout:g} s for {' and '.join(missing)} stamped "
             f"t = {self.grid.time(k):.3f} s (sample {k} of {self.samples}); is its node running, or "
-            "waiting for a stuck reader of what it publishes (its log says so)?"
+            f"waiting for a stuck reader of what it publishes without saying so on {TOPIC_WRITER_STALLS}?"
         )
 
     # --- end -------------------------------------------------------------------------------------

@@ -107,7 +107,8 @@ class Spinner:
     waitables (parameter services, QoS events) go through a SingleThreadedExecutor on the same nodes,
     off the wait set (each wake-up is cheaper): one wait every SLOW_POLL_NS watches the services too
     and runs the executor if it finds a request (one is answered within ~50 ms); every FULL_POLL_NS the
-    executor runs anyway. Nodes that define ``deadline_ns() -> int | None``
+    executor runs anyway; so do a node's ``slow_subscriptions`` (rare words the loop need not look for
+    every pass; the node may take them itself). Nodes that define ``deadline_ns() -> int | None``
     (monotonic) get ``on_deadline(now_ns)`` when it is due; that is how timeouts, pacing and the
     real-time plant clock work without rclpy timers. The list of subscriptions is re-read after
     deadlines and executor passes (where nodes create them), not on every message. With
@@ -147,7 +148,12 @@ class Spinner:
 
     def _refresh(self) -> None:
         self._stale = False
-        subscriptions = [s for node in self.nodes for s in node.subscriptions]
+        subscriptions = [
+            s
+            for node in self.nodes
+            for s in node.subscriptions
+            if s not in getattr(node, "slow_subscriptions", ())
+        ]
         services = [s for node in self.nodes for s in node.services]
         publishers = [p for node in self.nodes for p in node.publishers] if self.routes is not None else []
         signature = tuple(id(s) for s in (*subscriptions, *services, *publishers))

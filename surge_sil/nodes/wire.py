@@ -14,7 +14,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from surge_sil.bags.errors import UnknownMessageTypeError
 from surge_sil.interface import message_module
 
-__all__ = ["BENCH_QOS", "REALTIME_QOS", "RECORDER_QOS", "REPLAY_QOS", "message_class"]
+__all__ = ["BENCH_QOS", "REALTIME_QOS", "RECORDER_QOS", "REPLAY_QOS", "STALL_QOS", "message_class"]
 
 #: Lockstep needs every message: reliable, keep-all, volatile (nodes wait for matching instead of latching).
 BENCH_QOS = QoSProfile(
@@ -46,6 +46,14 @@ RECORDER_QOS = QoSProfile(
 REPLAY_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: TOPIC_WRITER_STALLS: reliable, the latest few (a reader needs only to hear that a wait goes on).
+STALL_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )

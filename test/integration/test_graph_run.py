@@ -432,16 +432,27 @@ def test_a_reader_behind_at_the_end_of_a_lockstep_run_still_gets_its_last_sample
     code this reader got 5828 of 10001 samples of a topic multi-process, 6296 composed).
     """
     last = 10_000  # 50 s at 200 Hz: more than a reader's queue holds, less than holds the run back
+    run_beside_a_behind_reader(tmp_path / "bag", ros_env, last, topics, 3.0, *(["--compose"] * compose))
+
+
+def run_beside_a_behind_reader(
+    bag: Path, ros_env: dict[str, str], last: int, topics: list[str], stall_s: float, *options: str
+) -> None:
+    """A noise_wave run up to sample ``last`` waiting for BEHIND_READER (``stall_s``) of ``topics``.
+
+    Asserts that the run exits 0 and that the reader got every sample of each topic once, in order.
+    """
+    dt_ns = load_config().plant.dt_ns
     reader = subprocess.Popen(
-        [sys.executable, "-c", BEHIND_READER, str(load_config().plant.dt_ns), str(last), "3", *topics],
+        [sys.executable, "-c", BEHIND_READER, str(dt_ns), str(last), str(stall_s), *topics],
         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
         assert reader.stdout is not None and reader.stdout.readline() == "ready\n"
         run = run_surge_sil(
-            *("run", "--scenario", "noise_wave", "--duration", "50", "--bag", str(tmp_path / "bag")),
+            *("run", "--scenario", "noise_wave", "--duration", str(last * dt_ns / 1e9), "--bag", str(bag)),
             *(option for topic in topics for option in ("--wait-for-reader", topic)),
-            *(["--compose"] if compose else []),
+            *options,
             env=ros_env,
         )
         lines, errors = reader.communicate(timeout=120)
@@ -452,6 +463,27 @@ def test_a_reader_behind_at_the_end_of_a_lockstep_run_still_gets_its_last_sample
     got = {topic: [int(k) for k in indices] for topic, *indices in map(str.split, lines.splitlines())}
     assert {topic: len(indices) for topic, indices in got.items()} == dict.fromkeys(topics, last + 1), errors
     assert all(indices == list(range(last + 1)) for indices in got.values())
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize(
+    ("compose", "topic"),
+    [(False, "/surge/measured_speed"), (True, "/surge/thrust_cmd")],
+    ids=["multi-process", "composed"],
+)
+def test_a_node_waiting_for_a_stuck_reader_holds_the_plants_step_timeout_off(
+    tmp_path: Path, ros_env: dict[str, str], compose: bool, topic: str
+) -> None:
+    """The sensor's (or controller's) publish waits for room for seconds: the plant waits with it.
+
+    The node says so on TOPIC_WRITER_STALLS. Before, the plant's step timeout (2 s here) ended the run
+    (exit 7) while the node was still waiting for the reader, which then lost the rest of the run.
+    """
+    last = 20_000  # 100 s at 200 Hz: the reader's queue and the writer's are full ~4 s into its stall
+    options = ("--step-timeout", "2", *(["--compose"] * compose))
+    run_beside_a_behind_reader(tmp_path / "bag", ros_env, last, [topic], 8.0, *options)
+    counts = {name: len(stamps) for name, stamps in messages(tmp_path / "bag").items()}
+    assert counts == dict.fromkeys(TOPICS, last + 1)
 
 
 @pytest.mark.timeout(120)
