@@ -119,6 +119,7 @@ def run_replay(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    from surge_sil.nodes._rclpy_compat import rcl_error, rcl_message
     from surge_sil.nodes.replay_node import ReplayNode
     from surge_sil.nodes.spinning import stop_requests
 
@@ -127,11 +128,14 @@ def run_replay(args: argparse.Namespace) -> int:
     options.validate(bag)
     with stop_requests() as stops:  # the loop stops before its next publish; then the context ends
         context = rclpy.Context()
-        rclpy.init(
-            args=["surge-sil-replay", *_ros_arguments(args.remap)],
-            context=context,
-            signal_handler_options=SignalHandlerOptions.NO,
-        )
+        try:
+            rclpy.init(
+                args=["surge-sil-replay", *_ros_arguments(args.remap)],
+                context=context,
+                signal_handler_options=SignalHandlerOptions.NO,
+            )
+        except rcl_error() as error:  # a remap rule rcl cannot parse (e.g. a name with '//' or a space)
+            raise ReplayError(f"--remap: {rcl_message(error)}") from None
         node = None
         try:
             node = ReplayNode(bag, options, delay=args.delay, context=context)

@@ -20,11 +20,13 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from surge_sil.bags.errors import CorruptBagError
 from surge_sil.bags.reader import Bag, open_bag
 from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import CLOCK, TOPIC_CLOCK, encode_clock
+from surge_sil.nodes._rclpy_compat import rcl_error, rcl_message
 from surge_sil.nodes.parameters import refuse_unknown_command_line_parameters
-from surge_sil.nodes.playback import DEFAULT_DELAY_S, PlaybackOptions, playback
+from surge_sil.nodes.playback import DEFAULT_DELAY_S, PlaybackOptions, ReplayError, playback
 from surge_sil.nodes.spinning import exit_process, init_ros
 from surge_sil.nodes.wire import REPLAY_QOS, message_class
 
@@ -73,6 +75,10 @@ class ReplayNode(Node):
         self.options = options
         self.delay = float(wait) if delay is None else delay
         topics_to_play = options.validate(bag)
+        played = {topic: bag.topics[topic].msgtype for topic in topics_to_play}
+        if options.clock:
+            played[TOPIC_CLOCK] = CLOCK
+        self._refuse_type_clashes(played)
         self.publishers_by_topic = {
             topic: self.create_publisher(message_class(bag.topics[topic].msgtype), topic, REPLAY_QOS)
             for topic in topics_to_play
@@ -80,6 +86,18 @@ class ReplayNode(Node):
         self.clock_publisher = (
             self.create_publisher(message_class(CLOCK), TOPIC_CLOCK, REPLAY_QOS) if options.clock else None
         )
+
+    def _refuse_type_clashes(self, played: dict[str, str]) -> None:
+        """Refuse two played topics of different types that remapping sends to one name (ROS allows one)."""
+        seen: dict[str, tuple[str, str]] = {}
+        for topic, msgtype in played.items():
+            name = self.resolve_topic_name(topic)
+            other = seen.setdefault(name, (topic, msgtype))
+            if other[1] != msgtype:
+                raise ReplayError(
+                    f"{other[0]} ({other[1]}) and {topic} ({msgtype}) would both be published on {name}; "
+                    "a ROS topic has one type: remap one of them elsewhere, or leave it out with --topics"
+                )
 
     def play(self, stopped: Callable[[], bool] = lambda: False) -> int:
         """Publish the plan with the recorded timing until it ends or ``stopped()``; the messages sent.
@@ -97,7 +115,15 @@ class ReplayNode(Node):
             if self.clock_publisher is not None and item.bag_time_ns != last_clock:
                 self.clock_publisher.publish(encode_clock(item.bag_time_ns))
                 last_clock = item.bag_time_ns
-            self.publishers_by_topic[item.topic].publish(item.payload)
+            try:
+                self.publishers_by_topic[item.topic].publish(item.payload)
+            except rcl_error() as error:  # a payload the middleware refuses to send as the topic's type
+                msgtype = self.bag.topics[item.topic].msgtype
+                raise CorruptBagError(
+                    f"{self.bag.path}: {item.topic}: the message at bag time {item.bag_time_ns} ns "
+                    f"({len(item.payload)} bytes) cannot be published as {msgtype} ({rcl_message(error)}); "
+                    f"its payload does not fit the type (leave the topic out with --topics)"
+                ) from None
             sent += 1
         self.wait_for_delivery(STOP_ACK_TIMEOUT_S if stopped() else ACK_TIMEOUT_S)
         return sent

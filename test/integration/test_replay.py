@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -10,9 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_surge_sil
 from rosbags.rosbag2 import Reader
 
 from surge_sil.analysis.synthetic import write_signal_bag
+from surge_sil.bags.writer import BagWriter
+from surge_sil.errors import ExitCode
+from surge_sil.interface import FLOAT64
 
 pytestmark = pytest.mark.integration
 SAMPLES = 201  # 1 s at 200 Hz
@@ -151,6 +156,45 @@ def test_replay_of_a_missing_topic_names_the_topics_of_the_bag(
     assert result.returncode == 2
     assert (
         "no topic /nope; the bag has: /surge/reference" in result.stderr and "Traceback" not in result.stderr
+    )
+
+
+@pytest.mark.parametrize(
+    ("remap", "reason"),
+    [
+        ("/surge/true_speed:=bad//name", "--remap: failed to initialize rcl: Couldn't parse remap rule"),
+        (
+            "/surge/thrust_cmd:=/surge/true_speed",
+            "/surge/true_speed (geometry_msgs/msg/TwistStamped) and /surge/thrust_cmd "
+            "(geometry_msgs/msg/WrenchStamped) would both be published on /surge/true_speed",
+        ),
+    ],
+    ids=["unparsable", "two-types-on-one-topic"],
+)
+def test_a_remap_ros_refuses_is_one_line_and_exit_2(
+    source_bag: Path, ros_env: dict[str, str], remap: str, reason: str
+) -> None:
+    """A remap that rcl refuses, or one rcl takes but DDS cannot: both were RCLError tracebacks (exit 1)."""
+    result = run_surge_sil("replay", str(source_bag), "--remap", remap, "--delay", "0.1", env=ros_env)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert result.stderr.strip().splitlines()[-1].startswith(f"surge-sil replay: error: {reason}")
+
+
+def test_a_payload_the_middleware_refuses_ends_the_replay_naming_the_message(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """A Float64 payload of 20 bytes (trailing junk) that rmw refuses to send was a traceback (exit 1)."""
+    bag = tmp_path / "bad"
+    with BagWriter(bag) as writer:
+        speed = writer.add_topic("/speed", FLOAT64)
+        for k in range(3):
+            writer.write(speed, k * 5_000_000, b"\x00\x01\x00\x00" + struct.pack("<d", 0.5) + b"JUNKJUNK")
+    result = run_surge_sil("replay", str(bag), "--delay", "0.1", env=ros_env)
+    assert result.returncode == ExitCode.CORRUPT_BAG and "Traceback" not in result.stderr, result.stderr
+    assert result.stderr.strip().splitlines()[-1] == (
+        f"surge-sil replay: error: {bag}: /speed: the message at bag time 0 ns (20 bytes) cannot be "
+        "published as std_msgs/msg/Float64 (Failed to publish: cannot publish data); its payload does not "
+        "fit the type (leave the topic out with --topics)"
     )
 
 
