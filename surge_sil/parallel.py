@@ -152,10 +152,26 @@ def connect_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
         raise ParallelError(
             "--scheduler needs Dask: pip install 'surge_sil[dask]' (dask, distributed)"
         ) from None
+    _check_address(address)
     try:
         return Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as error:
         raise ParallelError(f"cannot reach the Dask scheduler at {address}: {error}") from None
+
+
+def _check_address(address: str) -> None:
+    """Refuse an address Dask cannot parse before a Client exists (one that fails hangs 20 s in __del__)."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        port = parse_host_port(location)[1] if scheme in ("tcp", "tls") else 1
+        if not 0 < port < 65536:
+            raise ValueError(f"port {port} is out of 1-65535")
+    except ValueError as error:
+        raise ParallelError(
+            f"--scheduler {address!r} is not a Dask scheduler address ({error}); e.g. tcp://host:8786"
+        ) from None
 
 
 def parallel_map(

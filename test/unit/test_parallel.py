@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -87,6 +88,25 @@ def test_refusals():
     with pytest.raises(ParallelError, match="cannot reach the Dask scheduler"):
         with ParallelMap(scheduler="tcp://127.0.0.1:9", timeout=1.0):
             pass
+
+
+@pytest.mark.parametrize(
+    ("address", "reason"),
+    [("foo", "missing port number in address 'foo'"), ("localhost:99999", "port 99999 is out of 1-65535")],
+)
+def test_an_address_dask_cannot_parse_is_refused_at_once_in_one_line(address: str, reason: str) -> None:
+    """A Client built on it failed, then its clean-up hung 20 s and printed a traceback (exit 2 all along)."""
+    started = time.monotonic()
+    result = subprocess.run(
+        [sys.executable, "-m", "surge_sil.cli", "simulate", "--scenario", "nominal", "--scheduler", address],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert time.monotonic() - started < 10.0
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.splitlines() == [
+        f"surge-sil simulate: error: --scheduler {address!r} is not a Dask scheduler address ({reason}); "
+        "e.g. tcp://host:8786"
+    ]
 
 
 def _pid_and_square(value: int) -> tuple[int, int]:
