@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any, TextIO
 
 from surge_sil.errors import ExitCode, SurgeSilError
 
@@ -41,13 +43,22 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Ctrl-C (SIGINT) at any point, parsing and imports included, prints one line and returns 130.
     """
+    stdout = sys.stdout
+    sys.stdout = _CheckedStdout(stdout)
+    try:
+        return _run(argv)
+    finally:
+        sys.stdout = stdout
+
+
+def _run(argv: Sequence[str] | None) -> int:
     words = list(sys.argv[1:] if argv is None else argv)
     chosen = words[0] if words and words[0] in SUBCOMMANDS else None
     name = f"surge-sil {chosen}" if chosen else "surge-sil"
     try:
         args = build_parser(chosen).parse_args(words)
         return int(args.func(args) or ExitCode.OK)
-    except SurgeSilError as error:
+    except SurgeSilError as error:  # StdoutError too
         print(f"{name}: error: {error}", file=sys.stderr)
         return error.exit_code
     except KeyboardInterrupt:
@@ -60,3 +71,37 @@ def main(argv: Sequence[str] | None = None) -> int:
         return ExitCode.USAGE
     except BrokenPipeError:
         return ExitCode.OK
+
+
+class StdoutError(SurgeSilError):
+    """Standard output refused what a command printed (a full disk, /dev/full, an I/O error)."""
+
+
+class _CheckedStdout:
+    """``sys.stdout`` whose write errors are a one-line StdoutError, not a traceback.
+
+    A closed pipe stays a BrokenPipeError (``| head`` ends quietly); after a failure output goes nowhere.
+    """
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        """Write ``text`` to the real stdout."""
+        return self._guarded(lambda: self._stream.write(text))
+
+    def flush(self) -> None:
+        """Flush the real stdout."""
+        self._guarded(self._stream.flush)
+
+    def _guarded(self, action: Callable[[], Any]) -> Any:
+        try:
+            return action()
+        except BrokenPipeError:
+            raise
+        except OSError as error:
+            self._stream = open(os.devnull, "w")  # noqa: SIM115 (open until the process ends)
+            raise StdoutError(f"cannot write to standard output: {error.strerror or error}") from None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)

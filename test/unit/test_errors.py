@@ -74,3 +74,29 @@ def test_sigint_ends_the_cli_with_the_interrupted_code() -> None:
         process.wait()
     assert process.returncode == ExitCode.INTERRUPTED == 130
     assert stderr.strip() == "surge-sil reproduce: interrupted"
+
+
+def test_a_full_standard_output_is_one_line_and_exit_2_and_a_closed_pipe_is_quiet() -> None:
+    """Printing the table into /dev/full was an OSError traceback (exit 1)."""
+    command = [
+        sys.executable,
+        "-m",
+        "surge_sil.cli",
+        "simulate",
+        "--scenario",
+        "nominal",
+        "--controller",
+        "all",
+    ]
+    with open("/dev/full", "w") as full:
+        result = subprocess.run(
+            command, stdout=full, stderr=subprocess.PIPE, text=True, timeout=120, check=False
+        )
+    assert result.returncode == ExitCode.USAGE
+    assert result.stderr.splitlines() == [
+        "surge-sil simulate: error: cannot write to standard output: No space left on device"
+    ]
+    piped = subprocess.run(
+        f"{' '.join(command)} | head -1", shell=True, capture_output=True, text=True, check=False
+    )
+    assert piped.stdout == "nominal\n" and piped.stderr == "", piped.stderr
