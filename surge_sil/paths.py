@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from pathlib import Path
 
-__all__ = ["creation_refused", "new_file_refused"]
+__all__ = ["PLAIN_NAME", "creation_refused", "name_refused", "new_file_refused"]
+
+#: A name that becomes one path part (a controller label, a campaign entry): no separator, no dot-only name.
+PLAIN_NAME = re.compile(r"^(?!\.{1,2}$)[A-Za-z0-9_.-]+$")
 
 
 def creation_refused(directory: Path) -> str | None:
@@ -34,3 +38,10 @@ def new_file_refused(path: Path) -> str | None:
     if not parent.is_dir():
         return f"{parent} {'is not a directory' if os.path.lexists(parent) else 'does not exist'}"
     return creation_refused(parent)
+
+
+def name_refused(name: str, what: str) -> str | None:
+    """Why ``name`` cannot be one directory name of an output (``PLAIN_NAME``); None when it can."""
+    if PLAIN_NAME.match(name):
+        return None
+    return f"{what} {name!r}: use letters, digits, '_', '.', '-' only, not '.' or '..' (it names a directory)"

@@ -156,11 +156,12 @@ def default_sigint() -> None:
 
 
 def run_surge_sil(
-    *argv: str, env: Mapping[str, str] | None = None, timeout: float = 300.0
+    *argv: str, env: Mapping[str, str] | None = None, timeout: float = 300.0, cwd: Path | None = None
 ) -> subprocess.CompletedProcess[str]:
     """``surge-sil ARGV`` in a child process, as a user runs it; output captured, exit code not checked."""
     return subprocess.run(
         [sys.executable, "-m", "surge_sil.cli", *argv],
+        cwd=cwd,
         env=None if env is None else dict(env),
         capture_output=True,
         text=True,

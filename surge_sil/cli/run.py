@@ -19,6 +19,7 @@ from surge_sil.graph.launcher import (
     MODES,
     NODE_STARTS,
     NODES,
+    RECORDER_NODE,
     STEP_TIMEOUT_S,
     RunOutcome,
     RunSpec,
@@ -32,6 +33,7 @@ from surge_sil.graph.launcher import (
 from surge_sil.graph.processes import ForkServer, process_start_monotonic
 from surge_sil.interface import TOPIC_CLOCK
 from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, SEED_RANGE, TIMEOUT_RANGE_S
+from surge_sil.paths import name_refused
 
 #: Top-level key of ``--format json``'s output that holds each run's timing (every other key is a scenario):
 #: ``{preset: {"samples", "wall_s", "startup_s", "t0_monotonic_s", "loop_s", "steps_per_s"}}``.
@@ -164,9 +166,11 @@ def _bags(args: argparse.Namespace, presets: list[str]) -> tuple[dict[str, Path]
 def _timing_line(outcome: RunOutcome) -> str:
     report = outcome.plant_report
     startup = f", start-up {outcome.startup_s:.2f} s" if outcome.startup_s is not None else ""
+    recorded = RECORDER_NODE in outcome.spec.nodes
+    bag = f"bag {outcome.spec.bag}" if recorded else f"no bag (--no-node {RECORDER_NODE})"
     line = (
         f"{outcome.spec.controller}: {report.published} samples, {outcome.wall_s:.2f} s wall{startup} "
-        f"({report.steps_per_s:.0f} steps/s in the loop), bag {outcome.spec.bag}"
+        f"({report.steps_per_s:.0f} steps/s in the loop), {bag}"
     )
     if outcome.placement:
         line += f"; {outcome.placement}"
@@ -210,19 +214,12 @@ def _run_all(args: argparse.Namespace, server: ForkServer | None) -> int:
     config = load_from_args(args, validate_controllers=False)
     config.scenario(args.scenario)
     external = "controller_node" in args.no_node
-    if external and not args.controller_label.strip():
-        raise SurgeSilError("--controller-label: must not be empty")
+    if external and (reason := name_refused(args.controller_label, "--controller-label")):
+        raise SurgeSilError(reason)
     presets = [args.controller_label] if external else list(presets_to_run(config, args.controller))
     bags, run_dir = _bags(args, presets)
-    for bag in bags.values():
-        check_new_bag(bag)
-    results: dict[str, dict[str, Any]] = {args.scenario: {}}
-    timing: dict[str, dict[str, Any]] = {}
-    # The first run counts from this process's start (interpreter and imports included), the others
-    # from the end of the run before.
-    started = process_start_monotonic()
-    for preset in presets:
-        spec = RunSpec(
+    specs = [
+        RunSpec(
             config=config,
             config_files=_config_files(args),
             scenario=args.scenario,
@@ -241,14 +238,27 @@ def _run_all(args: argparse.Namespace, server: ForkServer | None) -> int:
             node_start=args.node_start,
             outside_readers=Counter(args.wait_for_reader),
         )
-        check_outside_readers(spec)  # a topic it cannot wait on: refused before any run starts
+        for preset in presets
+    ]
+    for spec in specs:  # refused before any directory is made or any run starts
+        check_outside_readers(spec)
+    for spec in specs:
+        check_new_bag(spec.bag)
+    results: dict[str, dict[str, Any]] = {args.scenario: {}}
+    timing: dict[str, dict[str, Any]] = {}
+    # The first run counts from this process's start (interpreter and imports included), the others
+    # from the end of the run before.
+    started = process_start_monotonic()
+    for spec in specs:
         outcome = run(spec, compose=args.compose, started=started, fork_server=server)
         started = None
-        results[args.scenario][preset] = outcome.metrics
-        timing[preset] = outcome.timing()
+        results[args.scenario][spec.controller] = outcome.metrics
+        timing[spec.controller] = outcome.timing()
         print(_timing_line(outcome), file=sys.stderr)
     if args.format == "json":  # the timing of each run beside the metrics (a machine wants both)
         print(to_json({**results, TIMING_KEY: timing}))
+    elif RECORDER_NODE in args.no_node:  # no bag, no metrics: an empty table would look like a failure
+        print(f"surge-sil run: no metrics: nothing was recorded (--no-node {RECORDER_NODE})", file=sys.stderr)
     else:
         print(render_results(results, args.format))
     return ExitCode.OK

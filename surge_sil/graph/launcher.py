@@ -68,6 +68,8 @@ CONNECT_TIMEOUT_S = 20.0
 #: before them held the others up). Order does not matter otherwise: the plant waits until every reader,
 #: the recorder's included, is matched.
 NODES = ("plant_node", "controller_node", "sensor_node", "reference_node", "wave_node", "recorder_node")
+#: The node that records the run's bag (the metrics come from it): without it a run has neither.
+RECORDER_NODE = NODES[-1]
 SOURCES = ("controller_node", "sensor_node", "reference_node", "wave_node")
 #: The nodes every step passes through (plant -> sensor -> controller -> plant), in both modes.
 LOOP_NODES = ("plant_node", "sensor_node", "controller_node")
@@ -108,7 +110,7 @@ FORK_SERVER_SHARED = ("numpy", "rclpy", "surge_sil.nodes.base")
 #: start-up median 0.902 -> 0.786 s). The twin no longer imports rosbags' Jazzy typestore (~0.2 s): the
 #: recorder's schemas come from the disk cache (bags.schemas), and only a miss builds the store, in the
 #: recorder (nominal 10 s, ten interleaved pairs, 2026-12-17: start-up median 1.589 -> 1.442 s).
-FORK_TWIN_NODES = ("recorder_node",)
+FORK_TWIN_NODES = (RECORDER_NODE,)
 #: Caches the fork server fills once for all its nodes and runs (``module:function``): the entry-point
 #: scan for plug-in laws (~50 ms of CPU in a controller with 150 installed distributions). With the twin's
 #: message modules and numpy.random imported in the server, the six nodes' builds took 437 ms of CPU
@@ -209,7 +211,7 @@ def expected_readers(spec: RunSpec) -> dict[str, int]:
     Every node of the graph is expected (a missing one is named by the plant's connection timeout);
     the recorder only when the run records.
     """
-    graph = [name for name in NODES if name != "recorder_node" or "recorder_node" in spec.nodes]
+    graph = [name for name in NODES if name != RECORDER_NODE or RECORDER_NODE in spec.nodes]
     check_outside_readers(spec)
     outside = spec.outside_readers
     return {topic.name: readers_of(topic.name, graph) + outside.get(topic.name, 0) for topic in TOPICS}
@@ -325,7 +327,7 @@ def node_parameters(spec: RunSpec, report_file: Path | None) -> dict[str, dict[s
             "reference_lookahead": lookahead,
             "exit_after_sample": last["controller_node"],
         },
-        "recorder_node": recorder,
+        RECORDER_NODE: recorder,
     }
     return {"**": shared, **{name: sections[name] for name in spec.nodes}}
 
@@ -561,7 +563,7 @@ def run_processes(
     def at_t0() -> None:
         if placed is not None:
             placed.start()
-        if "recorder_node" in spec.nodes:  # the analyzer's imports (~0.08 s) while the nodes run, not after
+        if RECORDER_NODE in spec.nodes:  # the analyzer's imports (~0.08 s) while the nodes run, not after
             threading.Thread(target=_import_analyzer, name="surge-sil-analyzer", daemon=True).start()
 
     # a second Ctrl-C is held from the instant the first is raised, not only once close() holds it
@@ -592,7 +594,7 @@ def run_processes(
         if temporary:
             failure += f" (node logs in {log_dir})"
         raise GraphError(failure)
-    analysis = bag_analysis(spec) if "recorder_node" in spec.nodes else None
+    analysis = bag_analysis(spec) if RECORDER_NODE in spec.nodes else None
     if temporary:
         shutil.rmtree(log_dir, ignore_errors=True)
     return _outcome(spec, analysis, report, started, pids=pids, pgid=group.pgid, placement=placement)
@@ -628,7 +630,7 @@ def _roles(spec: RunSpec) -> RunRoles:
     return RunRoles(
         owner="plant_node",
         sources=SOURCES,
-        recorder="recorder_node",
+        recorder=RECORDER_NODE,
         lockstep=spec.mode == "lockstep",
         self_ending=self_ending_nodes(spec),
     )
@@ -753,7 +755,7 @@ def run_composed(spec: RunSpec, started: float | None = None) -> RunOutcome:
         shutil.rmtree(log_dir, ignore_errors=True)
     if failure is not None:
         raise GraphError(failure)
-    analysis = bag_analysis(spec) if "recorder_node" in spec.nodes else None
+    analysis = bag_analysis(spec) if RECORDER_NODE in spec.nodes else None
     return _outcome(spec, analysis, report, started, pids=[os.getpid()])
 
 

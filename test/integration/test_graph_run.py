@@ -504,14 +504,54 @@ def test_a_ctrl_c_while_a_complete_run_waits_for_a_stuck_readers_tail_ends_it_at
     assert run.returncode == 130 and stopped_s < 2.0, (run.returncode, stopped_s, errors)
 
 
-def test_a_reader_is_waited_for_only_on_a_topic_of_this_packages_nodes(ros_env: dict[str, str]) -> None:
-    unknown = run_surge_sil("run", "--scenario", "nominal", "--wait-for-reader", "/nope", env=ros_env)
+def test_a_controller_label_that_is_not_a_plain_name_is_refused_before_anything_is_made(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """It names the run's log directory: '../../x' put the logs outside the run directory."""
+    result = run_surge_sil(
+        *("run", "--scenario", "nominal", "--no-node", "controller_node", "--controller-label", "../../x"),
+        env=ros_env,
+        cwd=tmp_path,
+    )
+    assert result.returncode == 2 and list(tmp_path.iterdir()) == [], result.stderr
+    assert result.stderr.splitlines() == [
+        "surge-sil run: error: --controller-label '../../x': use letters, digits, '_', '.', '-' only, "
+        "not '.' or '..' (it names a directory)"
+    ]
+
+
+def test_a_run_without_the_recorder_says_there_is_no_bag_and_no_metrics(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """It printed an empty metrics row and named a bag that was never made."""
+    result = run_surge_sil(
+        *("run", "--scenario", "nominal", "--duration", "1", "--no-node", "recorder_node"),
+        env=ros_env,
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0 and result.stdout == "", result.stderr
+    assert "steps/s in the loop), no bag (--no-node recorder_node)" in result.stderr
+    assert (
+        result.stderr.splitlines()[-1]
+        == "surge-sil run: no metrics: nothing was recorded (--no-node recorder_node)"
+    )
+
+
+def test_a_reader_is_waited_for_only_on_a_topic_of_this_packages_nodes(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """Refused before anything is made: each refusal used to leave an empty runs/<timestamp>_… behind."""
+    unknown = run_surge_sil(
+        "run", "--scenario", "nominal", "--wait-for-reader", "/nope", env=ros_env, cwd=tmp_path
+    )
     foreign = run_surge_sil(
         *("run", "--scenario", "nominal", "--no-node", "controller_node"),
         *("--wait-for-reader", "/surge/thrust_cmd"),
         env=ros_env,
+        cwd=tmp_path,
     )
     assert unknown.returncode == foreign.returncode == 2, (unknown.stderr, foreign.stderr)
+    assert list(tmp_path.iterdir()) == []
     assert unknown.stderr.strip().splitlines() == [
         "surge-sil run: error: unknown topic '/nope'; valid: /clock, /surge/disturbance, "
         "/surge/measured_speed, /surge/reference, /surge/thrust_cmd, /surge/true_speed"
