@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -10,8 +11,11 @@ from surge_sil.bags.reader import open_bag
 from surge_sil.cli.arguments import add_format_argument
 from surge_sil.errors import ExitCode, exit_code_epilog
 from surge_sil.interface import TOPIC_CLOCK
+from surge_sil.interface.ranges import out_of_range
 from surge_sil.nodes.playback import DEFAULT_DELAY_S, PlaybackOptions, ReplayError
 
+#: How long the regression waits for the controller's answer to a sample, by default [s].
+TIMEOUT_S = 10.0
 #: The codes ``surge-sil replay`` can end with.
 EXIT_CODES = (
     ExitCode.OK,
@@ -21,6 +25,7 @@ EXIT_CODES = (
     ExitCode.EMPTY,
     ExitCode.MISSING_TOPIC,
     ExitCode.OUTPUT_EXISTS,
+    ExitCode.GRAPH_FAILED,
     ExitCode.CORRUPT_BAG,
     ExitCode.INTERRUPTED,
 )
@@ -82,7 +87,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     regression.add_argument(
         "--timeout",
         type=float,
-        default=10.0,
+        default=TIMEOUT_S,
         metavar="S",
         help="give up if the controller does not answer a sample within S seconds",
     )
@@ -108,14 +113,37 @@ def _ros_arguments(remaps: list[str]) -> list[str]:
     return arguments if len(arguments) > 1 else []
 
 
+#: Options of plain playback (against their defaults) and of the regression: each refused in the other mode.
+PLAYBACK_DEFAULTS = {
+    "rate": 1.0, "loop": False, "start_offset": 0.0, "topics": (), "remap": [], "clock": False,
+    "delay": DEFAULT_DELAY_S,
+}  # fmt: skip
+REGRESSION_DEFAULTS = {"discretization": None, "tolerance": None, "timeout": TIMEOUT_S, "config": None}
+
+
+def _given(args: argparse.Namespace, defaults: dict[str, object]) -> list[str]:
+    """The options of ``defaults`` given another value, as the user spells them."""
+    changed = [name for name, default in defaults.items() if getattr(args, name) != default]
+    return ["--" + name.replace("_", "-") for name in changed]
+
+
 def run_replay(args: argparse.Namespace) -> int:
     """Handler of ``surge-sil replay``."""
     if args.controller or args.out:
         if not (args.controller and args.out):
             raise ReplayError("the regression needs both --controller PRESET and --bag OUT")
+        if given := _given(args, PLAYBACK_DEFAULTS):
+            raise ReplayError(
+                f"{', '.join(given)}: playback options; the regression (--controller) feeds every recorded "
+                "sample in turn on bag time"
+            )
         from surge_sil.replay.regression import run_regression
 
         return run_regression(args)
+    if given := _given(args, REGRESSION_DEFAULTS):
+        raise ReplayError(f"{', '.join(given)}: options of the regression; add --controller PRESET --bag OUT")
+    if reason := out_of_range("--delay", args.delay, (0.0, math.inf), unit=" s"):
+        raise ReplayError(reason)
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 

@@ -25,6 +25,7 @@ from surge_sil.core.config import default_config_files, load_config
 from surge_sil.core.controllers import validate_designs
 from surge_sil.errors import OutputExistsError, SurgeSilError
 from surge_sil.formatting import render_results
+from surge_sil.graph.errors import GraphError
 from surge_sil.graph.supervisor import Ending
 from surge_sil.interface import (
     CONTROLLER_INPUTS,
@@ -35,14 +36,14 @@ from surge_sil.interface import (
     cdr_stamp_ns,
     decode_fixed,
 )
-from surge_sil.interface.ranges import out_of_range
+from surge_sil.interface.ranges import TIMEOUT_RANGE_S, out_of_range
 
 STARTUP_TIMEOUT_S = 30.0
 COMMAND_TOPIC = TOPIC_THRUST_CMD
 
 
 class RegressionError(SurgeSilError):
-    """A regression that cannot run: a bad --tolerance, a controller node that did not start or answer."""
+    """A regression that cannot run as asked: a bad --tolerance or --timeout."""
 
 
 def _inputs_by_stamp(bag: Bag) -> dict[str, dict[int, bytes]]:
@@ -75,7 +76,7 @@ def drive(
 ) -> dict[int, bytes]:
     """Run controller_node as a process driven, sample by sample, by a node in this process (one supervisor).
 
-    Returns the controller's commands by stamp; RegressionError when it does not start or answer in time.
+    Returns the controller's commands by stamp; GraphError when it does not start or answer in time.
     """
     import rclpy
 
@@ -96,7 +97,7 @@ def drive(
         failure = supervise(Graph(ProcessNodes(group), local), roles, owner_failure=_why)
         local.close()
         if failure is not None:
-            raise RegressionError(failure)
+            raise GraphError(f"{failure} (what was recorded is in {out.path})")
         return driver.commands
     finally:
         group.close()
@@ -110,6 +111,8 @@ def run_regression(args: argparse.Namespace) -> int:
     if args.tolerance is not None and (
         reason := out_of_range("--tolerance", args.tolerance, (0.0, math.inf), unit=" N")
     ):
+        raise RegressionError(reason)
+    if reason := out_of_range("--timeout", args.timeout, TIMEOUT_RANGE_S, unit=" s"):
         raise RegressionError(reason)
     if args.out.exists():
         raise OutputExistsError(f"{args.out}: exists already; refusing to overwrite it")
