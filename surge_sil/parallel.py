@@ -148,22 +148,12 @@ def connect_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
     """A dask.distributed Client of ``address``; ParallelError if Dask or the scheduler is missing."""
     try:
         from distributed import Client
+        from distributed.comm import parse_address, parse_host_port
     except ImportError:
         raise ParallelError(
             "--scheduler needs Dask: pip install 'surge_sil[dask]' (dask, distributed)"
         ) from None
-    _check_address(address)
-    try:
-        return Client(address, timeout=timeout, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as error:
-        raise ParallelError(f"cannot reach the Dask scheduler at {address}: {error}") from None
-
-
-def _check_address(address: str) -> None:
-    """Refuse an address Dask cannot parse before a Client exists (one that fails hangs 20 s in __del__)."""
-    from distributed.comm.addressing import parse_address, parse_host_port
-
-    try:
+    try:  # before a Client exists: one that fails to parse it hangs 20 s in __del__, then a traceback
         scheme, location = parse_address(address)
         port = parse_host_port(location)[1] if scheme in ("tcp", "tls") else 1
         if not 0 < port < 65536:
@@ -172,6 +162,10 @@ def _check_address(address: str) -> None:
         raise ParallelError(
             f"--scheduler {address!r} is not a Dask scheduler address ({error}); e.g. tcp://host:8786"
         ) from None
+    try:
+        return Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as error:
+        raise ParallelError(f"cannot reach the Dask scheduler at {address}: {error}") from None
 
 
 def parallel_map(
