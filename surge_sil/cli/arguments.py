@@ -20,6 +20,7 @@ __all__ = [
     "add_config_arguments",
     "add_format_argument",
     "add_parallel_arguments",
+    "changed_options",
     "check_range",
     "load_from_args",
     "refuse_existing",
@@ -111,3 +112,8 @@ def refuse_existing(path: Path | None, force: bool) -> None:
     refused = new_file_refused(path)
     if refused is not None:
         raise SurgeSilError(f"{path}: {refused}")
+
+
+def changed_options(args: argparse.Namespace, unset: dict[str, object]) -> list[str]:
+    """The options among ``unset`` (argparse names -> unset value) given another value, spelt as typed."""
+    return ["--" + name.replace("_", "-") for name, value in unset.items() if getattr(args, name) != value]

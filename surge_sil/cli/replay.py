@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from surge_sil.bags.reader import open_bag
-from surge_sil.cli.arguments import add_format_argument
+from surge_sil.cli.arguments import add_format_argument, changed_options
 from surge_sil.errors import ExitCode, exit_code_epilog
 from surge_sil.interface import TOPIC_CLOCK
 from surge_sil.interface.ranges import out_of_range
@@ -121,18 +121,12 @@ PLAYBACK_DEFAULTS = {
 REGRESSION_DEFAULTS = {"discretization": None, "tolerance": None, "timeout": TIMEOUT_S, "config": None}
 
 
-def _given(args: argparse.Namespace, defaults: dict[str, object]) -> list[str]:
-    """The options of ``defaults`` given another value, as the user spells them."""
-    changed = [name for name, default in defaults.items() if getattr(args, name) != default]
-    return ["--" + name.replace("_", "-") for name in changed]
-
-
 def run_replay(args: argparse.Namespace) -> int:
     """Handler of ``surge-sil replay``."""
     if args.controller or args.out:
         if not (args.controller and args.out):
             raise ReplayError("the regression needs both --controller PRESET and --bag OUT")
-        if given := _given(args, PLAYBACK_DEFAULTS):
+        if given := changed_options(args, PLAYBACK_DEFAULTS):
             raise ReplayError(
                 f"{', '.join(given)}: playback options; the regression (--controller) feeds every recorded "
                 "sample in turn on bag time"
@@ -140,7 +134,7 @@ def run_replay(args: argparse.Namespace) -> int:
         from surge_sil.replay.regression import run_regression
 
         return run_regression(args)
-    if given := _given(args, REGRESSION_DEFAULTS):
+    if given := changed_options(args, REGRESSION_DEFAULTS):
         raise ReplayError(f"{', '.join(given)}: options of the regression; add --controller PRESET --bag OUT")
     if reason := out_of_range("--delay", args.delay, (0.0, math.inf), unit=" s"):
         raise ReplayError(reason)

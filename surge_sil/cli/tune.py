@@ -10,13 +10,20 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from surge_sil.cli.arguments import add_config_arguments, add_format_argument, load_from_args, refuse_existing
+from surge_sil.cli.arguments import (
+    add_config_arguments,
+    add_format_argument,
+    changed_options,
+    load_from_args,
+    refuse_existing,
+)
 from surge_sil.core.config import SilConfig, load_config
 from surge_sil.core.controllers import validate_designs
 from surge_sil.core.simulate import MODES
 from surge_sil.errors import ExitCode
 from surge_sil.formatting import format_number, render_results, render_table, to_json
 from surge_sil.parallel import ParallelMap
+from surge_sil.paths import name_refused
 from surge_sil.tuning.cost import COST_METRICS
 from surge_sil.tuning.errors import TuningError, TuningNameError
 from surge_sil.tuning.methods import METHODS, population_size
@@ -122,9 +129,41 @@ def settings_from_args(args: argparse.Namespace, config: SilConfig) -> TuningSet
     return settings
 
 
+#: Options that only one of the three modes uses (as argparse names them), and their unset value.
+MODE_OPTIONS: dict[str, dict[str, object]] = {
+    "--method": {
+        "budget": None, "seed": None, "population": None, "out": None, "name": None, "force": False,
+        "workers": 1, "scheduler": None,
+    },
+    "--retune": {"grid_wn": None, "grid_tau": None, "fine_grid_wn": None, "fine_grid_tau": None},
+    "--evaluate": {},
+}  # fmt: skip
+
+
+def _check_mode(args: argparse.Namespace, config: SilConfig) -> None:
+    """One of --method, --evaluate, --retune, and no option of another: an ignored option misleads."""
+    chosen = [mode for mode in MODE_OPTIONS if getattr(args, mode[2:]) is not None]
+    if len(chosen) > 1:
+        raise TuningError(f"{' and '.join(chosen)}: give one of --method, --evaluate, --retune")
+    for mode, options in MODE_OPTIONS.items():
+        given = changed_options(args, options)
+        if given and chosen != [mode]:
+            raise TuningError(f"{', '.join(given)}: only with {mode}")
+    if args.name is not None:
+        if reason := name_refused(args.name, "--name"):
+            raise TuningError(reason)
+        if args.name in config.controllers and config.controller(args.name).law != "pid":
+            law = config.controller(args.name).law
+            raise TuningError(
+                f"--name {args.name}: that is a preset of law '{law}'; tuned PID gains need a name of their "
+                "own or a pid preset's"
+            )
+
+
 def run(args: argparse.Namespace) -> int:
     """Dispatch to tuning, evaluation or retuning."""
     config = load_from_args(args)
+    _check_mode(args, config)
     settings = settings_from_args(args, config)
     if args.evaluate is not None:
         return run_evaluate(args, config, settings)

@@ -146,6 +146,15 @@ def weights_file(tmp_path, **tuning) -> str:
         (["--retune", "mrc", "--grid-tau", "0.05:0.15:1e-12"], "1e+11 points, at most 100000"),
         (["--retune", "mrc", "--grid-wn", "1:8:1000000000"], "whole number >= 1 and <= 100000"),
         ([], "give --method"),
+        # an option of another mode was ignored, a --name made a file every command refused
+        (["--retune", "mrc", "--out", "x.yaml"], "--out: only with --method"),
+        (["--method", "pso", "--retune", "mrc"], "--method and --retune: give one of --method, --evaluate"),
+        (["--evaluate", "mrc", "--method", "pso"], "--method and --evaluate: give one of"),
+        (["--method", "pso", "--grid-wn", "1:8:5"], "--grid-wn: only with --retune"),
+        (["--evaluate", "mrc", "--workers", "2"], "--workers: only with --method"),
+        (["--method", "pso", "--name", "mrc"], "--name mrc: that is a preset of law 'mrc'; tuned PID gains"),
+        (["--method", "pso", "--name", "bad name"], "--name 'bad name': use letters, digits"),
+        (["--method", "pso", "--name", ""], "--name '': use letters, digits"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, extra, message):
