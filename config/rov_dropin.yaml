@@ -19,6 +19,8 @@
     controller: imc
     autostart: false                # managed: ros2 lifecycle set /controller_node configure, then activate
     start_armed: false              # SIL default true (so `surge-sil run` works); a robot arms explicitly
+    expected_subscribers: 0         # inputs open at once; the SIL default 1 (lockstep readiness) ignores
+                                    # the DVL until something reads the command, and then reports it dead
     sync: latest                    # step every loop period with the latest valid reference/measurement
     measurement_type: odometry      # nav_msgs/Odometry twist.twist.linear.x (twist | odometry | float64)
     reference_type: twist           # geometry_msgs/TwistStamped linear.x (twist | float64)

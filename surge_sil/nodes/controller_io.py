@@ -8,7 +8,9 @@ the parameter callbacks and calls ``check`` and ``apply`` from them.
 
 Time base of the watchdog: with ``sync: stamp`` (the SIL protocol) it is the header stamp t_k, so it is
 deterministic in lockstep and trips in real time when references keep arriving but measurements do
-not; with ``sync: latest`` (a real stack) it is ROS time (the node clock), checked every loop period.
+not; with ``sync: latest`` (a real stack) it is the steady clock the loop runs on, checked every loop
+period, so neither ``use_sim_time`` nor a step of the system clock can stop it (commands are stamped
+with ROS time). Its trips and recoveries are logged once each.
 Lifecycle: parameters, ``~/enable`` and ``~/status`` exist from the start; ``configure`` checks them and
 builds the supervisor, ``activate`` arms per ``start_armed``; ``~/enable`` refuses outside active.
 """
@@ -41,7 +43,7 @@ from surge_sil.core.safety import (
     SafetySupervisor,
     finite_command,
 )
-from surge_sil.interface import FRAME_ID, NS_PER_S, StampedCodec, cdr_frame_id
+from surge_sil.interface import FRAME_ID, NS_PER_S, TOPIC_MEASURED_SPEED, StampedCodec, cdr_frame_id
 from surge_sil.nodes.base import BenchNode
 from surge_sil.nodes.parameters import StartupParameterError, float_range
 from surge_sil.nodes.wire import BENCH_QOS
@@ -109,9 +111,15 @@ class ControllerIO:
         )
         self._declare_read_only("start_armed", True, "armed on activate (SIL); false on a real robot")
         self._declare_number("status_rate", 2.0, "~/status rate [Hz]", (0.01, 100.0))
-        self._declare_number("command_sign", 1.0, "command sign: +1 or -1", (-1.0, 1.0))
-        self._declare_number("command_scale", 1.0, "newtons -> command units (> 0)", (1e-9, 1e9))
+        # wiring, like the message types: a live flip or rescale would jump the thruster past the limits
+        self._declare_number(
+            "command_sign", 1.0, "command sign: +1 or -1 (wiring)", (-1.0, 1.0), read_only=True
+        )
+        self._declare_number(
+            "command_scale", 1.0, "newtons -> command units (> 0; wiring)", (1e-9, 1e9), read_only=True
+        )
         self.supervisor: SafetySupervisor | None = None
+        self.watchdog_tripped = False  # as last logged
         self.published = 0
         self.next_status_ns: int | None = None
         self.next_step_ns: int | None = None
@@ -156,6 +164,7 @@ class ControllerIO:
             else QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         )
         self.codec = StampedCodec(self.frame_id or FRAME_ID)
+        self.watchdog_tripped = False
         self.next_status_ns = time.monotonic_ns()
 
     def activate(self) -> None:
@@ -185,9 +194,11 @@ class ControllerIO:
         descriptor = ParameterDescriptor(name=name, description=text, read_only=True)
         return self.node.declare_parameter(name, default, descriptor).value
 
-    def _declare_number(self, name: str, default: float, text: str, bounds: tuple[float, float]) -> None:
+    def _declare_number(
+        self, name: str, default: float, text: str, bounds: tuple[float, float], *, read_only: bool = False
+    ) -> None:
         descriptor = ParameterDescriptor(
-            name=name, description=text, floating_point_range=[float_range(*bounds)]
+            name=name, description=text, floating_point_range=[float_range(*bounds)], read_only=read_only
         )
         self.node.declare_parameter(name, default, descriptor)
 
@@ -233,11 +244,7 @@ class ControllerIO:
             return
         self.supervisor.apply(self._settings(parameters), None)
         for parameter in parameters:
-            if parameter.name == "command_sign":
-                self.command_sign = float(parameter.value)
-            elif parameter.name == "command_scale":
-                self.command_scale = float(parameter.value)
-            elif parameter.name == "status_rate":
+            if parameter.name == "status_rate":
                 self.status_period_ns = self._status_period(float(parameter.value))
 
     def _settings(self, parameters: list[Parameter]) -> SafetySettings:
@@ -309,6 +316,24 @@ class ControllerIO:
         else:
             self.node.send(publisher, Float64(data=value))
         self.published += 1
+        self._log_watchdog()
+
+    def _log_watchdog(self) -> None:
+        """Log a trip (warning) or a recovery (info) of the watchdog once, at the command that shows it."""
+        watchdog = self.supervisor.watchdog
+        if watchdog.tripped == self.watchdog_tripped:
+            return
+        self.watchdog_tripped = watchdog.tripped
+        topic = self.node.resolve_topic_name(TOPIC_MEASURED_SPEED)
+        if watchdog.tripped:
+            self.node.get_logger().warning(
+                f"watchdog tripped: no valid measurement on {topic} for {watchdog.timeout_ns / NS_PER_S:g} s "
+                "(measurement_timeout); commanding 0 N until one arrives"
+            )
+        else:
+            self.node.get_logger().info(
+                f"watchdog recovered: a valid measurement on {topic}; the law restarts from zero state"
+            )
 
     def command_message_type(self) -> type:
         """The ROS message class the command publisher must have."""
@@ -328,12 +353,12 @@ class ControllerIO:
         self.supervisor.set_reference(value)
 
     def on_latest_measurement(self, stamp_ns: int, value: float) -> None:
-        """Keep the newest valid measurement and feed the wall-clock watchdog (sync 'latest')."""
+        """Keep the newest valid measurement; feed the watchdog on the loop's steady clock (sync 'latest')."""
         del stamp_ns
-        self.supervisor.set_measurement(self.now_ns(), value)
+        self.supervisor.set_measurement(time.monotonic_ns(), value)
 
     def now_ns(self) -> int:
-        """ROS time of the node clock [ns]: the watchdog's time base in sync 'latest'."""
+        """ROS time of the node clock [ns]: the stamp of a command in sync 'latest'."""
         return self.node.get_clock().now().nanoseconds
 
     # --- enable, status --------------------------------------------------------------------------
@@ -381,8 +406,7 @@ class ControllerIO:
         """Publish the status when due; in sync 'latest', step the law once per period (watchdog included)."""
         if self.next_step_ns is not None and now_ns >= self.next_step_ns:
             self.next_step_ns += self.dt_ns * max(1, (now_ns - self.next_step_ns) // self.dt_ns + 1)
-            now = self.now_ns()
-            self.publish(publisher, now, self.supervisor.step(now))
+            self.publish(publisher, self.now_ns(), self.supervisor.step(now_ns))  # watchdog: the loop's clock
         if self.next_status_ns is not None and now_ns >= self.next_status_ns:
             self.next_status_ns = now_ns + self.status_period_ns
             self.publish_status()

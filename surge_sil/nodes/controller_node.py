@@ -20,6 +20,8 @@ Managed node (rclpy.lifecycle, ``ros2 lifecycle get/set``): configure checks eve
 the law (a refusal logs its reason and stays unconfigured), activate arms it per ``start_armed`` and
 starts stepping, deactivate publishes 0 N once and goes silent, cleanup releases inputs, output and law,
 shutdown (from any state) publishes 0 N once if active, releases everything and ends the process with 0.
+A stop by SIGINT/SIGTERM while active publishes 0 N once too in sync 'latest' (on the wall clock, a
+vehicle); in sync 'stamp' every command answers a measurement's stamp, so a stop adds none.
 ``autostart`` (default true) configures and activates at start, so runs and launch need no manager.
 """
 
@@ -191,6 +193,12 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         self.publisher = self.create_publisher(self.io.command_message_type(), TOPIC_THRUST_CMD, qos)
         self.join = StampJoin([TOPIC_REFERENCE, TOPIC_MEASURED_SPEED])
         self.open_when_matched([self.publisher], self.expected_readers, self._listen)
+        if self.publisher.get_subscription_count() < self.expected_readers:
+            inputs = " and ".join(self.resolve_topic_name(t) for t in (TOPIC_MEASURED_SPEED, TOPIC_REFERENCE))
+            self.get_logger().info(
+                f"waiting for {self.expected_readers} matched reader(s) of {self.publisher.topic_name} "
+                f"before subscribing to {inputs} (expected_subscribers; 0 = subscribe at once)"
+            )
         self.state_label = "inactive"
         self.get_logger().info(f"controller {self.describe()}")
         return SUCCESS
@@ -229,6 +237,16 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         self.get_logger().info(f"shut down from {state.label}")
         self.finished = True  # run_node ends the process
         return SUCCESS
+
+    def end_run(self) -> None:
+        """The process ends (a signal, a failure) while active in sync 'latest': 0 N once, as deactivate.
+
+        run_node then lets the readers acknowledge it. In sync 'stamp' (``surge-sil run``, either mode) every
+        command answers a measurement's stamp, so nothing more is published.
+        """
+        if self.state_label == "active" and self.io.sync == "latest":
+            self._publish_zero()
+            self.get_logger().info("stopping: 0 N published once")
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         """An unexpected error in a transition: release everything and go back to unconfigured."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -17,6 +18,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult  # noqa: E402
 from rclpy.context import Context  # noqa: E402
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
@@ -290,3 +292,57 @@ def test_a_controller_on_the_wall_clock_keeps_no_command_for_a_slow_reader(
         assert node.publisher.qos_profile.history == HistoryPolicy[history]
     finally:
         node.destroy_node()
+
+
+def test_command_sign_and_scale_are_wiring_set_at_start_and_refused_live(context: Context) -> None:
+    """A live flip of the sign (+60 N -> -60 N in one step) or a 1e6 scale would bypass slew and u_max."""
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    overrides = [Parameter("sync", value="latest"), Parameter("command_sign", value=-1.0)]
+    node = ControllerNode(context=context, parameter_overrides=overrides)
+    try:
+        assert node.io.command_sign == -1.0  # the wiring, given at start
+        for name, value in (("command_sign", 1.0), ("command_scale", 1_000_000.0)):
+            [result] = node.set_parameters([Parameter(name, value=value)])
+            assert not result.successful and "read-only" in result.reason, (name, result.reason)
+            assert node.describe_parameter(name).read_only
+        assert (node.io.command_sign, node.io.command_scale) == (-1.0, 1.0)
+    finally:
+        node.destroy_node()
+
+
+def test_the_rov_dropin_file_opens_the_inputs_without_a_reader_of_the_command(context: Context) -> None:
+    """On a robot nothing need read the command before the DVL counts (lockstep's readiness gate is off)."""
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    files = [
+        a
+        for n in ("plant", "controllers", "rov_dropin")
+        for a in ("--params-file", str(CONFIG / f"{n}.yaml"))
+    ]
+    node = ControllerNode(context=context, cli_args=["--ros-args", *files])
+    try:
+        assert node.state_label == "unconfigured"  # autostart false in the file
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        node.on_deadline(time.monotonic_ns())  # the gate's poll
+        assert node.publisher.get_subscription_count() == 0
+        assert len(node.inputs) == 2
+    finally:
+        node.destroy_node()
+
+
+def test_a_controller_that_waits_for_a_reader_of_its_command_says_so_once(
+    context: Context, capfd: pytest.CaptureFixture[str]
+) -> None:
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    node = ControllerNode(context=context)  # autostart: configured and active, expected_subscribers 1
+    try:
+        for _ in range(3):
+            node.on_deadline(time.monotonic_ns())
+        assert node.inputs == []
+    finally:
+        node.destroy_node()
+    told = "waiting for 1 matched reader(s) of /surge/thrust_cmd before subscribing to /surge/measured_speed "
+    told += "and /surge/reference (expected_subscribers; 0 = subscribe at once)"
+    assert capfd.readouterr().err.count(told) == 1
