@@ -12,6 +12,7 @@ from surge_sil.campaign.gates import (
     Failure,
     baseline_failures,
     parse_threshold,
+    refuse_incomparable,
     run_failures,
     threshold_failures,
 )
@@ -27,7 +28,14 @@ from surge_sil.campaign.reports import (
     write_report,
 )
 from surge_sil.campaign.schedule import RunsInterruptedError, run_local, run_on_dask
-from surge_sil.campaign.store import CAMPAIGN_FILE, completed_run, read_campaign, save_record
+from surge_sil.campaign.store import (
+    CAMPAIGN_FILE,
+    RUNS_DIR,
+    completed_run,
+    read_campaign,
+    refuse_foreign_out,
+    save_record,
+)
 from surge_sil.paths import creation_refused
 
 __all__ = ["CampaignOutcome", "run_campaign"]
@@ -90,11 +98,15 @@ def run_campaign(
         raise CampaignError(f"--jobs must be >= 1, got {plan.jobs}")
     thresholds = [parse_threshold(text) for text in plan.require]
     baseline = read_campaign(plan.baseline) if plan.baseline is not None else None
+    if baseline is not None:
+        refuse_incomparable(baseline, plan, str(plan.baseline))
     domains = parse_domains(plan.domains)
     jobs = build_jobs(plan)
+    refuse_foreign_out(plan.out)
     refused = creation_refused(plan.out)
     if refused is not None:
         raise CampaignError(f"--out {plan.out}: {refused}")
+    (plan.out / RUNS_DIR).mkdir(exist_ok=True)  # the mark of a campaign's output, before anything else
     done: dict[object, RunResult] = {}
     todo: list[RunJob] = []
     for job in jobs:
@@ -143,8 +155,8 @@ def run_campaign(
     order = {job.key.name: index for index, job in enumerate(jobs)}
     failures.sort(key=lambda f: (order.get(f.case, len(order)), f.case))
     mean_cases = baseline is not None or any(t.on_mean for t in thresholds)
-    write_campaign_json(plan.out / CAMPAIGN_FILE, plan, results, summary, failures)
+    write_campaign_json(plan.out / CAMPAIGN_FILE, plan, results, summary, failures, interrupted=interrupted)
     write_junit(plan.out / JUNIT_FILE, plan, results, failures, mean_cases=mean_cases)
     preloading.join()
-    write_report(plan.out / REPORT_FILE, plan, results, summary, failures)
+    write_report(plan.out / REPORT_FILE, plan, results, summary, failures, interrupted=interrupted)
     return CampaignOutcome(plan, results, summary, failures, notes, interrupted, ran=len(ran))

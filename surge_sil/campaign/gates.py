@@ -14,15 +14,17 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from surge_sil.campaign.model import CampaignError, RunResult
+from surge_sil.campaign.model import CampaignError, Plan, RunResult
 from surge_sil.core.metrics import METRIC_KEYS
 from surge_sil.formatting import format_number
 
 __all__ = [
+    "COMPARABLE_PLAN",
     "Failure",
     "Threshold",
     "baseline_failures",
     "parse_threshold",
+    "refuse_incomparable",
     "run_failures",
     "threshold_failures",
 ]
@@ -35,6 +37,9 @@ _OPERATORS: dict[str, Callable[[float, float], bool]] = {
 }
 _THRESHOLD = re.compile(r"^\s*(mean:)?\s*([a-z0-9_]+)\s*(<=|>=|<|>)\s*([-+0-9.eE]+|inf)\s*$")
 _SLACK = 1e-12
+#: The plan fields a --baseline must share with the campaign for its metrics to be comparable: the runs'
+#: duration (which also bounds the metrics window) and their mode (lockstep or real time).
+COMPARABLE_PLAN = ("duration", "mode")
 
 
 @dataclass(frozen=True)
@@ -151,6 +156,21 @@ def _worse(new: float, base: float, tolerance: float) -> bool:
 
 def _change(new: float, base: float) -> str:
     return f"{(new - base) / abs(base) * 100:+.2f} %" if base else f"{new - base:+.4g}"
+
+
+def _plan_value(value: Any) -> str:
+    return "each scenario's own" if value is None else str(value)
+
+
+def refuse_incomparable(baseline: Mapping[str, Any], plan: Plan, source: str) -> None:
+    """Refuse a baseline (a campaign.json) whose plan differs from ``plan`` in a COMPARABLE_PLAN field."""
+    for name in COMPARABLE_PLAN:
+        theirs, ours = baseline["plan"][name], getattr(plan, name)
+        if theirs != ours:
+            raise CampaignError(
+                f"--baseline {source}: it was run with {name} {_plan_value(theirs)}, this campaign with "
+                f"{_plan_value(ours)}: their metrics are not comparable; give a baseline of the same {name}"
+            )
 
 
 def baseline_failures(

@@ -18,7 +18,6 @@ relative to the file. Example::
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -31,6 +30,7 @@ from surge_sil.core.config import (
     default_config_files,
     load_config,
     load_yaml_file,
+    read_parameter_file,
     read_yaml_text,
 )
 from surge_sil.core.config import short_repr as _shown  # a refusal quotes what it refuses, cut short
@@ -43,10 +43,12 @@ from surge_sil.interface.ranges import (
     TIMEOUT_RANGE_S,
     out_of_range,
 )
+from surge_sil.paths import name_refused
 
 __all__ = ["build_jobs", "load_campaign_file", "parse_entries", "parse_seeds", "parse_tolerances"]
 
-_LABEL = re.compile(r"^[A-Za-z0-9_.-]+$")
+#: The dotted-name prefix of every preset's parameters in a parameter file.
+_PRESETS = "controllers."
 ENTRY_KEYS = {"name", "preset", "params_file", "params_files", "params", "command", "determinism"}
 #: The type a plain campaign-file key must have, what that is in words, and its Plan value (ranges are
 #: build_jobs's, which checks flags and files alike).
@@ -186,7 +188,7 @@ def parse_entries(items: Sequence[Any], base: Path | None = None) -> tuple[Entry
             raise CampaignError(f"a controller entry must be a preset name or a mapping, got {_shown(item)}")
     labels = [entry.label for entry in entries]
     for label in labels:
-        if not _LABEL.match(label):
+        if name_refused(label, "controller name"):
             raise CampaignError(f"controller name {_shown(label)}: use letters, digits, '_', '.', '-' only")
     if len(set(labels)) != len(labels):
         raise CampaignError(f"controller names must be distinct, got {', '.join(labels)}")
@@ -317,6 +319,29 @@ def _base_files(plan: Plan) -> list[Path]:
     return [plan.config_dir / name for name in CONFIG_FILES] if plan.config_dir else default_config_files()
 
 
+def _refuse_files_without_preset(entry: Entry, paths: Sequence[Path]) -> None:
+    """An entry's params_file(s) (``paths``, its copies) must set its preset, or they ran the stock one.
+
+    An external controller (``command``) is exempt: its files may hold that node's own parameters only.
+    """
+    if not paths or entry.command:
+        return
+    defined = sorted(
+        {key.split(".")[1] for path in paths for key in read_parameter_file(path) if key.startswith(_PRESETS)}
+    )
+    if entry.preset in defined:
+        return
+    files = ", ".join(str(path) for path in entry.params_files)
+    if defined:
+        found = f"it defines preset{'s' if len(defined) > 1 else ''} {', '.join(defined)}"
+        hint = f"did you mean preset: {' or '.join(defined)}?"
+    else:
+        found, hint = "it defines no preset", f"set controllers.{entry.preset} in it"
+    raise CampaignError(
+        f"controller entry '{entry.label}': {files} does not set preset '{entry.preset}' ({found}); {hint}"
+    )
+
+
 def entry_config(plan: Plan, entry: Entry) -> tuple[SilConfig, tuple[tuple[str, str], ...], int]:
     """The entry's configuration (validated: names exist, its preset designs) and its files' texts."""
     from surge_sil.core.controllers import validate_spec
@@ -334,6 +359,8 @@ def entry_config(plan: Plan, entry: Entry) -> tuple[SilConfig, tuple[tuple[str, 
                 (Path(scratch) / name).write_text(text)
                 paths.append(Path(scratch) / name)
             config = load_config(paths[: len(base)], extra=paths[len(base) :])
+            own = len(base) + len(plan.params_files)
+            _refuse_files_without_preset(entry, paths[own : own + len(entry.params_files)])
         spec = config.controller(entry.preset)
         for scenario in plan.scenarios:
             config.scenario(scenario)
@@ -392,6 +419,9 @@ def build_jobs(plan: Plan) -> list[RunJob]:
         _check_range("run_timeout", plan.run_timeout, (0.0, math.inf), above_low=True)
     if plan.retries < 0:
         raise CampaignError(f"retries must be >= 0, got {plan.retries}")
+    for kind, items in (("controller", plan.entries), ("scenario", plan.scenarios), ("seed", plan.seeds)):
+        if not items:  # an empty matrix would pass vacuously
+            raise CampaignError(f"no {kind} given")
     runs = len(plan.scenarios) * len(plan.entries) * len(plan.seeds)
     if runs > MAX_RUNS:
         raise CampaignError(

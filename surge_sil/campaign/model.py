@@ -12,7 +12,7 @@ from surge_sil.core.errors import SurgeSilError
 from surge_sil.errors import ExitCode
 from surge_sil.graph.launcher import CONNECT_TIMEOUT_S, STEP_TIMEOUT_S
 
-__all__ = ["CampaignError", "Entry", "Plan", "RunJob", "RunKey", "RunResult"]
+__all__ = ["CampaignError", "Entry", "ForeignOutError", "Plan", "RunJob", "RunKey", "RunResult"]
 
 #: Run statuses: ``ok``; ``failed`` (every attempt failed); ``interrupted`` (Ctrl-C); ``skipped`` (never ran).
 STATUSES = ("ok", "failed", "interrupted", "skipped")
@@ -32,6 +32,12 @@ class CampaignError(SurgeSilError):
     """Bad campaign input: an unknown name, a malformed gate or file, an --out of another campaign."""
 
     exit_code = ExitCode.USAGE
+
+
+class ForeignOutError(CampaignError):
+    """An existing, non-empty --out that is not a campaign's output: refused, nothing in it touched."""
+
+    exit_code = ExitCode.OUTPUT_EXISTS
 
 
 @dataclass(frozen=True)

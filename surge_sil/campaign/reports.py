@@ -34,6 +34,8 @@ __all__ = [
 
 JUNIT_FILE = "junit.xml"
 REPORT_FILE = "report.html"
+#: Why an interrupted run has no result (its junit error, the report's verdict).
+INTERRUPTED_MESSAGE = "interrupted (SIGINT) before it finished; rerun the same command to resume"
 #: Seeds per controller drawn in the report's overlaid plots (the table covers every seed).
 PLOTTED_SEEDS = 5
 
@@ -66,9 +68,18 @@ def _relative(path: Path, start: Path) -> str:
 
 
 def write_campaign_json(
-    path: Path, plan: Plan, results: Sequence[RunResult], summary: Summary, failures: Sequence[Failure]
+    path: Path,
+    plan: Plan,
+    results: Sequence[RunResult],
+    summary: Summary,
+    failures: Sequence[Failure],
+    *,
+    interrupted: bool,
 ) -> None:
-    """Everything needed to gate a later campaign against this one (``--baseline``) and to audit it."""
+    """Everything needed to gate a later campaign against this one (``--baseline``) and to audit it.
+
+    An interrupted campaign has not passed, whatever its gates say: ``interrupted`` true, ``passed`` false.
+    """
     data = {
         "version": __version__,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -101,7 +112,8 @@ def write_campaign_json(
         ],
         "summary": summary,
         "failures": [f.line() for f in failures],
-        "passed": not failures,
+        "interrupted": interrupted,
+        "passed": not failures and not interrupted,
     }
     path.write_text(to_json(data) + "\n")
 
@@ -114,7 +126,10 @@ def write_junit(
     *,
     mean_cases: bool,
 ) -> None:
-    """One test case per run (``scenario/controller/seed<k>``), plus one per mean when mean gates exist."""
+    """One test case per run (``scenario/controller/seed<k>``), plus one per mean when mean gates exist.
+
+    A run that failed every retry, or was interrupted (Ctrl-C), is an ``<error>``; one never run is skipped.
+    """
     by_case: dict[str, list[Failure]] = {}
     for failure in failures:
         by_case.setdefault(failure.case, []).append(failure)
@@ -140,7 +155,10 @@ def write_junit(
                 case, "error", type="run failed", message=mine[0].message if mine else "failed"
             ).text = "\n".join(result.attempts)
             mine = mine[1:]
-        elif result.status in ("interrupted", "skipped"):
+        elif result.status == "interrupted":
+            counts["errors"] += 1
+            ET.SubElement(case, "error", type="interrupted", message=INTERRUPTED_MESSAGE)
+        elif result.status == "skipped":
             counts["skipped"] += 1
             ET.SubElement(case, "skipped", message=result.status)
         if mine:
@@ -257,16 +275,29 @@ def _runs_table(
 
 
 def write_report(
-    path: Path, plan: Plan, results: Sequence[RunResult], summary: Summary, failures: Sequence[Failure]
+    path: Path,
+    plan: Plan,
+    results: Sequence[RunResult],
+    summary: Summary,
+    failures: Sequence[Failure],
+    *,
+    interrupted: bool,
 ) -> None:
     """One self-contained page: summary tables, the gates' verdict, plots per scenario, every run's bag."""
-    verdict = (
-        f"<p class='ok'>All gates passed ({len(results)} runs).</p>"
-        if not failures
-        else "<p class='fail'>"
+    unfinished = sum(r.status == "interrupted" for r in results)
+    stopped = (
+        f"<p class='fail'>Campaign interrupted: {unfinished} of {len(results)} run(s) "
+        f"{html.escape(INTERRUPTED_MESSAGE)}.</p>"
+    )
+    verdict = (stopped if interrupted else "") + (
+        "<p class='fail'>"
         + f"{len(failures)} gate failure(s):</p><ul>"
         + "".join(f"<li class='fail'>{html.escape(f.line())}</li>" for f in failures)
         + "</ul>"
+        if failures
+        else ""
+        if interrupted
+        else f"<p class='ok'>All gates passed ({len(results)} runs).</p>"
     )
     sections = []
     for scenario, rows in summary.items():

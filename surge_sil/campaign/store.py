@@ -18,8 +18,11 @@ from typing import Any
 import yaml
 
 from surge_sil.campaign.files import read_text
+from surge_sil.campaign.gates import COMPARABLE_PLAN
 from surge_sil.campaign.matrix import MAX_RUNS
-from surge_sil.campaign.model import CampaignError, RunJob, RunKey, RunResult
+from surge_sil.campaign.model import CampaignError, ForeignOutError, RunJob, RunKey, RunResult
+from surge_sil.core.config import short_repr
+from surge_sil.core.metrics import METRIC_KEYS
 from surge_sil.core.safe_yaml import load_yaml, read_regular
 from surge_sil.interface import TOPIC_CLOCK, TOPICS
 
@@ -28,6 +31,7 @@ __all__ = [
     "RUNS_DIR",
     "completed_run",
     "read_campaign",
+    "refuse_foreign_out",
     "record_path",
     "run_dir",
     "save_record",
@@ -39,6 +43,26 @@ CAMPAIGN_FILE = "campaign.json"
 MAX_CAMPAIGN_JSON_BYTES = MAX_RUNS * 4096
 #: Topics a lockstep bag holds exactly one message per sample of.
 SAMPLE_TOPICS = tuple(topic.name for topic in TOPICS if topic.name != TOPIC_CLOCK)
+
+
+def refuse_foreign_out(out: Path) -> None:
+    """Refuse an existing, non-empty ``out`` without ``_runs/``, the first thing a campaign makes there.
+
+    A campaign creates ``_runs/`` before it writes or deletes anything else, so an interrupted first run's
+    ``out`` is still resumed; anything else there (a user's files) is never deleted or overwritten.
+    """
+    if not out.is_dir() or (out / RUNS_DIR).is_dir():
+        return
+    try:
+        names = sorted(path.name for path in out.iterdir())
+    except OSError:
+        return  # unreadable: creation_refused says why
+    if names:
+        held = ", ".join(names[:3]) + (", …" if len(names) > 3 else "")
+        raise ForeignOutError(
+            f"--out {out} exists and is not a campaign's output (it holds {held}, but no {RUNS_DIR}/): "
+            "choose a new or empty directory"
+        )
 
 
 def run_dir(out: Path, key: RunKey) -> Path:
@@ -120,4 +144,59 @@ def read_campaign(directory: Path) -> dict[str, Any]:
         raise CampaignError(f"{path}: not a campaign.json ({reason}); give an earlier --out") from None
     if not isinstance(data, dict) or "runs" not in data or "summary" not in data:
         raise CampaignError(f"{path}: not a campaign.json (no runs/summary)")
+    why = _malformed_baseline(data)
+    if why is not None:
+        raise CampaignError(f"{path}: not a campaign.json ({why}); give an earlier --out")
     return data
+
+
+def _number(value: Any) -> bool:
+    """A metric's value as campaign.json writes it: a number, or null for a non-finite one."""
+    return value is None or (isinstance(value, (int, float)) and not isinstance(value, bool))
+
+
+def _bad_metrics(metrics: Any, *, means: bool) -> str | None:
+    """Why ``metrics`` lacks a number for every metric (``means``: each a {mean, std}); None if it has one."""
+    if not isinstance(metrics, dict):
+        return f"metrics {short_repr(metrics)} are not a mapping"
+    for metric in METRIC_KEYS:
+        if metric not in metrics:
+            return f"no {metric}"
+        value = metrics[metric]
+        if means:
+            if not isinstance(value, dict) or "mean" not in value:
+                return f"{metric} is {short_repr(value)}, not a mean and std"
+            value = value["mean"]
+        if not _number(value):
+            return f"{metric} is {short_repr(value)}, not a number"
+    return None
+
+
+def _malformed_baseline(data: dict[str, Any]) -> str | None:
+    """What a --baseline's campaign.json lacks for a comparison (its plan, runs, summary); None when whole."""
+    plan = data.get("plan")
+    if not isinstance(plan, dict) or not all(key in plan for key in COMPARABLE_PLAN):
+        return f"no plan with {' and '.join(COMPARABLE_PLAN)}"
+    runs, summary = data["runs"], data["summary"]
+    if not isinstance(runs, list):
+        return "runs is not a list"
+    for index, run in enumerate(runs):
+        if not isinstance(run, dict):
+            return f"run {index} is not a mapping"
+        if not (isinstance(run.get("scenario"), str) and isinstance(run.get("controller"), str)):
+            return f"run {index} has no scenario or controller name"
+        if not isinstance(run.get("metrics"), dict):
+            return f"run {index} has no metrics mapping"
+        if not isinstance(run.get("seed"), int) or isinstance(run["seed"], bool):
+            return f"run {index}: seed {short_repr(run.get('seed'))} is not a whole number"
+        why = _bad_metrics(run["metrics"], means=False) if run["metrics"] else None
+        if why is not None:
+            return f"run {run.get('name', index)}: {why}"
+    if not isinstance(summary, dict) or not all(isinstance(rows, dict) for rows in summary.values()):
+        return "summary is not a mapping of scenarios to controllers"
+    for scenario, rows in summary.items():
+        for label, cell in rows.items():
+            why = _bad_metrics(cell, means=True)
+            if why is not None:
+                return f"summary {scenario}/{label}: {why}"
+    return None

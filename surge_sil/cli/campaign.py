@@ -10,9 +10,18 @@ from typing import Any
 
 from surge_sil.cli.arguments import add_format_argument
 from surge_sil.core.laws import DISCRETIZATION_METHODS
-from surge_sil.errors import ExitCode
+from surge_sil.errors import ExitCode, exit_code_epilog
 from surge_sil.formatting import render_results
 from surge_sil.graph.launcher import CPU_AFFINITIES, MODES
+
+#: The codes ``surge-sil campaign`` ends with (its --help lists them).
+EXIT_CODES = (
+    ExitCode.OK,
+    ExitCode.CHECK_FAILED,
+    ExitCode.USAGE,
+    ExitCode.OUTPUT_EXISTS,
+    ExitCode.INTERRUPTED,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,6 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "print mean ± std per scenario x controller; write campaign.json, junit.xml and report.html; "
         "exit 1 if a gate fails (--require, --baseline, determinism, a run that failed every retry). "
         "Rerunning the same command with the same --out resumes: complete runs are not run again.",
+        epilog=exit_code_epilog(EXIT_CODES),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("file", nargs="?", type=Path, help="campaign file (YAML); flags override its values")
     parser.add_argument(

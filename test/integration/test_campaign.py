@@ -365,7 +365,10 @@ def test_ctrl_c_stops_every_run_finalises_the_bags_and_exits_130(tmp_path: Path)
     for cell in ("nominal/mrc/seed0", "nominal/imc/seed0"):
         assert (out / cell / "metadata.yaml").is_file(), cell  # the recorder finalised what it had
     assert {run["status"] for run in runs_of(out).values()} == {"interrupted"}
-    assert len(junit_cases(out)) == 2
+    written = json.loads((out / "campaign.json").read_text())
+    assert (written["passed"], written["interrupted"]) == (False, True)  # was passed: true
+    cases = junit_cases(out)
+    assert len(cases) == 2 and all(case.find("error").get("type") == "interrupted" for case in cases.values())
     assert_no_campaign_processes()
 
 

@@ -92,7 +92,7 @@ def test_baseline_fails_only_beyond_tolerance_and_notes_what_it_lacks() -> None:
 
 
 def test_failed_runs_and_nondeterministic_bags_are_failures_and_junit_names_them(tmp_path: Path) -> None:
-    plan = Plan(entries=parse_entries(["a"]), scenarios=("s",), seeds=(0, 1, 2), out=tmp_path)
+    plan = Plan(entries=parse_entries(["a"]), scenarios=("s",), seeds=(0, 1, 2, 3), out=tmp_path)
     results = [
         RunResult(
             RunKey("s", "a", 0), "failed", attempts=["attempt 1: plant_node failed", "attempt 2: same"]
@@ -104,6 +104,7 @@ def test_failed_runs_and_nondeterministic_bags_are_failures_and_junit_names_them
             determinism={"checked": True, "ok": False, "max_signal_rel": 1e-6, "max_metric_rel": 1e-7},
         ),
         RunResult(RunKey("s", "a", 2), "interrupted"),
+        RunResult(RunKey("s", "a", 3), "skipped"),
     ]
     failures = run_failures(results)
     assert [f.case for f in failures] == ["s/a/seed0", "s/a/seed1"]
@@ -112,12 +113,14 @@ def test_failed_runs_and_nondeterministic_bags_are_failures_and_junit_names_them
     write_junit(tmp_path / "junit.xml", plan, results, failures, mean_cases=False)
     suite = ET.parse(tmp_path / "junit.xml").getroot().find("testsuite")
     cases = {case.get("name"): case for case in suite}
-    assert list(cases) == ["s/a/seed0", "s/a/seed1", "s/a/seed2"]
+    assert list(cases) == ["s/a/seed0", "s/a/seed1", "s/a/seed2", "s/a/seed3"]
     assert cases["s/a/seed0"].find("error") is not None and cases["s/a/seed1"].find("failure") is not None
-    assert cases["s/a/seed2"].find("skipped") is not None
+    # an interrupted run is no green case: CI must not read a Ctrl-C'd campaign as passed
+    assert cases["s/a/seed2"].find("error").get("type") == "interrupted"
+    assert cases["s/a/seed3"].find("skipped") is not None
     assert (suite.get("tests"), suite.get("errors"), suite.get("failures"), suite.get("skipped")) == (
-        "3",
-        "1",
+        "4",
+        "2",
         "1",
         "1",
     )
@@ -340,8 +343,9 @@ def test_a_baseline_that_is_no_campaign_json_is_refused_in_one_line(
     make(baseline)
     with deadline(5.0), pytest.raises(CampaignError, match=reason):
         read_campaign(baseline)
-    (tmp_path / "ok.json").write_text(json.dumps({"runs": [], "summary": {}}))
-    assert read_campaign(tmp_path / "ok.json") == {"runs": [], "summary": {}}
+    minimal = {"plan": {"duration": None, "mode": "lockstep"}, "runs": [], "summary": {}}
+    (tmp_path / "ok.json").write_text(json.dumps(minimal))
+    assert read_campaign(tmp_path / "ok.json") == minimal
 
 
 @pytest.mark.timeout(20)
@@ -361,3 +365,202 @@ def test_a_resumed_runs_metadata_is_read_with_the_bounds_of_any_bag(tmp_path: Pa
     assert message_counts(fifo_bag) is None
     assert message_counts(bomb_bag) is None
     assert message_counts(good_bag) == {"/surge/thrust": 3}
+
+
+def test_an_out_that_is_not_a_campaigns_output_is_refused_with_exit_6_and_left_as_it_was(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A user's directory given as --out had a run's bag directory and its report.html replaced."""
+    from surge_sil.cli import main
+
+    out = tmp_path / "d"
+    (out / "nominal" / "mrc" / "seed0").mkdir(parents=True)
+    (out / "nominal" / "mrc" / "seed0" / "mydata.txt").write_text("precious\n")
+    (out / "report.html").write_text("<html>mine</html>\n")
+    before = sorted(str(path.relative_to(out)) for path in out.rglob("*"))
+    assert main(["campaign", "--duration", "2", "--domains", "81-88", "--out", str(out)]) == 6
+    stderr = capsys.readouterr().err.strip()
+    assert stderr == (
+        f"surge-sil campaign: error: --out {out} exists and is not a campaign's output (it holds nominal, "
+        "report.html, but no _runs/): choose a new or empty directory"
+    )
+    assert sorted(str(path.relative_to(out)) for path in out.rglob("*")) == before
+    assert (out / "nominal" / "mrc" / "seed0" / "mydata.txt").read_text() == "precious\n"
+    assert (out / "report.html").read_text() == "<html>mine</html>\n"
+
+
+def test_a_campaign_marks_its_out_before_anything_else_so_an_interrupted_first_run_resumes(
+    tmp_path: Path,
+) -> None:
+    """``_runs/`` is made first: an --out with it (even alone, or a killed run's leftovers) is resumed."""
+    from surge_sil.campaign.store import RUNS_DIR, refuse_foreign_out
+
+    plan = Plan(
+        entries=parse_entries(["mrc"]), scenarios=("nominal",), seeds=(0,), out=tmp_path / "o", duration=1.0
+    )
+    (job,) = build_jobs(plan)
+    for fresh in (tmp_path / "o", tmp_path / "empty"):
+        refuse_foreign_out(fresh)  # absent or empty: a new campaign
+        fresh.mkdir(exist_ok=True)
+        refuse_foreign_out(fresh)
+    (tmp_path / "o" / RUNS_DIR / "nominal" / "mrc" / "seed0" / "attempt1").mkdir(parents=True)
+    job.key.bag(plan.out).mkdir(parents=True)  # a first run killed in its first attempt
+    refuse_foreign_out(plan.out)
+    assert completed_run(plan.out, job) is None and not job.key.bag(plan.out).exists()
+    (tmp_path / "empty" / RUNS_DIR).write_text("a file, not the campaign's directory")
+    with pytest.raises(CampaignError) as refused:
+        refuse_foreign_out(tmp_path / "empty")
+    assert refused.value.exit_code == 6
+
+
+def test_an_entrys_params_file_that_does_not_set_its_preset_is_refused_naming_what_it_sets(
+    tmp_path: Path,
+) -> None:
+    """`tune --out` names its preset pid_<method>_tuned: under ``preset: pid_woa`` the paper's gains ran."""
+    tuned = tmp_path / "tuned_woa.yaml"
+    tuned.write_text(
+        "/**:\n  ros__parameters:\n    controller_names: [pid_woa_tuned]\n    controllers:\n"
+        "      pid_woa_tuned: {law: pid, kp: 130.0, ki: 0.0, kd: 0.023, tf: 3.5256}\n"
+    )
+    campaign = tmp_path / "c.yaml"
+    campaign.write_text(
+        "scenarios: [nominal]\nseeds: 0\nduration: 2.0\n"
+        "controllers: [{name: woa_tuned, preset: pid_woa, params_file: tuned_woa.yaml}]\n"
+    )
+    plan = Plan(out=tmp_path / "out", **load_campaign_file(campaign))
+    with pytest.raises(CampaignError) as refused:
+        build_jobs(plan)
+    assert str(refused.value) == (
+        f"controller entry 'woa_tuned': {tuned} does not set preset 'pid_woa' (it defines preset "
+        "pid_woa_tuned); did you mean preset: pid_woa_tuned?"
+    )
+    tuned.write_text("/**:\n  ros__parameters:\n    plant: {mass: 10.0}\n")
+    with pytest.raises(CampaignError, match=r"\(it defines no preset\); set controllers.pid_woa in it"):
+        build_jobs(plan)
+    (own,) = parse_entries([{"name": "mine", "preset": "pid_woa", "params_file": str(tuned), "command": "x"}])
+    assert build_jobs(replace(plan, entries=(own,)))[0].command == ("x",)  # a user's node: its own parameters
+    # the documented uses: the file sets the entry's preset (an override or a preset of its own)
+    tuned.write_text("/**:\n  ros__parameters:\n    controllers:\n      pid_woa: {kp: 130.0}\n")
+    assert "kp: 130.0" in build_jobs(plan)[0].files[-1][1]
+    tuned.write_text(
+        "/**:\n  ros__parameters:\n    controller_names: [pid_woa_tuned]\n    controllers:\n"
+        "      pid_woa_tuned: {law: pid, kp: 130.0, ki: 0.0, kd: 0.023, tf: 3.5256}\n"
+    )
+    (entry,) = parse_entries([{"name": "woa_tuned", "preset": "pid_woa_tuned", "params_file": str(tuned)}])
+    assert build_jobs(replace(plan, entries=(entry,)))[0].preset == "pid_woa_tuned"
+
+
+@pytest.mark.parametrize("key", ["controllers", "scenarios", "seeds"])
+def test_an_empty_matrix_is_refused_not_passed_vacuously(tmp_path: Path, key: str) -> None:
+    """``controllers: []`` gave 0 runs, passed: true, exit 0, while the other two were refused."""
+    from surge_sil.testing import campaign as testing_campaign
+
+    campaign = tmp_path / "c.yaml"
+    values = {"scenarios": "[nominal]", "controllers": "[mrc]", "seeds": "0", key: "[]"}
+    campaign.write_text("".join(f"{name}: {value}\n" for name, value in values.items()))
+    kind = key.removesuffix("s")
+    with pytest.raises(CampaignError, match=f"no {kind}s? (given|in)"):
+        build_jobs(Plan(out=tmp_path / "out", **load_campaign_file(campaign)))
+    with pytest.raises(CampaignError, match=f"no {kind} given"):
+        testing_campaign(tmp_path / "api", **{key: []})
+    assert not (tmp_path / "api").exists()
+
+
+def test_an_interrupted_campaign_does_not_record_itself_as_passed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C wrote ``"passed": true, "failures": []`` and a green junit over runs that never finished."""
+    from surge_sil.campaign import driver
+    from surge_sil.campaign.schedule import RunsInterruptedError
+
+    def interrupted(jobs, out, **_: object) -> list[RunResult]:
+        raise RunsInterruptedError([RunResult(job.key, "interrupted") for job in jobs])
+
+    monkeypatch.setattr(driver, "run_local", interrupted)
+    plan = Plan(
+        entries=parse_entries(["mrc"]), scenarios=("nominal",), seeds=(0, 1), out=tmp_path, duration=1.0
+    )
+    outcome = driver.run_campaign(replace(plan, domains="81-88"))
+    assert outcome.interrupted and not outcome.passed
+    written = json.loads((tmp_path / "campaign.json").read_text())
+    assert (written["passed"], written["interrupted"], written["failures"]) == (False, True, [])
+    suite = ET.parse(tmp_path / "junit.xml").getroot().find("testsuite")
+    assert (suite.get("tests"), suite.get("errors")) == ("2", "2")
+    report = (tmp_path / "report.html").read_text()
+    assert "All gates passed" not in report and "Campaign interrupted: 2 of 2 run(s)" in report
+
+
+def baseline_json(path: Path, *, duration: float | None = 2.0, rise: object = 0.5) -> Path:
+    """A --baseline's campaign.json of one run (nominal/mrc/seed0) whose rise_s is ``rise``."""
+    plan = Plan(entries=parse_entries(["mrc"]), scenarios=("nominal",), seeds=(0,), out=path)
+    result = RunResult(RunKey("nominal", "mrc", 0), "ok", metrics())
+    summary = summarize_runs(plan, [result])
+    run = {"scenario": "nominal", "controller": "mrc", "seed": 0, "name": "nominal/mrc/seed0"}
+    data = {
+        "plan": {"mode": "lockstep", "duration": duration},
+        "runs": [{**run, "metrics": {**result.metrics, "rise_s": rise}}],
+        "summary": summary,
+    }
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "campaign.json").write_text(json.dumps(data))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("spoil", "reason"),
+    [
+        (
+            lambda data: data["runs"][0]["metrics"].update(rise_s="abc"),
+            "run nominal/mrc/seed0: rise_s is 'abc'",
+        ),
+        (lambda data: data["runs"][0]["metrics"].update(rise_s=True), "rise_s is True, not a number"),
+        (lambda data: data["runs"][0]["metrics"].pop("rms"), "run nominal/mrc/seed0: no rms"),
+        (lambda data: data["runs"][0].pop("metrics"), "run 0 has no metrics mapping"),
+        (lambda data: data["runs"][0].update(seed="0"), "run 0: seed '0' is not a whole number"),
+        (lambda data: data["runs"][0].update(controller=["mrc"]), "run 0 has no scenario or controller"),
+        (lambda data: data.update(runs={"a": 1}), "runs is not a list"),
+        (lambda data: data["summary"]["nominal"]["mrc"]["rms"].update(mean="x"), "mrc: rms is 'x', not a"),
+        (lambda data: data["summary"]["nominal"]["mrc"].update(rms=1.0), "rms is 1.0, not a mean and std"),
+        (lambda data: data["summary"].update(nominal=[]), "summary is not a mapping of scenarios"),
+        (lambda data: data.pop("plan"), "no plan with duration and mode"),
+    ],
+)
+def test_a_baseline_with_values_a_comparison_cannot_read_is_refused_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], spoil, reason: str
+) -> None:
+    """A non-numeric metric ("abc") in a --baseline crashed the gates with a TypeError traceback, exit 1."""
+    from surge_sil.cli import main
+
+    baseline = baseline_json(tmp_path / "base")
+    data = json.loads((baseline / "campaign.json").read_text())
+    spoil(data)
+    (baseline / "campaign.json").write_text(json.dumps(data))
+    argv = ["campaign", "--duration", "2", "--domains", "81-88", "--baseline", str(baseline)]
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    stderr = capsys.readouterr().err.strip()
+    assert f"{baseline / 'campaign.json'}: not a campaign.json (" in stderr and reason in stderr, stderr
+    assert len(stderr.splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+def test_a_baseline_of_another_duration_or_mode_is_refused_naming_the_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A --duration 4 baseline was compared with a --duration 2 campaign: its window differs."""
+    from surge_sil.campaign.gates import refuse_incomparable
+    from surge_sil.cli import main
+
+    baseline = baseline_json(tmp_path / "base", duration=4.0)
+    argv = ["campaign", "--duration", "2", "--domains", "81-88", "--baseline", str(baseline)]
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"surge-sil campaign: error: --baseline {baseline}: it was run with duration 4.0, this campaign "
+        "with 2.0: their metrics are not comparable; give a baseline of the same duration"
+    )
+    assert not (tmp_path / "out").exists()
+    plan = Plan(entries=parse_entries(["mrc"]), scenarios=("nominal",), seeds=(0,), out=tmp_path)
+    same = read_campaign(baseline_json(tmp_path / "same", duration=None))
+    refuse_incomparable(same, plan, "B")  # both: each scenario's own duration
+    with pytest.raises(CampaignError, match="run with duration each scenario's own, this campaign with 2.0"):
+        refuse_incomparable(same, replace(plan, duration=2.0), "B")
+    with pytest.raises(CampaignError, match="run with mode lockstep, this campaign with realtime"):
+        refuse_incomparable(same, replace(plan, mode="realtime"), "B")
