@@ -244,6 +244,13 @@ def _run_all(args: argparse.Namespace, server: ForkServer | None) -> int:
         check_outside_readers(spec)
     for spec in specs:
         check_new_bag(spec.bag)
+    window = config.scenario(args.scenario).window
+    if args.duration is not None and args.duration < window and RECORDER_NODE not in args.no_node:
+        print(
+            f"surge-sil run: note: the metrics cover the {args.duration:g} s run, not the scenario's "
+            f"{window:g} s window (--duration)",
+            file=sys.stderr,
+        )
     results: dict[str, dict[str, Any]] = {args.scenario: {}}
     timing: dict[str, dict[str, Any]] = {}
     # The first run counts from this process's start (interpreter and imports included), the others

@@ -537,6 +537,19 @@ def test_a_run_without_the_recorder_says_there_is_no_bag_and_no_metrics(
     )
 
 
+def test_a_run_shorter_than_its_scenarios_window_says_the_metrics_cover_the_run(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """``simulate`` refuses a window longer than the run; ``run`` scores the run, and now says so."""
+    result = run_surge_sil(
+        *("run", "--scenario", "nominal", "--duration", "1", "--bag", str(tmp_path / "bag")), env=ros_env
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.splitlines()[0] == (
+        "surge-sil run: note: the metrics cover the 1 s run, not the scenario's 8 s window (--duration)"
+    )
+
+
 def test_a_reader_is_waited_for_only_on_a_topic_of_this_packages_nodes(
     tmp_path: Path, ros_env: dict[str, str]
 ) -> None:
