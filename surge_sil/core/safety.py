@@ -440,9 +440,19 @@ class SafetySupervisor:
             self.controller.set_limits(settings.limits)
         for check, new in ((self.measurement, settings.measurement), (self.reference, settings.reference)):
             check.minimum, check.maximum = new.minimum, new.maximum
+        self._drop_held_outside_ranges()
         self.watchdog.timeout_ns = round(settings.measurement_timeout * 1e9)
         if self.watchdog.timeout_ns == 0:
             self.watchdog.tripped = False
+
+    def _drop_held_outside_ranges(self) -> None:
+        """A held sample the new ranges refuse is dropped as a new one would be: narrowing one takes effect."""
+        if self._r is not None and (reason := self.reference.accept(self._r)):
+            self.last_error = f"held reference {self._r!r} dropped ({reason} after a range change)"
+            self._r = None
+        if self._y is not None and (reason := self.measurement.accept(self._y)):
+            self.last_error = f"held measurement {self._y!r} dropped ({reason} after a range change)"
+            self._y = None
 
     def set_armed(self, armed: bool) -> str:
         """Arm or disarm; arming restarts the law from zero state so it starts from 0 N. Returns a message."""

@@ -348,6 +348,20 @@ def test_disarmed_gives_zero_and_rearming_restarts_the_law() -> None:
     assert sup.update(52, 0.5, 2.0).u == law("mrc").step(1.5)
 
 
+def test_narrowing_a_range_drops_a_held_sample_it_refuses() -> None:
+    """reference_max lowered below the held setpoint (ros2 param set, live): the controller kept chasing it."""
+    sup = supervisor(timeout=0.0)
+    sup.set_reference(0.5)
+    sup.set_measurement(0, 0.3)
+    assert sup.step(0).reason == "ok" and sup.last.u != 0.0
+    sup.apply(SafetySettings.from_parameters({"reference_max": 0.2}))
+    assert sup.step(1).reason == "no_reference" and sup.last.u == 0.0
+    assert sup.last_error == "held reference 0.5 dropped (out_of_range after a range change)"
+    sup.apply(SafetySettings.from_parameters({"measurement_min": 0.4}))
+    assert sup.step(2).reason == "no_measurement"
+    assert sup.set_reference(0.1) and sup.set_measurement(3, 0.45) and sup.step(3).reason == "ok"
+
+
 def test_no_command_before_a_reference_arrives() -> None:
     sup = supervisor()
     assert sup.update(0, 0.5).reason == "no_reference" and sup.last.u == 0.0
