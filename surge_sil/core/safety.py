@@ -446,7 +446,7 @@ class SafetySupervisor:
             self.watchdog.tripped = False
 
     def _drop_held_outside_ranges(self) -> None:
-        """A held sample the new ranges refuse is dropped as a new one would be: narrowing one takes effect."""
+        """A held sample the new ranges refuse is dropped, as a new one would be: a narrowing takes effect."""
         if self._r is not None and (reason := self.reference.accept(self._r)):
             self.last_error = f"held reference {self._r!r} dropped ({reason} after a range change)"
             self._r = None

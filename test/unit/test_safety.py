@@ -349,7 +349,7 @@ def test_disarmed_gives_zero_and_rearming_restarts_the_law() -> None:
 
 
 def test_narrowing_a_range_drops_a_held_sample_it_refuses() -> None:
-    """reference_max lowered below the held setpoint (ros2 param set, live): the controller kept chasing it."""
+    """reference_max set below the held setpoint (ros2 param set, live): the controller kept chasing it."""
     sup = supervisor(timeout=0.0)
     sup.set_reference(0.5)
     sup.set_measurement(0, 0.3)
