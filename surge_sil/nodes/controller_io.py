@@ -209,7 +209,7 @@ class ControllerIO:
         """Why this change cannot be applied with ``law`` (the new one, or None): None when it can.
 
         Nothing changes here; a refusal is kept as the status's last error. Unconfigured, the limits are
-        checked against the law at configure.
+        checked on their own now and against the law at configure.
         """
         reason = self._reason(parameters, law, check_limits=self.supervisor is not None)
         if reason is not None and self.supervisor is not None:
@@ -219,11 +219,12 @@ class ControllerIO:
     def _reason(
         self, parameters: list[Parameter], law: DiscreteController | None, *, check_limits: bool
     ) -> str | None:
-        if check_limits:
-            try:
-                self.supervisor.controller.check_limits(self._settings(parameters).limits, law)
-            except ConfigError as error:
-                return f"refused, old values kept: {error}"
+        try:  # unconfigured too: a value configure would refuse is refused now, with its reason
+            settings = self._settings(parameters)
+            if check_limits:
+                self.supervisor.controller.check_limits(settings.limits, law)
+        except ConfigError as error:
+            return f"refused, old values kept: {error}"
         for parameter in parameters:
             if parameter.name == "command_sign" and parameter.value not in (-1.0, 1.0):
                 return f"command_sign: must be +1 or -1, got {parameter.value!r}"

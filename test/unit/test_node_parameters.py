@@ -311,6 +311,30 @@ def test_command_sign_and_scale_are_wiring_set_at_start_and_refused_live(context
         node.destroy_node()
 
 
+@pytest.mark.parametrize(
+    ("name", "value", "reason"),
+    [
+        ("u_max", -5.0, "need u_min <= 0 <= u_max"),
+        ("measurement_timeout", math.inf, "key 'measurement_timeout': must be >= 0"),
+        ("slew_rate", math.inf, "key 'slew_rate': must be finite and >= 0"),
+    ],
+)
+def test_an_unconfigured_controller_refuses_a_value_configure_would_refuse(
+    context: Context, name: str, value: float, reason: str
+) -> None:
+    """They were accepted, and configure then failed with the reason only in the node's log."""
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    node = ControllerNode(context=context, parameter_overrides=[Parameter("autostart", value=False)])
+    try:
+        assert node.state_label == "unconfigured"
+        [result] = node.set_parameters([Parameter(name, value=value)])
+        assert not result.successful and reason in result.reason, result.reason
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS  # the old values were kept
+    finally:
+        node.destroy_node()
+
+
 def test_the_rov_dropin_file_opens_the_inputs_without_a_reader_of_the_command(context: Context) -> None:
     """On a robot nothing need read the command before the DVL counts (lockstep's readiness gate is off)."""
     from surge_sil.nodes.controller_node import ControllerNode
