@@ -32,12 +32,15 @@ def relative(ours: float, paper: float) -> float:
     return (ours - paper) / abs(paper) if paper else math.nan
 
 
-def nominal_rows(config: SilConfig, seed: int) -> dict[str, dict[str, dict[str, Any]]]:
-    """Preset -> metric -> {paper, continuous, sampled, rel_continuous, rel_sampled, ok_continuous}."""
+def nominal_rows(config: SilConfig, seed: int, *, method: str) -> dict[str, dict[str, dict[str, Any]]]:
+    """Preset -> metric -> {paper, continuous, sampled, rel_continuous, rel_sampled, ok_continuous}.
+
+    ``method`` discretises the controller of the sampled rows (at the plant's rate).
+    """
     table: dict[str, dict[str, dict[str, Any]]] = {}
     for preset, paper in PAPER_NOMINAL.items():
         ours = {
-            mode: simulate(config, "nominal", preset, mode=mode, seed=seed).metrics()
+            mode: simulate(config, "nominal", preset, mode=mode, seed=seed, method=method).metrics()
             for mode in ("continuous", "sampled")
         }
         table[preset] = {}
@@ -55,13 +58,16 @@ def nominal_rows(config: SilConfig, seed: int) -> dict[str, dict[str, dict[str, 
 
 
 def noise_wave_rows(
-    config: SilConfig, seed: int, runs: int, mapper: ParallelMap
+    config: SilConfig, seed: int, runs: int, mapper: ParallelMap, *, method: str
 ) -> dict[str, dict[str, dict[str, Any]]]:
-    """Preset -> metric -> {paper, mean, std, z, rel, sampled_mean} over seeds seed … seed+runs−1."""
+    """Preset -> metric -> {paper, mean, std, z, rel, sampled_mean} over seeds seed … seed+runs−1.
+
+    ``sampled_mean`` is that of the sampled mode, its controller discretised by ``method``.
+    """
     seeds = list(range(seed, seed + runs))
     presets = list(PAPER_NOISE_WAVE)
     continuous = monte_carlo(mapper, config, "noise_wave", presets, seeds, mode="continuous")
-    sampled = monte_carlo(mapper, config, "noise_wave", presets, seeds, mode="sampled")
+    sampled = monte_carlo(mapper, config, "noise_wave", presets, seeds, mode="sampled", method=method)
     table: dict[str, dict[str, dict[str, Any]]] = {}
     for preset, paper in PAPER_NOISE_WAVE.items():
         cont, samp = summarize(continuous[preset]), summarize(sampled[preset])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from surge_sil.cli.arguments import (
     add_config_arguments,
@@ -14,6 +14,7 @@ from surge_sil.cli.arguments import (
     load_from_args,
 )
 from surge_sil.core.errors import SimulationError
+from surge_sil.core.laws import DISCRETIZATION_NAMES
 from surge_sil.core.metrics import METRIC_KEYS, METRIC_LABELS
 from surge_sil.errors import ExitCode
 from surge_sil.formatting import format_number, render_table, to_json
@@ -21,6 +22,9 @@ from surge_sil.interface.ranges import SEED_RANGE
 from surge_sil.montecarlo import MAX_RUNS
 from surge_sil.parallel import ParallelMap
 from surge_sil.reproduction import findings, noise_wave_rows, nominal_rows, relative
+
+if TYPE_CHECKING:
+    from surge_sil.core.config import SilConfig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -57,8 +61,18 @@ def _difference(key: str, ours: float, record: dict[str, Any]) -> str:
     return _pct(relative(ours, record["paper"]))
 
 
-def render(nominal: dict, noise_wave: dict, notes: list[str], fmt: str, runs: int) -> str:
-    """Text/Markdown/CSV: per preset a paper row, then our rows with the relative difference in each cell."""
+def sampled_setting(config: SilConfig, method: str) -> dict[str, Any]:
+    """What the sampled rows ran at: the plant's rate and the controller's discretisation."""
+    return {"rate_hz": config.plant.rate_hz, "discretization": method}
+
+
+def render(
+    nominal: dict, noise_wave: dict, notes: list[str], fmt: str, runs: int, sampled: dict[str, Any]
+) -> str:
+    """Text/Markdown/CSV: per preset a paper row, then our rows with the relative difference in each cell.
+
+    ``sampled`` (``sampled_setting``) names the sampled rows' rate and method in the title.
+    """
     labels = [METRIC_LABELS[k] for k in METRIC_KEYS]
     rows_nominal = [["preset", "source", *labels]]
     for preset, row in nominal.items():
@@ -101,7 +115,8 @@ def render(nominal: dict, noise_wave: dict, notes: list[str], fmt: str, runs: in
             rows_nominal,
             fmt,
             title="NOMINAL (Tw = 8 s): paper vs continuous (lsim) and sampled "
-            "(200 Hz, Tustin); cells: ours (relative difference)",
+            f"({sampled['rate_hz']:g} Hz, {DISCRETIZATION_NAMES[sampled['discretization']]}); "
+            "cells: ours (relative difference)",
         ),
         render_table(
             rows_nw, fmt, title="NOISE+WAVE (Tw = 50 s): paper vs Monte-Carlo over seeds, continuous mode"
@@ -118,9 +133,9 @@ def render(nominal: dict, noise_wave: dict, notes: list[str], fmt: str, runs: in
     return "\n\n".join(blocks + [title + "\n\n" + "\n".join(bullet + n for n in notes)])
 
 
-def compact(nominal: dict, noise_wave: dict) -> dict[str, Any]:
-    """JSON shape: scenario -> preset -> metric -> comparison record."""
-    return {"nominal": nominal, "noise_wave": noise_wave}
+def compact(nominal: dict, noise_wave: dict, sampled: dict[str, Any]) -> dict[str, Any]:
+    """JSON shape: scenario -> preset -> metric -> comparison record; ``sampled``: its rate and method."""
+    return {"nominal": nominal, "noise_wave": noise_wave, "sampled": sampled}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -130,14 +145,15 @@ def run(args: argparse.Namespace) -> int:
     check_range("--runs", args.runs, (2, MAX_RUNS))
     check_range("--seed", args.seed, SEED_RANGE)
     config = load_from_args(args)
-    nominal = nominal_rows(config, args.seed)
+    nominal = nominal_rows(config, args.seed, method=args.discretization)
     with ParallelMap(args.workers, args.scheduler) as mapper:
-        noise_wave = noise_wave_rows(config, args.seed, args.runs, mapper)
+        noise_wave = noise_wave_rows(config, args.seed, args.runs, mapper, method=args.discretization)
     notes = findings(config, nominal, noise_wave)
+    sampled = sampled_setting(config, args.discretization)
     if args.format == "json":
-        payload = compact(nominal, noise_wave)
+        payload = compact(nominal, noise_wave, sampled)
         payload["findings"] = notes
         print(to_json(payload))
     else:
-        print(render(nominal, noise_wave, notes, args.format, args.runs))
+        print(render(nominal, noise_wave, notes, args.format, args.runs, sampled))
     return ExitCode.OK

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
 __all__ = [
     "BUILTIN_LAWS",
     "DISCRETIZATION_METHODS",
+    "DISCRETIZATION_NAMES",
     "ENTRY_POINT_GROUP",
     "check_parameter_names",
     "law_parameters",
@@ -33,8 +34,9 @@ __all__ = [
 
 ENTRY_POINT_GROUP = "surge_sil.controllers"
 #: Continuous -> discrete mappings of a controller (core.controllers.discretize); here, without numpy, for
-#: the command lines that offer them as choices.
-DISCRETIZATION_METHODS = ("tustin", "zoh", "matched")
+#: the command lines that offer them as choices, with the names a report prints.
+DISCRETIZATION_NAMES = {"tustin": "Tustin", "zoh": "ZOH", "matched": "matched pole-zero"}
+DISCRETIZATION_METHODS = tuple(DISCRETIZATION_NAMES)
 
 #: The built-in laws: name -> {parameter name: description}.
 BUILTIN_LAWS: dict[str, dict[str, str]] = {

@@ -1,10 +1,10 @@
 """Linear time-invariant systems as values, in the spirit of python-control.
 
-A state-space realisation, its construction from a transfer function and its exact sampling. Only numpy
-and ``scipy.linalg`` (matrix exponential, linear solves): scipy.signal costs ~0.6 s of CPU to import, and
-the plant and controller nodes sample a system at their start (served from ``core.sampled_cache`` when
-it holds the result). The results are those of ``scipy.signal.tf2ss`` and ``cont2discrete`` bit for bit
-(the same operations; checked by a unit test).
+A state-space realisation, its construction from a transfer function, the unity-feedback loop and its
+exact sampling. Only numpy and ``scipy.linalg`` (matrix exponential, linear solves): scipy.signal costs
+~0.6 s of CPU to import, and the plant and controller nodes sample a system at their start (served from
+``core.sampled_cache`` when it holds the result). The results are those of ``scipy.signal.tf2ss`` and
+``cont2discrete`` bit for bit (the same operations; checked by a unit test).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ __all__ = [
     "SampledStore",
     "Sampler",
     "StateSpace",
+    "interconnect",
     "prepare_sampling",
     "sample_system",
     "sampled_store",
@@ -74,6 +75,33 @@ def tf2ss(num: np.ndarray, den: np.ndarray) -> StateSpace:
     a = np.vstack([-den[np.newaxis, 1:], np.eye(order - 1, order)])
     c = (num[1:] - num[0] * den[1:])[np.newaxis, :]
     return StateSpace(a, np.eye(order, 1), c, d)
+
+
+def interconnect(plant: StateSpace, ctrl: StateSpace) -> StateSpace:
+    """Unity-feedback loop e = r − (y + n), u = C e, plant input u + d: inputs [r, d, n], outputs [y, u].
+
+    The algebra is the same in continuous and discrete time (zero computational delay).
+    """
+    ap, bp, cp = plant.a, plant.b, plant.c
+    ac, bc, cc, dc = ctrl.a, ctrl.b, ctrl.c, ctrl.d
+    npl, nc = ap.shape[0], ac.shape[0]
+    a = np.zeros((npl + nc, npl + nc))
+    a[:npl, :npl] = ap - bp @ dc @ cp
+    a[:npl, npl:] = bp @ cc
+    a[npl:, :npl] = -bc @ cp
+    a[npl:, npl:] = ac
+    b = np.zeros((npl + nc, 3))
+    b[:npl, 0:1] = bp @ dc
+    b[:npl, 1:2] = bp
+    b[:npl, 2:3] = -bp @ dc
+    b[npl:, 0:1] = bc
+    b[npl:, 2:3] = -bc
+    c = np.zeros((2, npl + nc))
+    c[0, :npl] = cp[0]
+    c[1, :npl] = -(dc @ cp)[0]
+    c[1, npl:] = cc[0]
+    d = np.array([[0.0, 0.0, 0.0], [dc[0, 0], 0.0, -dc[0, 0]]])
+    return StateSpace(a, b, c, d, plant.dt)
 
 
 #: What computes a sampled system: ``(system, dt, method) -> sampled``.

@@ -7,6 +7,8 @@ replace the exact ZOH step by RK4 on the same continuous model.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from surge_sil.core.config import ActuatorConfig, PlantConfig
@@ -31,6 +33,12 @@ def plant_state_space(config: PlantConfig) -> StateSpace:
     c = np.zeros((1, n + 1))
     c[0, n] = 1.0
     return StateSpace(a, b, c, np.zeros((1, 1)))
+
+
+@functools.lru_cache(maxsize=64)
+def sampled_plant(config: PlantConfig) -> StateSpace:
+    """The linear plant's exact ZOH discretisation at its rate, kept per configuration (designs check it)."""
+    return sample_system(plant_state_space(config), config.dt)
 
 
 def plant_transfer_function(config: PlantConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -20,9 +20,9 @@ from threadpoolctl import ThreadpoolController
 from surge_sil.core.config import ControllerSpec, PlantConfig, ScenarioConfig, SilConfig
 from surge_sil.core.controllers import ContinuousController, DiscreteController, design, discretize
 from surge_sil.core.errors import SimulationError, UnknownNameError
-from surge_sil.core.lti import StateSpace, sample_system
+from surge_sil.core.lti import StateSpace, interconnect, sample_system
 from surge_sil.core.metrics import compute_metrics
-from surge_sil.core.plant import Plant, plant_state_space
+from surge_sil.core.plant import Plant, plant_state_space, sampled_plant
 from surge_sil.core.scenarios import MAX_BATCH_SAMPLES, Exogenous, exogenous
 
 MODES = ("continuous", "sampled")
@@ -70,41 +70,14 @@ class SimResult:
         )
 
 
-def interconnect(plant: StateSpace, ctrl: StateSpace) -> StateSpace:
-    """Unity-feedback loop e = r − (y + n), u = C e, plant input u + d: inputs [r, d, n], outputs [y, u].
-
-    The algebra is the same in continuous and discrete time (zero computational delay).
-    """
-    ap, bp, cp = plant.a, plant.b, plant.c
-    ac, bc, cc, dc = ctrl.a, ctrl.b, ctrl.c, ctrl.d
-    npl, nc = ap.shape[0], ac.shape[0]
-    a = np.zeros((npl + nc, npl + nc))
-    a[:npl, :npl] = ap - bp @ dc @ cp
-    a[:npl, npl:] = bp @ cc
-    a[npl:, :npl] = -bc @ cp
-    a[npl:, npl:] = ac
-    b = np.zeros((npl + nc, 3))
-    b[:npl, 0:1] = bp @ dc
-    b[:npl, 1:2] = bp
-    b[:npl, 2:3] = -bp @ dc
-    b[npl:, 0:1] = bc
-    b[npl:, 2:3] = -bc
-    c = np.zeros((2, npl + nc))
-    c[0, :npl] = cp[0]
-    c[1, :npl] = -(dc @ cp)[0]
-    c[1, npl:] = cc[0]
-    d = np.array([[0.0, 0.0, 0.0], [dc[0, 0], 0.0, -dc[0, 0]]])
-    return StateSpace(a, b, c, d, plant.dt)
-
-
 def closed_loop(
     plant: PlantConfig, ctrl: ContinuousController, mode: str, method: str = "tustin"
 ) -> StateSpace:
     """The discrete closed loop on the plant's sample grid for ``mode``."""
     dt = plant.dt
     if mode == "sampled":
-        law = discretize(ctrl, dt, method).system
-        return interconnect(sample_system(plant_state_space(plant), dt), law)
+        sampled = sampled_plant(plant)
+        return interconnect(sampled, discretize(ctrl, dt, method, plant=sampled).system)
     if mode == "continuous":
         return sample_system(interconnect(plant_state_space(plant), ctrl.realisation), dt)
     raise UnknownNameError("simulation mode", mode, MODES)
@@ -266,7 +239,7 @@ def _simulate(
         )
     else:
         plant = Plant(config.plant)
-        law = discretize(design(spec, config.plant), dt, method)
+        law = discretize(design(spec, config.plant), dt, method, plant=sampled_plant(config.plant))
         pairs = [stepwise_response(plant, law, ex, i) for i in range(len(seed_list))]
         y = np.stack([p[0] for p in pairs])
         u = np.stack([p[1] for p in pairs])

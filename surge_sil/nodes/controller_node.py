@@ -47,6 +47,7 @@ from surge_sil.core.controllers import (
 )
 from surge_sil.core.errors import SurgeSilError, UnknownNameError
 from surge_sil.core.lti import prepare_sampling, sampled_store
+from surge_sil.core.plant import sampled_plant
 from surge_sil.core.safety import Command
 from surge_sil.interface import TOPIC_CLOCK, TOPIC_MEASURED_SPEED, TOPIC_REFERENCE, TOPIC_THRUST_CMD
 from surge_sil.nodes._rclpy_compat import destroy_lifecycle_state_machine
@@ -363,7 +364,8 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         return self._discretized(spec, method)
 
     def _discretized(self, spec: ControllerSpec, method: str) -> DiscreteController:
-        return discretize(design(spec, self.config.plant), self.grid.dt, method)
+        plant = self.config.plant
+        return discretize(design(spec, plant), self.grid.dt, method, plant=sampled_plant(plant))
 
     def _fill_sampled_cache(self, method: str) -> None:
         """Sample the other presets too (~1 ms each) once scipy is imported anyway (a cache miss).

@@ -3,7 +3,8 @@
 All six presets run in one `surge-sil run --controller all --compose` process: composing changes how
 messages travel, not what the nodes compute, and test_graph_run shows a composed bag identical to the
 multi-process one (and the multi-process bag in parity), so six multi-process runs would only add
-minutes of start-up to the 4-minute budget without testing anything more.
+minutes of start-up to the 4-minute budget without testing anything more. A second, 2 s run does the
+same with the matched pole-zero laws (Tustin and ZOH laws are the same realisation sampled two ways).
 
 The run uses the committed example bags' scenario and seed, so it also checks that every message of
 every preset (topic, log time, publish time, payload bytes) is still what bags/ holds: a refactoring of
@@ -53,11 +54,13 @@ def series(bag: Path) -> dict[str, np.ndarray]:
     return {topic: np.array(v) for topic, v in values.items()}
 
 
-@pytest.fixture(scope="module")
-def composed_run(
-    tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str]
-) -> tuple[Path, dict]:
-    root = tmp_path_factory.mktemp("parity") / "bags"
+#: The matched pole-zero laws run for this long [s]: parity is sample by sample from the first sample, and
+#: 2 s of all six presets add ~3 s to the suite (the noise and wave are those of the full run's first 2 s).
+MATCHED_DURATION = 2.0
+
+
+def run_graph(root: Path, env: dict[str, str], *options: str) -> dict:
+    """``surge-sil run --controller all --compose`` of SCENARIO, SEED into ``root``; its printed metrics."""
     result = subprocess.run(
         [
             sys.executable,
@@ -75,23 +78,41 @@ def composed_run(
             str(root),
             "--format",
             "json",
+            *options,
         ],
-        env=module_ros_env,
+        env=env,
         capture_output=True,
         text=True,
         timeout=170,
         check=False,
     )
     assert result.returncode == 0, result.stderr
-    return root, json.loads(result.stdout)
+    return json.loads(result.stdout)
 
 
-@pytest.mark.timeout(200)
-@pytest.mark.parametrize("preset", PRESETS)
-def test_lockstep_graph_matches_sampled_simulation(composed_run: tuple[Path, dict], preset: str) -> None:
-    root, printed = composed_run
+@pytest.fixture(scope="module")
+def composed_run(
+    tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str]
+) -> tuple[Path, dict]:
+    root = tmp_path_factory.mktemp("parity") / "bags"
+    return root, run_graph(root, module_ros_env)
+
+
+@pytest.fixture(scope="module")
+def matched_run(
+    tmp_path_factory: pytest.TempPathFactory, module_ros_env: dict[str, str]
+) -> tuple[Path, dict]:
+    root = tmp_path_factory.mktemp("parity_matched") / "bags"
+    options = ("--duration", str(MATCHED_DURATION), "--discretization", "matched")
+    return root, run_graph(root, module_ros_env, *options)
+
+
+def assert_parity(root: Path, printed: dict, preset: str, method: str, duration: float | None) -> None:
+    """The bag of ``preset`` and the metrics printed equal ``simulate(..., mode="sampled")``'s."""
     recorded = series(root / preset)
-    offline = simulate(load_config(), SCENARIO, preset, mode="sampled", seed=SEED)
+    offline = simulate(
+        load_config(), SCENARIO, preset, mode="sampled", seed=SEED, method=method, duration=duration
+    )
     for topic, expected in (
         ("/surge/true_speed", offline.y[0]),
         ("/surge/thrust_cmd", offline.u[0]),
@@ -100,9 +121,21 @@ def test_lockstep_graph_matches_sampled_simulation(composed_run: tuple[Path, dic
     ):
         assert recorded[topic].shape == expected.shape, topic
         assert np.max(np.abs(recorded[topic] - expected)) <= 1e-9 * np.ptp(expected), topic
-    metrics = offline.metrics()
+    metrics = offline.metrics(None if duration is None else min(offline.scenario.window, duration))
     for key, value in printed[SCENARIO][preset].items():
         assert value == pytest.approx(float(metrics[key][0]), rel=1e-9, abs=1e-12), key
+
+
+@pytest.mark.timeout(200)
+@pytest.mark.parametrize("preset", PRESETS)
+def test_lockstep_graph_matches_sampled_simulation(composed_run: tuple[Path, dict], preset: str) -> None:
+    assert_parity(*composed_run, preset, "tustin", None)
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("preset", PRESETS)
+def test_matched_graph_matches_sampled_simulation(matched_run: tuple[Path, dict], preset: str) -> None:
+    assert_parity(*matched_run, preset, "matched", MATCHED_DURATION)
 
 
 def raw_messages(bag: Path) -> list[tuple[str, int, int, bytes]]:

@@ -162,17 +162,52 @@ def test_bad_config_file_names_file_and_key(tmp_path, surge_sil):
     assert f"{bad}, key 'plant.mass': must be > 0" in done.stderr and "Traceback" not in done.stderr
 
 
+def test_simulate_refuses_a_loop_unstable_at_the_plant_rate(tmp_path, surge_sil):
+    slow = tmp_path / "slow.yaml"
+    slow.write_text("/**:\n  ros__parameters:\n    plant:\n      rate_hz: 0.5\n")
+    args = ("--controller", "mrc", "--params-file", str(slow), "--duration", "200", "--window", "200")
+    done = surge_sil("simulate", "--scenario", "nominal", *args)
+    assert done.returncode == 2, done.stdout
+    assert done.stderr.startswith("surge-sil simulate: error: ") and len(done.stderr.splitlines()) == 1
+    assert "mrc: sampled closed loop is unstable at plant.rate_hz 0.5 Hz" in done.stderr
+    assert "with tustin (poles' radius 2.384; stable needs < 1)" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
 def test_reproduce_json_and_text(surge_sil):
     done = surge_sil("reproduce", "--runs", "5", "--format", "json")
     assert done.returncode == 0, done.stderr
     data = json.loads(done.stdout)
-    assert set(data) == {"nominal", "noise_wave", "findings"}
+    assert set(data) == {"nominal", "noise_wave", "sampled", "findings"}
+    assert data["sampled"] == {"rate_hz": 200.0, "discretization": "tustin"}
     record = data["nominal"]["mrc"]["rise_s"]
     assert record["paper"] == 0.58 and record["ok_continuous"] is True
     assert set(data["noise_wave"]["imc"]["itae"]) == {"paper", "mean", "std", "z", "rel", "sampled_mean"}
     assert any("PSO rows copy the DE rows" in line for line in data["findings"])
     text = surge_sil("reproduce", "--runs", "5")
     assert "NOMINAL (Tw = 8 s)" in text.stdout and "Inconsistencies the numbers expose" in text.stdout
+
+
+def test_reproduce_samples_with_the_discretization_and_rate_asked_for(tmp_path, surge_sil):
+    from surge_sil.core.config import load_config
+    from surge_sil.core.simulate import simulate
+
+    zoh = surge_sil("reproduce", "--runs", "2", "--discretization", "zoh", "--format", "json")
+    tustin = surge_sil("reproduce", "--runs", "2", "--format", "json")
+    assert zoh.returncode == tustin.returncode == 0, zoh.stderr + tustin.stderr
+    ours, theirs = json.loads(zoh.stdout), json.loads(tustin.stdout)
+    expected = simulate(load_config(), "nominal", "mrc", mode="sampled", method="zoh").metrics()["rise_s"]
+    assert ours["nominal"]["mrc"]["rise_s"]["sampled"] == pytest.approx(float(expected[0]), rel=1e-12)
+    assert ours["nominal"]["mrc"]["rise_s"]["sampled"] != theirs["nominal"]["mrc"]["rise_s"]["sampled"]
+    assert (
+        ours["noise_wave"]["mrc"]["iae"]["sampled_mean"] != theirs["noise_wave"]["mrc"]["iae"]["sampled_mean"]
+    )
+    assert ours["sampled"] == {"rate_hz": 200.0, "discretization": "zoh"}
+    rate = tmp_path / "rate.yaml"
+    rate.write_text("/**:\n  ros__parameters:\n    plant:\n      rate_hz: 100.0\n")
+    text = surge_sil("reproduce", "--runs", "2", "--discretization", "matched", "--params-file", str(rate))
+    assert text.returncode == 0, text.stderr
+    assert "and sampled (100 Hz, matched pole-zero); cells" in text.stdout.splitlines()[0]
 
 
 def test_simulate_results_do_not_depend_on_workers(surge_sil):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata
 import math
+import os
 import sys
 import textwrap
 
@@ -12,12 +13,23 @@ import numpy as np
 import pytest
 
 from surge_sil.core.config import ControllerSpec, load_config
-from surge_sil.core.controllers import available_laws, design, design_law, discretize, law_parameters
+from surge_sil.core.controllers import (
+    METHODS,
+    available_laws,
+    design,
+    design_law,
+    discretize,
+    law_parameters,
+)
 from surge_sil.core.controllers.imc import imc_filter
 from surge_sil.core.controllers.mrc import reference_model
 from surge_sil.core.errors import DesignError, UnknownNameError
 from surge_sil.core.laws import BUILTIN_LAWS, plugin_entries
-from surge_sil.core.plant import plant_transfer_function
+from surge_sil.core.lti import sampled_store, use_sampled_cache
+from surge_sil.core.plant import Plant, plant_transfer_function, sampled_plant
+from surge_sil.core.sampled_cache import SampledCache
+from surge_sil.core.scenarios import exogenous
+from surge_sil.core.simulate import simulate, stepwise_response
 
 OMEGA = np.logspace(-3, 3, 400)
 
@@ -116,12 +128,66 @@ def test_other_discretisations_keep_low_frequency_gain(config, method):
     assert dc_discrete == pytest.approx(ctrl(0.0), rel=1e-6)
 
 
+@pytest.mark.parametrize("preset", ["mrc", "mrc_r", "imc"])
+def test_matched_law_is_the_pole_zero_map_to_rounding(config, preset):
+    """C_d(z) = K·Π(z − e^{zT})·(z + 1)^(n−m) / Π(z − e^{pT}), K matching C(0), evaluated from the roots."""
+    ctrl, dt = design(config.controller(preset), config.plant), 0.005
+    law = discretize(ctrl, dt, "matched").system
+    zeros, poles = ctrl.zeros, ctrl.poles
+    gain = ctrl(0.0) * np.prod(-np.expm1(poles * dt)) / np.prod(-np.expm1(zeros * dt))
+    gain /= 2.0 ** (poles.size - zeros.size)
+    z = np.exp(1j * np.logspace(-3, np.log10(0.9 * np.pi), 60))
+    expected = np.array(
+        [gain * np.prod(x - np.exp(zeros * dt)) * (x + 1) ** (poles.size - zeros.size) for x in z]
+    ) / np.array([np.prod(x - np.exp(poles * dt)) for x in z])
+    realised = np.array(
+        [(law.c @ np.linalg.solve(x * np.eye(law.order) - law.a, law.b) + law.d)[0, 0] for x in z]
+    )
+    assert np.max(np.abs(realised - expected) / np.abs(expected)) <= 1e-11
+
+
 def test_matched_pid_keeps_integral_gain(config):
     spec = config.controller("pid_de")
     law = discretize(design(spec, config.plant), 0.005, "matched").system
     z = np.exp(1j * 1e-4 * 0.005)
     response = (law.c @ np.linalg.solve(z * np.eye(law.order) - law.a, law.b) + law.d)[0, 0]
     assert abs(response) * 1e-4 == pytest.approx(spec.params["ki"], rel=1e-3)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_the_controller_nodes_laws_step_as_the_offline_sampled_simulation(config, tmp_path, method):
+    """ControllerNode.build_law (its sampled cache on: a miss, then a hit) stepped = simulate(sampled)."""
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    context, previous = Context(), sampled_store()
+    rclpy.init(args=[], context=context, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    use_sampled_cache(SampledCache(tmp_path))
+    try:
+        node = ControllerNode(
+            context=context, parameter_overrides=[Parameter("discretization", value=method)]
+        )
+        try:
+            laws = {
+                preset: [node.build_law(preset, "", {}, method) for _ in "ab"]
+                for preset in config.controllers
+            }
+        finally:
+            node.destroy_node()
+    finally:
+        use_sampled_cache(previous)
+        context.try_shutdown()
+    for preset, (miss, hit) in laws.items():
+        for name in ("a", "b", "c", "d"):
+            assert np.array_equal(getattr(miss.system, name), getattr(hit.system, name)), (preset, name)
+        offline = simulate(config, "noise_wave", preset, mode="sampled", seed=3, method=method, duration=2.0)
+        ex = exogenous(config.scenario("noise_wave"), config.plant.dt, [3], offline.t.size)
+        y, u = stepwise_response(Plant(config.plant), hit, ex)
+        assert np.max(np.abs(y - offline.y[0])) <= 1e-11 * np.ptp(y), preset
+        assert np.max(np.abs(u - offline.u[0])) <= 1e-11 * np.ptp(u), preset
 
 
 def test_discrete_step_matches_state_space_and_bumpless_switch(config):
@@ -166,6 +232,23 @@ def test_unstable_closed_loop_is_refused(config):
     """A PID with a huge derivative gain and a fast filter destabilises the loop (checked by its roots)."""
     with pytest.raises(DesignError, match="closed loop is unstable"):
         design_law("pid", {"kp": 1000.0, "ki": 1000.0, "kd": 1000.0, "tf": 0.005}, config.plant)
+
+
+def test_unstable_sampled_loop_is_refused_with_its_radius(config):
+    """A loop stable in continuous time but not at the plant's rate with the method used is refused."""
+    ctrl = design(config.controller("mrc"), config.plant)
+    for rate, method, radius in ((0.5, "tustin", "2.384"), (2.0, "zoh", "1.068")):
+        plant = dataclasses.replace(config.plant, rate_hz=rate)
+        with pytest.raises(DesignError) as unstable:
+            discretize(ctrl, plant.dt, method, plant=sampled_plant(plant))
+        assert str(unstable.value) == (
+            f"mrc: sampled closed loop is unstable at plant.rate_hz {rate:g} Hz with {method} "
+            f"(poles' radius {radius}; stable needs < 1)"
+        )
+    slow = dataclasses.replace(config.plant, rate_hz=2.0)
+    assert discretize(ctrl, slow.dt, "tustin", plant=sampled_plant(slow)).method == "tustin"  # zoh only
+    fast = dataclasses.replace(config.plant, rate_hz=5.0)
+    assert all(discretize(ctrl, fast.dt, m, plant=sampled_plant(fast)) for m in ("tustin", "zoh", "matched"))
 
 
 def test_non_minimum_phase_plant_cannot_be_inverted(config):

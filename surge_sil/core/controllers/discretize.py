@@ -2,21 +2,24 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from surge_sil.core.controllers.base import ContinuousController, DiscreteController
 from surge_sil.core.errors import DesignError, UnknownNameError
 from surge_sil.core.laws import DISCRETIZATION_METHODS
-from surge_sil.core.lti import StateSpace, sample_system, tf2ss
+from surge_sil.core.lti import StateSpace, interconnect, sample_system, tf2ss
 
 METHODS = DISCRETIZATION_METHODS
 _ORIGIN = 1e-12
 
 
-def discretize(ctrl: ContinuousController, dt: float, method: str = "tustin") -> DiscreteController:
-    """Discrete-time law u_k = C_d(e_k) for sample period ``dt``; refuses an unstable result."""
+def discretize(
+    ctrl: ContinuousController, dt: float, method: str = "tustin", *, plant: StateSpace | None = None
+) -> DiscreteController:
+    """Discrete-time law u_k = C_d(e_k) for sample period ``dt``; refuses an unstable result.
+
+    With ``plant`` (the plant sampled at ``dt``) it also refuses a law whose sampled loop is unstable.
+    """
     if method not in METHODS:
         raise UnknownNameError("discretization method", method, METHODS)
     if not dt > 0:
@@ -35,27 +38,43 @@ def discretize(ctrl: ContinuousController, dt: float, method: str = "tustin") ->
             raise DesignError(
                 f"{ctrl.name or ctrl.law}: discrete controller is unstable at dt={dt:g} s ({method})"
             )
+    if plant is not None:
+        _check_sampled_loop(ctrl, system, plant, method)
     return DiscreteController(
         system, law=ctrl.law, method=method, name=ctrl.name, params=ctrl.params, integrator_state=integrator
     )
 
 
+def _check_sampled_loop(ctrl: ContinuousController, law: StateSpace, plant: StateSpace, method: str) -> None:
+    """Refuse a law whose loop with the sampled ``plant`` has a pole on or outside the unit circle."""
+    radius = float(np.max(np.abs(np.linalg.eigvals(interconnect(plant, law).a))))
+    if not radius < 1:
+        raise DesignError(
+            f"{ctrl.name or ctrl.law}: sampled closed loop is unstable at plant.rate_hz {1 / plant.dt:g} Hz "
+            f"with {method} (poles' radius {radius:.4g}; stable needs < 1)"
+        )
+
+
 def _matched(ctrl: ContinuousController, dt: float) -> StateSpace:
     """Matched pole-zero mapping z = e^{sT}; zeros at infinity go to z = −1; gain matched at DC.
 
-    Poles (zeros) at the origin are matched on s^k C(s) against ((z − 1)/T)^k C_d(z) at z = 1.
+    Realised as the Tustin sampling of the law with poles and zeros w = (2/T)·tanh(sT/2), whose image is
+    z = e^{sT} (and w = ∞ is z = −1): the Tustin law's well-conditioned form, where a companion form in z,
+    with poles near z = 1, lost ~1e-8 to rounding. Roots at the origin are matched on s^k C(s) at s = 0.
     """
     zeros, poles = ctrl.zeros, ctrl.poles
-    k = int(np.sum(np.abs(poles) < _ORIGIN) - np.sum(np.abs(zeros) < _ORIGIN))
-    zd = np.concatenate([np.exp(zeros * dt), -np.ones(poles.size - zeros.size)])
-    num_d, den_d = np.real(np.poly(zd)), np.real(np.poly(np.exp(poles * dt)))
-    c_num, c_den, d_num, d_den = ctrl.num, ctrl.den, num_d, den_d
-    for _ in range(abs(k)):  # strip s^k and ((z − 1)/T)^k so both gains are finite at DC
-        if k > 0:
-            c_den, d_den = np.polydiv(c_den, [1.0, 0.0])[0], np.polydiv(d_den, [1.0, -1.0])[0] * dt
-        else:
-            c_num, d_num = np.polydiv(c_num, [1.0, 0.0])[0], np.polydiv(d_num, [1.0, -1.0])[0] * dt
-    gain = (np.polyval(c_num, 0.0) / np.polyval(c_den, 0.0)) / (
-        np.polyval(d_num, 1.0) / np.polyval(d_den, 1.0)
-    )
-    return replace(tf2ss(gain * num_d, den_d), dt=dt)
+    gain = ctrl.num[0] / ctrl.den[0] * np.prod(_dc_ratio(zeros, dt)) / np.prod(_dc_ratio(poles, dt))
+    num, den = np.real(gain * np.poly(_warped(zeros, dt))), np.real(np.poly(_warped(poles, dt)))
+    return sample_system(tf2ss(num, den), dt, "tustin")
+
+
+def _warped(roots: np.ndarray, dt: float) -> np.ndarray:
+    """Roots s mapped to the Tustin plane: w = (2/T)·tanh(sT/2), the w whose Tustin image is z = e^{sT}."""
+    return 2.0 / dt * np.tanh(roots * dt / 2.0)
+
+
+def _dc_ratio(roots: np.ndarray, dt: float) -> np.ndarray:
+    """s/w for each root (1 at the origin): the factor by which (0 − s) differs from (0 − w) at DC."""
+    origin = np.abs(roots) < _ORIGIN
+    half = np.where(origin, 1.0, roots * dt / 2.0)
+    return np.where(origin, 1.0, half / np.tanh(half))
