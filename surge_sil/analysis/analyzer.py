@@ -8,6 +8,7 @@ arrays they need, and labels each run by its recorded scenario/controller metada
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from surge_sil.analysis.outputs import OutputExistsError  # noqa: F401 - re-exported
-from surge_sil.analysis.timing import GAP_MODES, Gap, Timed, TimingError, clean
+from surge_sil.analysis.timing import GAP_FACTOR, GAP_MODES, Gap, Timed, TimingError, clean
 from surge_sil.bags.reader import Bag, MissingTopicError, TruncatedBagWarning, open_bag
 from surge_sil.core.errors import MetricsError, SurgeSilError
 from surge_sil.core.metrics import METRIC_KEYS, compute_metrics
@@ -206,6 +207,33 @@ def _describe_gaps(gaps: list[Gap], topic: str, origin: int, step_time: float) -
     return f"'{topic}' has {len(gaps)} gap(s) in the evaluation window ({shown}{more}; t from its start)"
 
 
+def _uncovered(bag: Bag, topic: str, item: Timed, window_ns: tuple[int, int], origin: int) -> Gap | None:
+    """The end of the window that ``item`` does not reach, as a gap; one that starts late is refused.
+
+    Missing for longer than a gap (``GAP_FACTOR`` periods) counts: before its first message there is
+    nothing to hold, so a late start (or stamps on another clock than the speed's) is a TimingError.
+    """
+    limit = GAP_FACTOR * item.period_ns
+    first, last = int(item.stamps_ns[0]), int(item.stamps_ns[-1])
+
+    def seconds(ns: int) -> str:
+        return f"t = {(ns - origin) / 1e9:.3f} s"
+
+    if first >= window_ns[1] or last <= window_ns[0]:
+        raise TimingError(
+            f"{bag.path}: '{topic}' ({seconds(first)} to {seconds(last)}) does not overlap the evaluation "
+            f"window ({seconds(window_ns[0])} to {seconds(window_ns[1])}, t from the speed's start): are its "
+            "stamps on another clock (header stamps vs log times)?"
+        )
+    if first - window_ns[0] > limit:
+        raise TimingError(
+            f"{bag.path}: '{topic}' starts {(first - window_ns[0]) / 1e9:.3f} s after the evaluation window "
+            f"(first message at {seconds(first)}, t from the speed's start): its values before would be "
+            "invented, whatever --gaps says"
+        )
+    return Gap(last, window_ns[1] - last) if window_ns[1] - last > limit else None
+
+
 def _integrity_notes(bag: Bag, used: set[str]) -> list[str]:
     """What the integrity checks found, one line each (damage skipped, shortfalls against declared counts)."""
     notes = [f"{damage.describe(bag.path)}: skipped (--damaged skip)" for damage in bag.integrity.damage]
@@ -290,6 +318,8 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
         topic: [g for g in item.gaps if g.start_ns < window_ns[1] and g.start_ns + g.length_ns > window_ns[0]]
         for topic, item in ((speed_topic, speed), (command_topic, command))
     }
+    if tail := _uncovered(bag, command_topic, command, window_ns, origin):
+        across[command_topic].append(tail)
     across = {topic: gaps for topic, gaps in across.items() if gaps}
     for topic, item in ((speed_topic, speed), (command_topic, command)):
         outside = [g for g in item.gaps if g not in across.get(topic, [])]
@@ -336,7 +366,10 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
         else np.full(t.size, level)
     )
     d = _hold(timed["d"].stamps_ns, timed["d"].values, grid_ns) if "d" in timed else None
-    _require_finite(bag, t, step_time, window, {speed_topic: y, command_topic: u})
+    checked = {speed_topic: y, command_topic: u}
+    if reference_topic is not None:
+        checked[reference_topic] = r
+    _require_finite(bag, t, step_time, window, checked)
     metrics = compute_metrics(t, y, u, r, window, step_time=step_time)
     recorded = RunMetadata.from_custom_data(bag.custom_data)
     scenario = recorded.scenario or FALLBACK_SCENARIO
@@ -383,14 +416,35 @@ def _require_finite(bag: Bag, t: np.ndarray, step_time: float, window: float, si
 
 
 def analyze_bags(paths: Sequence[Path | str], options: AnalysisOptions) -> list[Run]:
-    """Analyse every bag; rows with the same scenario and label get their bag name appended."""
+    """Analyse every bag, one row each: rows with the same scenario and label get their bag's path appended.
+
+    The path is cut to its last parts that tell the rows apart (``mrc (before/mrc)``); a bag given twice
+    is refused before any work, as is a row that still could not be told apart.
+    """
+    given: dict[str, int] = {}
+    for index, path in enumerate(paths):
+        same = given.setdefault(os.path.realpath(path), index)  # never raises, even on a symlink loop
+        if same != index:
+            raise AnalysisError(f"{path}: the same bag as {paths[same]}, given twice; give each bag once")
     runs = [analyze_bag(path, options) for path in paths]
-    seen: dict[tuple[str, str], int] = {}
+    groups: dict[tuple[str, str], list[Run]] = {}
     for run in runs:
-        seen[(run.scenario, run.label)] = seen.get((run.scenario, run.label), 0) + 1
+        groups.setdefault((run.scenario, run.label), []).append(run)
+    for group in (group for group in groups.values() if len(group) > 1):
+        parts = [Path(os.path.abspath(run.path)).parts for run in group]
+        depth, longest = 1, max(map(len, parts))
+        while depth < longest and len({p[-depth:] for p in parts}) < len(parts):
+            depth += 1
+        for run, part in zip(group, parts, strict=True):
+            run.label = f"{run.label} ({'/'.join(part[-depth:])})"
+    rows: dict[tuple[str, str], Run] = {}
     for run in runs:
-        if seen[(run.scenario, run.label)] > 1:
-            run.label = f"{run.label} ({run.path.name})"
+        other = rows.setdefault((run.scenario, run.label), run)
+        if other is not run:
+            raise AnalysisError(
+                f"{run.path}: its row '{run.label}' ({run.scenario}) is also the label of {other.path}; "
+                "they cannot be told apart in the table"
+            )
     return sorted(runs, key=_study_order(runs))
 
 

@@ -33,7 +33,7 @@ from surge_sil.bags.integrity import (
     open_regular,
     read_regular,
 )
-from surge_sil.bags.mcap_scan import MCAP_MAGIC, McapFile, Truncation
+from surge_sil.bags.mcap_scan import MAX_LOG_TIME, MCAP_MAGIC, McapFile, Truncation
 from surge_sil.interface.codecs import FIXED_LAYOUTS, decode_fixed
 from surge_sil.interface.topics import DEFAULT_FIELDS
 
@@ -450,7 +450,11 @@ class Bag:
             with Reader(self._rosbags_path) as reader:
                 connections = [c for c in reader.connections if c.topic in wanted_topics]
                 for connection, log_time, payload in reader.messages(connections=connections):
+                    if problem := _row_problem(log_time, payload):
+                        raise CorruptBagError(f"{self.path}: topic '{connection.topic}': {problem}")
                     yield connection.topic, log_time, payload
+        except CorruptBagError:
+            raise
         except Exception as error:  # noqa: BLE001 - removed/rewritten since opened, a damaged database
             raise CorruptBagError(f"{self.path}: cannot read bag: {type(error).__name__}: {error}") from None
 
@@ -554,6 +558,15 @@ class Bag:
                 stamps = log_times
             result[key] = Series(info.name, field_path, info.msgtype, stamps, values, log_times)
         return result
+
+
+def _row_problem(log_time: object, payload: object) -> str | None:
+    """What is wrong with a SQLite message row (SQLite stores any type in any column), or None."""
+    if type(log_time) is not int or not -MAX_LOG_TIME - 1 <= log_time <= MAX_LOG_TIME:
+        return f"a message's log time {str(log_time)[:40]!r} is not an int64 ns stamp"
+    if not isinstance(payload, bytes | bytearray | memoryview):
+        return f"a message's data is a {type(payload).__name__}, not bytes"
+    return None
 
 
 def open_bag(path: Path | str, damaged: DamagePolicy = "refuse") -> Bag:

@@ -120,6 +120,9 @@ def _fixed_layouts() -> dict[tuple[str, str], tuple[int, int]]:
 
 #: Message fields ``decode_fixed`` reads without deserializing.
 FIXED_LAYOUTS = _fixed_layouts()
+#: Bytes of each fixed-layout type after its 8-aligned strings (all of it for Float64): Twist/Wrench six
+#: float64; Odometry a PoseWithCovariance (7 + 36) and a TwistWithCovariance (6 + 36).
+_FIXED_BODY_SIZES = {FLOAT64: 8, TWIST_STAMPED: 48, WRENCH_STAMPED: 48, ODOMETRY: 8 * (43 + 42)}
 
 
 def _gather(buffer: np.ndarray, offsets: np.ndarray, dtype: str) -> np.ndarray:
@@ -131,7 +134,10 @@ def _gather(buffer: np.ndarray, offsets: np.ndarray, dtype: str) -> np.ndarray:
 def decode_fixed(
     msgtype: str, field_path: str, payloads: Sequence[bytes], log_times: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Vectorised (stamp ns, value) decode of little-endian CDR payloads; None if the layout is not fixed."""
+    """Vectorised (stamp ns, value) decode of little-endian CDR payloads; None if the layout is not fixed.
+
+    None too when a payload's size is not its type's exact layout: the generic decoder then judges it.
+    """
     layout = FIXED_LAYOUTS.get((msgtype, field_path))
     if layout is None or not payloads:
         return None
@@ -141,8 +147,9 @@ def decode_fixed(
     buffer = np.frombuffer(b"".join(payloads), dtype=np.uint8)
     if lengths.min() < 4 or np.any(buffer[starts] != 0) or np.any(buffer[starts + 1] != 1):
         return None  # not plain little-endian CDR: let the generic deserializer handle it
+    body_size = _FIXED_BODY_SIZES[msgtype]
     if strings < 0:  # no header: value right after the encapsulation, stamp = log time
-        if lengths.min() < 12:
+        if np.any(lengths != 4 + body_size):
             return None
         return log_times, _gather(buffer, starts + 4, "<f8")
     if lengths.min() < 16:
@@ -156,8 +163,8 @@ def decode_fixed(
         if np.any(position + 4 > lengths - 4):
             return None
         position = position + 4 + _gather(buffer, body + position, "<u4").astype(np.int64)
-    position = ((position + 7) & ~7) + value_offset
-    if np.any(position + 8 > lengths - 4):
+    position = (position + 7) & ~7
+    if np.any(position + body_size != lengths - 4):
         return None
     stamps = seconds * NS_PER_S + nanoseconds
-    return stamps, _gather(buffer, body + position, "<f8")
+    return stamps, _gather(buffer, body + position + value_offset, "<f8")

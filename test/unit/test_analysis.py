@@ -233,3 +233,67 @@ def test_figures_drawn_on_two_forks_are_the_figures_drawn_here(bags) -> None:
     paths = [str(path) for path, _ in bags.values()]
     done = subprocess.run([sys.executable, "-c", FIGURES_PROBE, *paths], capture_output=True, text=True)
     assert done.stdout.strip() == "['speed', 'error', 'command', 'disturbance'] True", done.stderr
+
+
+def _labelled_bag(path: Path, level: float) -> Path:
+    """A 2 s bag of controller mrc in scenario noise_wave whose speed settles at ``level``."""
+    stamps = np.arange(400, dtype=np.int64) * 5_000_000
+    speed = level * (1 - np.exp(-np.arange(400) / 40))
+    signals = {"/surge/true_speed": speed, "/surge/thrust_cmd": np.full(400, 10.0)}
+    custom = {"surge_sil.scenario": "noise_wave", "surge_sil.controller": "mrc", "surge_sil.reference": "1"}
+    return write_signal_bag(path, stamps, signals, custom_data=custom)
+
+
+def test_bags_with_the_same_name_and_label_each_get_a_row_told_apart_by_their_path(
+    tmp_path: Path, capsys
+) -> None:
+    before = str(_labelled_bag(tmp_path / "before" / "run", 1.0))
+    after = str(_labelled_bag(tmp_path / "after" / "run", 0.5))
+    assert main(["analyze", before, after, "--format", "json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["noise_wave"]
+    assert sorted(rows) == ["mrc (after/run)", "mrc (before/run)"]
+    assert rows["mrc (before/run)"]["mae"] < rows["mrc (after/run)"]["mae"]
+    assert main(["analyze", before, after, "--format", "csv"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(",")[1] for line in lines[1:]] == ["mrc (before/run)", "mrc (after/run)"]
+    report = tmp_path / "report.html"
+    assert main(["analyze", before, after, "--report", str(report)]) == 0
+    assert "mrc (before/run) " in capsys.readouterr().out
+    page = report.read_text()
+    assert "<td>mrc (before/run)</td>" in page and "<td>mrc (after/run)</td>" in page
+
+
+def test_a_bag_given_twice_is_refused_not_shown_once(tmp_path: Path, capsys) -> None:
+    bag = _labelled_bag(tmp_path / "run", 1.0)
+    assert main(["analyze", str(bag), f"{tmp_path}/./run/"]) == 2
+    err = capsys.readouterr().err
+    assert f"the same bag as {bag}, given twice; give each bag once" in err and err.count("\n") == 1
+    assert main(["analyze", str(bag), str(bag)]) == 2
+    assert "given twice" in capsys.readouterr().err
+    loop = tmp_path / "loop.mcap"
+    loop.symlink_to(loop)  # the check for a bag given twice must not trip over it
+    assert main(["analyze", str(loop), str(bag)]) == 3
+    assert "Too many levels of symbolic links" in capsys.readouterr().err
+
+
+def test_a_label_that_the_path_suffix_would_repeat_is_refused_not_dropped(tmp_path: Path, capsys) -> None:
+    _labelled_bag(tmp_path / "p" / "a", 1.0)
+    _labelled_bag(tmp_path / "p" / "b", 1.0)
+    stamps = np.arange(400, dtype=np.int64) * 5_000_000
+    signals = {"/surge/true_speed": np.ones(400), "/surge/thrust_cmd": np.ones(400)}
+    custom = {
+        "surge_sil.scenario": "noise_wave",
+        "surge_sil.controller": "mrc (b)",
+        "surge_sil.reference": "1",
+    }
+    write_signal_bag(tmp_path / "q" / "c", stamps, signals, custom_data=custom)
+    assert (
+        main(["analyze", str(tmp_path / "p" / "a"), str(tmp_path / "p" / "b"), str(tmp_path / "q" / "c")])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert (
+        f"{tmp_path / 'q' / 'c'}: its row 'mrc (b)' (noise_wave) is also the label of {tmp_path / 'p' / 'b'}"
+        in err
+    )
+    assert "they cannot be told apart in the table" in err and err.count("\n") == 1

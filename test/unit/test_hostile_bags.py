@@ -508,3 +508,100 @@ def test_a_latched_reference_is_held_and_a_lone_disturbance_sample_left_out(tmp_
     assert any("the disturbance is left out" in note for note in lone.warnings)
     two = analyze_bag(_bench_bag(tmp_path / "two", 2, 2), options)  # two samples: cleaned as before
     assert two.metrics == full.metrics and two.d is not None
+
+
+def test_a_payload_of_the_wrong_size_for_its_type_is_a_decode_failure_not_data(
+    tmp_path: Path, capsys
+) -> None:
+    stamps = np.arange(100, dtype=np.int64) * 20_000_000
+    floats = payloads(FLOAT64, stamps, np.linspace(0, 1, 100))
+    twists = payloads("geometry_msgs/msg/TwistStamped", stamps, np.linspace(0, 1, 100))
+    bare_twist = b"\x00\x01\x00\x00" + np.linspace(0.5, 1, 6).tobytes()  # a Twist: no header
+    cases = {
+        "pad4": (FLOAT64, lambda k: floats[k].tobytes()[:4] + b"\x00" * 4 + floats[k].tobytes()[4:]),
+        "trail": (FLOAT64, lambda k: floats[k].tobytes() + b"JUNKJUNK"),
+        "mislabel": ("geometry_msgs/msg/TwistStamped", lambda k: bare_twist),
+        "stamped-trail": ("geometry_msgs/msg/TwistStamped", lambda k: twists[k].tobytes() + b"\x00" * 8),
+    }
+    for name, (msgtype, payload_of) in cases.items():
+        with BagWriter(tmp_path / name) as writer:
+            speed, cmd = writer.add_topic("/speed", msgtype), writer.add_topic("/cmd", FLOAT64)
+            for k in range(100):
+                writer.write(speed, int(stamps[k]), payload_of(k))
+                writer.write(cmd, int(stamps[k]), floats[k].tobytes())
+        for extra in ([], ["--gaps", "interpolate"]):
+            argv = ["analyze", str(tmp_path / name), "--speed-topic", "/speed", "--command-topic", "/cmd"]
+            assert main([*argv, "--reference", "1", *extra]) == ExitCode.CORRUPT_BAG, name
+            err = capsys.readouterr().err
+            assert (
+                f"topic '/speed': message 0 of its batch (log time 0 ns) does not decode as {msgtype}" in err
+            )
+            assert err.count("\n") == 1, name
+
+
+def test_nan_in_the_reference_topic_is_refused_like_nan_in_the_speed(tmp_path: Path, capsys) -> None:
+    stamps = np.arange(100, dtype=np.int64) * 5_000_000
+    reference = np.ones(100)
+    reference[30] = np.nan
+    signals = {
+        "/surge/true_speed": np.ones(100),
+        "/surge/thrust_cmd": np.ones(100),
+        "/surge/reference": reference,
+    }
+    write_signal_bag(tmp_path / "ref", stamps, signals)
+    assert main(["analyze", str(tmp_path / "ref")]) == ExitCode.USAGE
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'ref'}: '/surge/reference' has 1 NaN/inf value(s) in the evaluation window" in err
+    assert "(first at t = 0.150 s)" in err and err.count("\n") == 1
+
+
+def _command_bag(path: Path, command: slice, header_offset_ns: int = 0) -> Path:
+    """20 s of 50 Hz Odometry, header stamps shifted by ``header_offset_ns``; Float64 commands[command]."""
+    stamps = 1_700_000_000 * 10**9 + np.arange(1000, dtype=np.int64) * 20_000_000
+    speed = payloads(ODOMETRY, stamps + header_offset_ns, 2 * (1 - np.exp(-np.arange(1000) / 50)))
+    floats = payloads(FLOAT64, stamps, np.full(1000, 100.0))
+    sent = set(range(1000)[command])
+    with BagWriter(path) as writer:
+        odom, cmd = writer.add_topic("/odom", ODOMETRY), writer.add_topic("/thrust", FLOAT64)
+        for k, stamp in enumerate(stamps.tolist()):
+            writer.write(odom, stamp, speed[k].tobytes())
+            if k in sent:
+                writer.write(cmd, stamp, floats[k].tobytes())
+    return path
+
+
+def test_a_command_that_does_not_cover_the_window_is_refused_not_made_up(tmp_path: Path, capsys) -> None:
+    options = ["--speed-topic", "/odom", "--command-topic", "/thrust", "--reference", "2", "--format", "json"]
+    full = _command_bag(tmp_path / "full", slice(None))
+    assert main(["analyze", str(full), *options]) == 0
+    assert json.loads(capsys.readouterr().out)["bag"]["full"]["u2"] == pytest.approx(100.0**2 * 19.98)
+    half = _command_bag(tmp_path / "half", slice(0, 500))
+    for bag, shown in (
+        (half, "10.000 s from t = 9.980 s"),
+        (_command_bag(tmp_path / "two", slice(0, 2)), "19.960"),
+    ):
+        assert main(["analyze", str(bag), *options]) == ExitCode.TIMING
+        err = capsys.readouterr().err
+        assert f"{bag}: '/thrust' has 1 gap(s) in the evaluation window ({shown}" in err
+        assert "choose how to fill it with --gaps interpolate|hold|split" in err and err.count("\n") == 1
+    assert main(["analyze", str(half), *options, "--gaps", "hold"]) == 0
+    assert "--gaps hold: 10.000 s of command (always held) '/thrust'" in capsys.readouterr().err
+    assert main(["analyze", str(half), *options, "--gaps", "split"]) == 0
+    assert "window cut from 19.98 s to 9.98 s" in capsys.readouterr().err
+    late = _command_bag(tmp_path / "late", slice(500, None))
+    for gaps in ("refuse", "hold", "interpolate", "split"):
+        assert main(["analyze", str(late), *options, "--gaps", gaps]) == ExitCode.TIMING
+        err = capsys.readouterr().err
+        assert (
+            f"{late}: '/thrust' starts 10.000 s after the evaluation window (first message at t = 10.000 s"
+            in err
+        )
+        assert "its values before would be invented, whatever --gaps says" in err and err.count("\n") == 1
+    other_clock = _command_bag(tmp_path / "clock", slice(None), header_offset_ns=-(10**18))
+    for gaps in ("refuse", "hold"):
+        assert main(["analyze", str(other_clock), *options, "--gaps", gaps]) == ExitCode.TIMING
+        err = capsys.readouterr().err
+        assert (
+            "'/thrust' (t = 1000000000.000 s to t = 1000000019.980 s) does not overlap the evaluation" in err
+        )
+        assert "are its stamps on another clock (header stamps vs log times)?" in err

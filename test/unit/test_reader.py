@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
@@ -313,3 +314,53 @@ def test_a_bag_schema_with_a_large_numeric_array_is_still_decoded(tmp_path: Path
     payload = b"\x00\x01\x00\x00" + np.arange(4097, dtype="<f8").tobytes()  # samples 0..4095, then x
     bag = open_bag(_vendor_bag(tmp_path / "v", "float64[4096] samples\nfloat64 x\n", payload))
     np.testing.assert_array_equal(bag.series({"y": ("/vendor/speed", "x")})["y"].values, [4096.0] * 3)
+
+
+def test_a_payload_whose_size_is_not_its_types_layout_is_left_to_the_generic_decoder() -> None:
+    float64 = bytes(STORE.serialize_cdr(T["std_msgs/msg/Float64"](data=2.5), "std_msgs/msg/Float64"))
+    vector = T["geometry_msgs/msg/Vector3"]
+    twist = T["geometry_msgs/msg/Twist"](
+        linear=vector(x=1.0, y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=0.0)
+    )
+    stamped = T["geometry_msgs/msg/TwistStamped"](header=header(3, "base"), twist=twist)
+    odom = bytes(STORE.serialize_cdr(odometry(2), "nav_msgs/msg/Odometry"))
+    cases = {
+        ("std_msgs/msg/Float64", "data"): float64,
+        ("geometry_msgs/msg/TwistStamped", "twist.linear.x"): bytes(
+            STORE.serialize_cdr(stamped, "geometry_msgs/msg/TwistStamped")
+        ),
+        ("nav_msgs/msg/Odometry", "twist.twist.linear.x"): odom,
+    }
+    for (msgtype, field_path), good in cases.items():
+        assert decode_fixed(msgtype, field_path, [good], np.array([0])) is not None, msgtype
+        for bad in (good + b"\x00" * 4, good + b"JUNKJUNK", good[:-8]):
+            assert decode_fixed(msgtype, field_path, [good, bad], np.array([0, 0])) is None, msgtype
+    padded = float64[:4] + b"\x00" * 4 + float64[4:]  # Float64 after 4 stray bytes: 16 B
+    assert decode_fixed("std_msgs/msg/Float64", "data", [padded], np.array([0])) is None
+    bare = bytes(STORE.serialize_cdr(twist, "geometry_msgs/msg/Twist"))  # a Twist labelled TwistStamped
+    assert decode_fixed("geometry_msgs/msg/TwistStamped", "twist.linear.x", [bare], np.array([0])) is None
+
+
+@pytest.mark.parametrize(
+    ("column", "value", "message"),
+    [
+        ("data", "'text'", "topic '/x': a message's data is a str, not bytes"),
+        ("timestamp", "1e300", "topic '/x': a message's log time '1e+300' is not an int64 ns stamp"),
+        ("timestamp", "'abc'", "topic '/x': a message's log time 'abc' is not an int64 ns stamp"),
+    ],
+)
+def test_a_sqlite_row_of_the_wrong_type_is_a_corrupt_bag_not_a_traceback(
+    tmp_path: Path, column: str, value: str, message: str
+) -> None:
+    import sqlite3
+
+    with Writer(tmp_path / "sq", version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connection = writer.add_connection("/x", "std_msgs/msg/Float64", typestore=STORE)
+        for index in range(5):
+            payload = STORE.serialize_cdr(T["std_msgs/msg/Float64"](data=index), "std_msgs/msg/Float64")
+            writer.write(connection, 10 + index, payload)
+    with sqlite3.connect(tmp_path / "sq" / "sq.db3") as database:  # SQLite stores any type in any column
+        database.execute(f"UPDATE messages SET {column} = {value} WHERE id = 3")
+    expected = f"{tmp_path / 'sq'}: {message}"
+    with pytest.raises(CorruptBagError, match=f"^{re.escape(expected)}$"):
+        open_bag(tmp_path / "sq").series({"u": ("/x", None)})
