@@ -274,13 +274,14 @@ class ControllerIO:
 
     def _subscribe(self, kind: str, topic: str, check: Any, deliver: Callable[[int, float], None]) -> Any:
         node = self.node
+        shown = node.resolve_topic_name(topic)  # as remapped: the name the user gave it
         if kind == "twist":
 
             def on_twist(payload: bytes) -> None:
                 frame = cdr_frame_id(payload)
                 if self.frame_id and frame != self.frame_id:
                     check.drop("frame_id")
-                    self.supervisor.last_error = f"{topic}: frame_id '{frame}' != '{self.frame_id}'"
+                    self.supervisor.last_error = f"{shown}: frame_id '{frame}' != '{self.frame_id}'"
                     return
                 deliver(*StampedCodec.decode(payload))
 
@@ -291,7 +292,7 @@ class ControllerIO:
                 if self.frame_id and message.child_frame_id != self.frame_id:
                     check.drop("frame_id")
                     self.supervisor.last_error = (
-                        f"{topic}: child_frame_id '{message.child_frame_id}' != '{self.frame_id}'"
+                        f"{shown}: child_frame_id '{message.child_frame_id}' != '{self.frame_id}'"
                     )
                     return
                 stamp = message.header.stamp

@@ -335,6 +335,23 @@ def test_an_unconfigured_controller_refuses_a_value_configure_would_refuse(
         node.destroy_node()
 
 
+def test_a_dropped_inputs_reason_names_the_topic_as_remapped(context: Context) -> None:
+    """The status named /surge/reference when the setpoint came on /surge/speed_setpoint."""
+    from surge_sil.interface import StampedCodec
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    remap = ["--ros-args", "-r", "/surge/reference:=/surge/speed_setpoint"]
+    overrides = [Parameter("sync", value="latest"), Parameter("expected_subscribers", value=0)]
+    node = ControllerNode(context=context, cli_args=remap, parameter_overrides=overrides)
+    try:
+        node.on_deadline(time.monotonic_ns())  # the inputs' gate opens at once
+        [setpoint] = [s for s in node.subscriptions if s.topic_name == "/surge/speed_setpoint"]
+        setpoint.callback(StampedCodec("odom").encode(0, 0.5))
+        assert node.io.supervisor.last_error == "/surge/speed_setpoint: frame_id 'odom' != 'base_link'"
+    finally:
+        node.destroy_node()
+
+
 def test_the_rov_dropin_file_opens_the_inputs_without_a_reader_of_the_command(context: Context) -> None:
     """On a robot nothing need read the command before the DVL counts (lockstep's readiness gate is off)."""
     from surge_sil.nodes.controller_node import ControllerNode
