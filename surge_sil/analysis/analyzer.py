@@ -34,6 +34,9 @@ from surge_sil.interface import (
 from surge_sil.interface.metadata import parse_number
 from surge_sil.interface.ranges import out_of_range
 
+#: The metrics of the command alone: unknown when its stamps do not cover the window's start.
+COMMAND_METRICS = ("u2", "du2")
+
 __all__ = [
     "AnalysisError",
     "AnalysisOptions",
@@ -207,11 +210,14 @@ def _describe_gaps(gaps: list[Gap], topic: str, origin: int, step_time: float) -
     return f"'{topic}' has {len(gaps)} gap(s) in the evaluation window ({shown}{more}; t from its start)"
 
 
-def _uncovered(bag: Bag, topic: str, item: Timed, window_ns: tuple[int, int], origin: int) -> Gap | None:
-    """The end of the window that ``item`` does not reach, as a gap; one that starts late is refused.
+def _uncovered(
+    bag: Bag, topic: str, item: Timed, window_ns: tuple[int, int], origin: int
+) -> tuple[Gap | None, str | None]:
+    """(the end of the window ``item`` does not reach, as a gap; why its values are unknown in the window).
 
-    Missing for longer than a gap (``GAP_FACTOR`` periods) counts: before its first message there is
-    nothing to hold, so a late start (or stamps on another clock than the speed's) is a TimingError.
+    Missing for longer than a gap (``GAP_FACTOR`` periods) counts. Before its first message there is
+    nothing to hold, so with a late start, or stamps on another clock than the speed's (a controller
+    stamping the wall clock beside a sim-time plant), the command's metrics are not computed at all.
     """
     limit = GAP_FACTOR * item.period_ns
     first, last = int(item.stamps_ns[0]), int(item.stamps_ns[-1])
@@ -220,18 +226,18 @@ def _uncovered(bag: Bag, topic: str, item: Timed, window_ns: tuple[int, int], or
         return f"t = {(ns - origin) / 1e9:.3f} s"
 
     if first >= window_ns[1] or last <= window_ns[0]:
-        raise TimingError(
+        return None, (
             f"{bag.path}: '{topic}' ({seconds(first)} to {seconds(last)}) does not overlap the evaluation "
-            f"window ({seconds(window_ns[0])} to {seconds(window_ns[1])}, t from the speed's start): are its "
-            "stamps on another clock (header stamps vs log times)?"
+            f"window ({seconds(window_ns[0])} to {seconds(window_ns[1])}, t from the speed's start; are its "
+            f"stamps on another clock?): {', '.join(COMMAND_METRICS)} not computed"
         )
     if first - window_ns[0] > limit:
-        raise TimingError(
+        return None, (
             f"{bag.path}: '{topic}' starts {(first - window_ns[0]) / 1e9:.3f} s after the evaluation window "
-            f"(first message at {seconds(first)}, t from the speed's start): its values before would be "
-            "invented, whatever --gaps says"
+            f"(first message at {seconds(first)}, t from the speed's start): its values before are unknown, "
+            f"so {', '.join(COMMAND_METRICS)} are not computed"
         )
-    return Gap(last, window_ns[1] - last) if window_ns[1] - last > limit else None
+    return (Gap(last, window_ns[1] - last) if window_ns[1] - last > limit else None), None
 
 
 def _integrity_notes(bag: Bag, used: set[str]) -> list[str]:
@@ -318,8 +324,12 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
         topic: [g for g in item.gaps if g.start_ns < window_ns[1] and g.start_ns + g.length_ns > window_ns[0]]
         for topic, item in ((speed_topic, speed), (command_topic, command))
     }
-    if tail := _uncovered(bag, command_topic, command, window_ns, origin):
+    tail, unknown = _uncovered(bag, command_topic, command, window_ns, origin)
+    if tail is not None:
         across[command_topic].append(tail)
+    if unknown is not None:
+        notes.append(unknown)
+        across[command_topic] = []  # no value of it is used
     across = {topic: gaps for topic, gaps in across.items() if gaps}
     for topic, item in ((speed_topic, speed), (command_topic, command)):
         outside = [g for g in item.gaps if g not in across.get(topic, [])]
@@ -359,18 +369,20 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
                 f"filled by {how if topic == speed_topic else 'holding the last value'} "
                 f"({int(inside.sum()) if topic == speed_topic else 'n/a'} grid samples invented)"
             )
-    u = _hold(command.stamps_ns, command.values, grid_ns)
+    u = _hold(command.stamps_ns, command.values, grid_ns) if unknown is None else np.full(t.size, np.nan)
     r = (
         _hold(timed["r"].stamps_ns, timed["r"].values, grid_ns, before=float(timed["r"].values[0]))
         if "r" in timed
         else np.full(t.size, level)
     )
     d = _hold(timed["d"].stamps_ns, timed["d"].values, grid_ns) if "d" in timed else None
-    checked = {speed_topic: y, command_topic: u}
+    checked = {speed_topic: y} if unknown is not None else {speed_topic: y, command_topic: u}
     if reference_topic is not None:
         checked[reference_topic] = r
     _require_finite(bag, t, step_time, window, checked)
-    metrics = compute_metrics(t, y, u, r, window, step_time=step_time)
+    metrics = compute_metrics(t, y, np.zeros(t.size) if unknown else u, r, window, step_time=step_time)
+    if unknown is not None:  # the speed's metrics stand; the command's are unknown, not 0
+        metrics = {**metrics, **dict.fromkeys(COMMAND_METRICS, math.nan)}
     recorded = RunMetadata.from_custom_data(bag.custom_data)
     scenario = recorded.scenario or FALLBACK_SCENARIO
     label = recorded.controller or bag.name

@@ -570,7 +570,9 @@ def _command_bag(path: Path, command: slice, header_offset_ns: int = 0) -> Path:
     return path
 
 
-def test_a_command_that_does_not_cover_the_window_is_refused_not_made_up(tmp_path: Path, capsys) -> None:
+def test_a_command_that_does_not_cover_the_window_is_a_gap_or_unknown_never_made_up(
+    tmp_path: Path, capsys
+) -> None:
     options = ["--speed-topic", "/odom", "--command-topic", "/thrust", "--reference", "2", "--format", "json"]
     full = _command_bag(tmp_path / "full", slice(None))
     assert main(["analyze", str(full), *options]) == 0
@@ -588,20 +590,18 @@ def test_a_command_that_does_not_cover_the_window_is_refused_not_made_up(tmp_pat
     assert "--gaps hold: 10.000 s of command (always held) '/thrust'" in capsys.readouterr().err
     assert main(["analyze", str(half), *options, "--gaps", "split"]) == 0
     assert "window cut from 19.98 s to 9.98 s" in capsys.readouterr().err
+    # before its first message the command is unknown: u2 and du2 are NaN (null), with the reason; the
+    # speed's metrics stand (a controller stamping the wall clock beside a sim-time plant, in real time)
     late = _command_bag(tmp_path / "late", slice(500, None))
-    for gaps in ("refuse", "hold", "interpolate", "split"):
-        assert main(["analyze", str(late), *options, "--gaps", gaps]) == ExitCode.TIMING
-        err = capsys.readouterr().err
-        assert (
-            f"{late}: '/thrust' starts 10.000 s after the evaluation window (first message at t = 10.000 s"
-            in err
-        )
-        assert "its values before would be invented, whatever --gaps says" in err and err.count("\n") == 1
     other_clock = _command_bag(tmp_path / "clock", slice(None), header_offset_ns=-(10**18))
-    for gaps in ("refuse", "hold"):
-        assert main(["analyze", str(other_clock), *options, "--gaps", gaps]) == ExitCode.TIMING
-        err = capsys.readouterr().err
-        assert (
-            "'/thrust' (t = 1000000000.000 s to t = 1000000019.980 s) does not overlap the evaluation" in err
-        )
-        assert "are its stamps on another clock (header stamps vs log times)?" in err
+    for bag, reason in (
+        (late, "'/thrust' starts 10.000 s after the evaluation window (first message at t = 10.000 s"),
+        (other_clock, "'/thrust' (t = 1000000000.000 s to t = 1000000019.980 s) does not overlap the"),
+    ):
+        for gaps in ("refuse", "hold"):
+            assert main(["analyze", str(bag), *options, "--gaps", gaps]) == 0
+            captured = capsys.readouterr()
+            metrics = json.loads(captured.out)["bag"][bag.name]
+            assert metrics["u2"] is None and metrics["du2"] is None
+            assert metrics["rms"] > 0
+            assert f"{bag}: {reason}" in captured.err and "u2, du2" in captured.err
