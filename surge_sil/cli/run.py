@@ -244,13 +244,6 @@ def _run_all(args: argparse.Namespace, server: ForkServer | None) -> int:
         check_outside_readers(spec)
     for spec in specs:
         check_new_bag(spec.bag)
-    window = config.scenario(args.scenario).window
-    if args.duration is not None and args.duration < window and RECORDER_NODE not in args.no_node:
-        print(
-            f"surge-sil run: note: the metrics cover the {args.duration:g} s run, not the scenario's "
-            f"{window:g} s window (--duration)",
-            file=sys.stderr,
-        )
     results: dict[str, dict[str, Any]] = {args.scenario: {}}
     timing: dict[str, dict[str, Any]] = {}
     # The first run counts from this process's start (interpreter and imports included), the others
@@ -262,6 +255,13 @@ def _run_all(args: argparse.Namespace, server: ForkServer | None) -> int:
         results[args.scenario][spec.controller] = outcome.metrics
         timing[spec.controller] = outcome.timing()
         print(_timing_line(outcome), file=sys.stderr)
+    window = config.scenario(args.scenario).window
+    if args.duration is not None and args.duration < window and RECORDER_NODE not in args.no_node:
+        print(
+            f"surge-sil run: note: the metrics cover the {args.duration:g} s run, not the scenario's "
+            f"{window:g} s window (--duration)",
+            file=sys.stderr,
+        )
     if args.format == "json":  # the timing of each run beside the metrics (a machine wants both)
         print(to_json({**results, TIMING_KEY: timing}))
     elif RECORDER_NODE in args.no_node:  # no bag, no metrics: an empty table would look like a failure

@@ -143,6 +143,8 @@ MODE_OPTIONS: dict[str, dict[str, object]] = {
 def _check_mode(args: argparse.Namespace, config: SilConfig) -> None:
     """One of --method, --evaluate, --retune, and no option of another: an ignored option misleads."""
     chosen = [mode for mode in MODE_OPTIONS if getattr(args, mode[2:]) is not None]
+    if not chosen:
+        raise TuningError(f"give --method ({', '.join(METHODS)}), --evaluate PRESET or --retune mrc")
     if len(chosen) > 1:
         raise TuningError(f"{' and '.join(chosen)}: give one of --method, --evaluate, --retune")
     for mode, options in MODE_OPTIONS.items():
@@ -163,14 +165,12 @@ def _check_mode(args: argparse.Namespace, config: SilConfig) -> None:
 def run(args: argparse.Namespace) -> int:
     """Dispatch to tuning, evaluation or retuning."""
     config = load_from_args(args)
-    _check_mode(args, config)
     settings = settings_from_args(args, config)
+    _check_mode(args, config)
     if args.evaluate is not None:
         return run_evaluate(args, config, settings)
     if args.retune is not None:
         return run_retune(args, config, settings)
-    if args.method is None:
-        raise TuningError(f"give --method ({', '.join(METHODS)}), --evaluate PRESET or --retune mrc")
     if args.method not in METHODS:
         raise TuningNameError("tuning method", args.method, METHODS)
     refuse_existing(args.out, args.force)

@@ -545,7 +545,7 @@ def test_a_run_shorter_than_its_scenarios_window_says_the_metrics_cover_the_run(
         *("run", "--scenario", "nominal", "--duration", "1", "--bag", str(tmp_path / "bag")), env=ros_env
     )
     assert result.returncode == 0, result.stderr
-    assert result.stderr.splitlines()[0] == (
+    assert result.stderr.splitlines()[-1] == (  # after the run: a run that fails says only why
         "surge-sil run: note: the metrics cover the 1 s run, not the scenario's 8 s window (--duration)"
     )
 
