@@ -55,6 +55,8 @@ __all__ = [
 ]
 
 SQLITE_MAGIC = b"SQLite format 3\x00"
+#: The first bytes of a zstd frame (a rosbag2 file compressed whole, compression_mode FILE).
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
 BATCH_MESSAGES = 65536  # decode in batches so a one-hour bag never holds all payloads at once
 #: A bag's own ros2msg schema reaches rosbags, which generates decoder code per element of a fixed array of
 #: strings or messages (20,000 one-byte structs: 4.6 s, 262 MB; 5e7: 10 GB). Real types are far below these.
@@ -230,6 +232,12 @@ def _storage_of(path: Path) -> str:
         return "mcap"
     if head == SQLITE_MAGIC:
         return "sqlite3"
+    if head.startswith(ZSTD_MAGIC):  # rosbag2's compression_mode FILE: each file compressed whole
+        raise NotABagError(
+            f"{path}: listed in metadata.yaml, a whole file compressed with zstd (rosbag2's compression "
+            f"mode FILE), which is not read: decompress it beside itself (zstd -d {path.name}), and the "
+            "decompressed file is read in its place"
+        )
     raise NotABagError(f"{path}: listed in metadata.yaml, but neither an MCAP nor a SQLite file")
 
 
@@ -242,6 +250,8 @@ def _listed_mcaps(path: Path, names: list[str], mcaps: set[Path]) -> list[Path]:
     ordered = []
     for name in names:
         listed = path / name
+        if name.endswith(".zstd") and path / name[: -len(".zstd")] in mcaps:
+            continue  # a whole-file-compressed MCAP already decompressed beside itself: that one is read
         if listed in mcaps or (
             not name.endswith(".mcap") and os.path.lexists(listed) and _storage_of(listed) == "mcap"
         ):
@@ -395,8 +405,21 @@ class Bag:
         except Exception as error:  # noqa: BLE001 - ReaderError, sqlite3.DatabaseError, ...: not readable
             raise NotABagError(f"{path}: cannot read bag: {type(error).__name__}: {error}") from None
         self._rosbags_path = path
+        self._note_unread_write_ahead_logs(path)
         if not self.message_count:
             raise EmptyBagError(f"{self.path}: the bag holds no messages")
+
+    def _note_unread_write_ahead_logs(self, path: Path) -> None:
+        """Say so when a database has a write-ahead log: rosbags opens it immutable and never reads it."""
+        for database in sorted(path.glob("*.db3")) if path.is_dir() else [path]:
+            wal = database.with_name(database.name + "-wal")
+            size = wal.stat().st_size if wal.is_file() else 0
+            if size:
+                self.notes.append(
+                    f"{database}: its write-ahead log {wal.name} ({size} bytes) is not read, so the messages "
+                    f"written last may be missing; on a copy, sqlite3 {database.name} 'PRAGMA "
+                    "wal_checkpoint(TRUNCATE)' folds them into the database"
+                )
 
     # --- properties ------------------------------------------------------------------------------
     @property

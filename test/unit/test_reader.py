@@ -364,3 +364,52 @@ def test_a_sqlite_row_of_the_wrong_type_is_a_corrupt_bag_not_a_traceback(
     expected = f"{tmp_path / 'sq'}: {message}"
     with pytest.raises(CorruptBagError, match=f"^{re.escape(expected)}$"):
         open_bag(tmp_path / "sq").series({"u": ("/x", None)})
+
+
+def test_a_database_with_an_unread_write_ahead_log_says_messages_may_be_missing(tmp_path: Path) -> None:
+    """A .db3 is opened immutable: rows still in its -wal (rosbag2's resilient preset) went unseen, unsaid."""
+    import sqlite3
+
+    with Writer(tmp_path / "sq", version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connection = writer.add_connection("/x", "std_msgs/msg/Float64", typestore=STORE)
+        for index in range(5):
+            payload = STORE.serialize_cdr(T["std_msgs/msg/Float64"](data=index), "std_msgs/msg/Float64")
+            writer.write(connection, 10 + index, payload)
+    database = tmp_path / "sq" / "sq.db3"
+    assert open_bag(tmp_path / "sq").notes == []
+    recorder = sqlite3.connect(database)  # a recorder still writing, or killed: its WAL not checkpointed
+    try:
+        recorder.execute("PRAGMA journal_mode=WAL")
+        recorder.execute("PRAGMA wal_autocheckpoint=0")
+        copy = "SELECT topic_id, timestamp + 100, data FROM messages"
+        recorder.execute(f"INSERT INTO messages (topic_id, timestamp, data) {copy}")
+        recorder.commit()
+        assert (tmp_path / "sq" / "sq.db3-wal").stat().st_size > 0
+        bag = open_bag(tmp_path / "sq")
+        assert bag.topics["/x"].count == 5  # the five in the WAL are not read
+        [note] = bag.notes
+        assert note.startswith(f"{database}: its write-ahead log sq.db3-wal (") and "may be missing" in note
+    finally:
+        recorder.close()
+
+
+def test_a_whole_file_compressed_bag_says_how_to_read_it_and_is_read_once_decompressed(
+    tmp_path: Path,
+) -> None:
+    """rosbag2's compression_mode FILE: the message said 'neither an MCAP nor a SQLite file'."""
+    import zstandard
+
+    stamps = np.arange(200, dtype=np.int64) * 5_000_000
+    bag = write_signal_bag(
+        tmp_path / "fz", stamps, {"/surge/true_speed": np.arange(200.0)}, compression="none"
+    )
+    plain = bag / "fz.mcap"
+    (bag / "fz.mcap.zstd").write_bytes(zstandard.ZstdCompressor().compress(plain.read_bytes()))
+    plain.unlink()
+    metadata = bag / "metadata.yaml"
+    metadata.write_text(metadata.read_text().replace("- fz.mcap\n", "- fz.mcap.zstd\n"))
+    with pytest.raises(NotABagError, match=r"fz.mcap.zstd: listed in metadata.yaml, a whole file compressed"):
+        open_bag(bag)
+    plain.write_bytes(zstandard.ZstdDecompressor().decompress((bag / "fz.mcap.zstd").read_bytes()))  # zstd -d
+    series = open_bag(bag).series({"y": ("/surge/true_speed", None)})["y"]
+    np.testing.assert_array_equal(series.values, np.arange(200.0))
