@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cache
@@ -19,7 +18,7 @@ import numpy as np
 
 from surge_sil.analysis.outputs import OutputExistsError  # noqa: F401 - re-exported
 from surge_sil.analysis.timing import GAP_FACTOR, GAP_MODES, Gap, Timed, TimingError, clean
-from surge_sil.bags.reader import Bag, MissingTopicError, TruncatedBagWarning, open_bag
+from surge_sil.bags.reader import Bag, MissingTopicError, open_bag_with_notes
 from surge_sil.core.errors import MetricsError, SurgeSilError
 from surge_sil.core.metrics import METRIC_KEYS, compute_metrics
 from surge_sil.errors import ExitCode
@@ -273,10 +272,7 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
         raise AnalysisError(f"--gaps must be one of {', '.join(GAP_MODES)}, got '{options.gaps}'")
     if not (math.isfinite(options.step_time) and options.step_time >= 0):  # the grid divides by it
         raise AnalysisError(f"--step-time must be a finite number of seconds >= 0, got {options.step_time:g}")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", TruncatedBagWarning)
-        bag = open_bag(path, damaged=options.damaged)
-    notes = list(bag.notes) + [str(w.message) for w in caught if issubclass(w.category, TruncatedBagWarning)]
+    bag, notes = open_bag_with_notes(path, damaged=options.damaged)
     speed_topic = _speed_topic(bag, options)
     command_topic = options.command_topic or TOPIC_THRUST_CMD
     level, reference_topic, reference_source = _reference_plan(bag, options)

@@ -52,6 +52,7 @@ __all__ = [
     "Truncation",
     "decode_fixed",
     "open_bag",
+    "open_bag_with_notes",
 ]
 
 SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -595,3 +596,12 @@ def _row_problem(log_time: object, payload: object) -> str | None:
 def open_bag(path: Path | str, damaged: DamagePolicy = "refuse") -> Bag:
     """Open a rosbag2 directory or a bare .mcap file (salvaging a cut-short one, with a warning)."""
     return Bag(path, damaged)
+
+
+def open_bag_with_notes(path: Path | str, damaged: DamagePolicy = "refuse") -> tuple[Bag, list[str]]:
+    """``open_bag``, and what its reader has to say as lines: its notes, then a truncation's warning."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TruncatedBagWarning)
+        bag = open_bag(path, damaged)
+    said = [str(w.message) for w in caught if issubclass(w.category, TruncatedBagWarning)]
+    return bag, [*bag.notes, *said]

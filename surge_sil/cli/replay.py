@@ -7,7 +7,7 @@ import math
 import sys
 from pathlib import Path
 
-from surge_sil.bags.reader import open_bag
+from surge_sil.bags.reader import open_bag_with_notes
 from surge_sil.cli.arguments import add_format_argument, changed_options
 from surge_sil.errors import ExitCode, exit_code_epilog
 from surge_sil.interface import TOPIC_CLOCK
@@ -145,7 +145,9 @@ def run_replay(args: argparse.Namespace) -> int:
     from surge_sil.nodes.replay_node import ReplayNode
     from surge_sil.nodes.spinning import stop_requests
 
-    bag = open_bag(args.bag)
+    bag, notes = open_bag_with_notes(args.bag)
+    for note in notes:
+        print(f"surge-sil replay: warning: {note}", file=sys.stderr)
     options = PlaybackOptions(args.rate, args.loop, args.start_offset, tuple(args.topics), args.clock)
     options.validate(bag)
     with stop_requests() as stops:  # the loop stops before its next publish; then the context ends

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from surge_sil.bags.errors import CorruptBagError
-from surge_sil.bags.reader import Bag, open_bag
+from surge_sil.bags.reader import Bag, open_bag_with_notes
 from surge_sil.bags.writer import BagWriter
 from surge_sil.core.config import default_config_files, load_config
 from surge_sil.core.controllers import validate_designs
@@ -120,7 +120,9 @@ def run_regression(args: argparse.Namespace) -> int:
     config = load_config(config_files)
     validate_designs(config)
     spec = config.controller(args.controller)  # unknown preset: clear error, no process
-    bag = open_bag(args.bag)
+    bag, notes = open_bag_with_notes(args.bag)
+    for note in notes:
+        print(f"surge-sil replay: warning: {note}", file=sys.stderr)
     inputs = _inputs_by_stamp(bag)
     recorded = bag.series({"u": (COMMAND_TOPIC, None)})["u"]
     recorded_run = RunMetadata.from_custom_data(bag.custom_data)

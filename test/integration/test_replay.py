@@ -226,3 +226,16 @@ def test_replay_node_executable_with_ros_parameters_and_remapping(
     )
     assert result.returncode == 0, result.stderr
     assert raw_messages(out)["/surge/other_cmd"] == raw_messages(source_bag)["/surge/thrust_cmd"]
+
+
+def test_a_cut_short_bag_is_replayed_with_a_warning_line_not_a_python_warning(
+    source_bag: Path, tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """The reader's TruncatedBagWarning came out raw (``…/reader.py:561: TruncatedBagWarning: …``)."""
+    [data] = source_bag.glob("*.mcap")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data.read_bytes()[: data.stat().st_size * 2 // 3])
+    result = run_surge_sil("replay", str(cut), "--rate", "100", "--delay", "0.1", env=ros_env)
+    assert result.returncode == 0, result.stderr
+    assert "TruncatedBagWarning" not in result.stderr
+    assert result.stderr.startswith(f"surge-sil replay: warning: {cut}: MCAP file cut short"), result.stderr
