@@ -210,13 +210,14 @@ def _describe_gaps(gaps: list[Gap], topic: str, origin: int, step_time: float) -
 
 
 def _uncovered(
-    bag: Bag, topic: str, item: Timed, window_ns: tuple[int, int], origin: int
+    bag: Bag, topic: str, item: Timed, window_ns: tuple[int, int], origin: int, notes: list[str]
 ) -> tuple[Gap | None, str | None]:
     """(the end of the window ``item`` does not reach, as a gap; why its values are unknown in the window).
 
     Missing for longer than a gap (``GAP_FACTOR`` periods) counts. Before its first message there is
     nothing to hold, so with a late start, or stamps on another clock than the speed's (a controller
-    stamping the wall clock beside a sim-time plant), the command's metrics are not computed at all.
+    stamping the wall clock beside a sim-time plant), the command's metrics are not computed at all;
+    except a late start in a real-time SIL bag, whose plant applied 0 N until the first command came.
     """
     limit = GAP_FACTOR * item.period_ns
     first, last = int(item.stamps_ns[0]), int(item.stamps_ns[-1])
@@ -230,13 +231,23 @@ def _uncovered(
             f"window ({seconds(window_ns[0])} to {seconds(window_ns[1])}, t from the speed's start; are its "
             f"stamps on another clock?): {', '.join(COMMAND_METRICS)} not computed"
         )
-    if first - window_ns[0] > limit:
+    if first - window_ns[0] > limit and _zero_before_first_command(bag):
+        notes.append(
+            f"{bag.path}: '{topic}' starts {(first - window_ns[0]) / 1e9:.3f} s after the evaluation window: "
+            "0 N before its first message, as this real-time run's plant applied"
+        )
+    elif first - window_ns[0] > limit:
         return None, (
             f"{bag.path}: '{topic}' starts {(first - window_ns[0]) / 1e9:.3f} s after the evaluation window "
             f"(first message at {seconds(first)}, t from the speed's start): its values before are unknown, "
             f"so {', '.join(COMMAND_METRICS)} are not computed"
         )
     return (Gap(last, window_ns[1] - last) if window_ns[1] - last > limit else None), None
+
+
+def _zero_before_first_command(bag: Bag) -> bool:
+    """Whether the bag says its plant held 0 N until the first command: a real-time run of this bench."""
+    return RunMetadata.from_custom_data(bag.custom_data).mode == "realtime"
 
 
 def _integrity_notes(bag: Bag, used: set[str]) -> list[str]:
@@ -320,7 +331,7 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
         topic: [g for g in item.gaps if g.start_ns < window_ns[1] and g.start_ns + g.length_ns > window_ns[0]]
         for topic, item in ((speed_topic, speed), (command_topic, command))
     }
-    tail, unknown = _uncovered(bag, command_topic, command, window_ns, origin)
+    tail, unknown = _uncovered(bag, command_topic, command, window_ns, origin, notes)
     if tail is not None:
         across[command_topic].append(tail)
     if unknown is not None:

@@ -555,13 +555,15 @@ def test_nan_in_the_reference_topic_is_refused_like_nan_in_the_speed(tmp_path: P
     assert "(first at t = 0.150 s)" in err and err.count("\n") == 1
 
 
-def _command_bag(path: Path, command: slice, header_offset_ns: int = 0) -> Path:
+def _command_bag(
+    path: Path, command: slice, header_offset_ns: int = 0, custom_data: dict[str, str] | None = None
+) -> Path:
     """20 s of 50 Hz Odometry, header stamps shifted by ``header_offset_ns``; Float64 commands[command]."""
     stamps = 1_700_000_000 * 10**9 + np.arange(1000, dtype=np.int64) * 20_000_000
     speed = payloads(ODOMETRY, stamps + header_offset_ns, 2 * (1 - np.exp(-np.arange(1000) / 50)))
     floats = payloads(FLOAT64, stamps, np.full(1000, 100.0))
     sent = set(range(1000)[command])
-    with BagWriter(path) as writer:
+    with BagWriter(path, custom_data=custom_data) as writer:
         odom, cmd = writer.add_topic("/odom", ODOMETRY), writer.add_topic("/thrust", FLOAT64)
         for k, stamp in enumerate(stamps.tolist()):
             writer.write(odom, stamp, speed[k].tobytes())
@@ -605,3 +607,21 @@ def test_a_command_that_does_not_cover_the_window_is_a_gap_or_unknown_never_made
             assert metrics["u2"] is None and metrics["du2"] is None
             assert metrics["rms"] > 0
             assert f"{bag}: {reason}" in captured.err and "u2, du2" in captured.err
+
+
+def test_a_late_first_command_in_a_real_time_sil_bag_is_zero_before_it_as_its_plant_applied(
+    tmp_path: Path, capsys
+) -> None:
+    """A real-time plant holds 0 N until the first command: u2 and du2 stand, with a note.
+
+    On a loaded host the first command of a real-time run can come more than 5 periods after t = 0.
+    """
+    options = ["--speed-topic", "/odom", "--command-topic", "/thrust", "--reference", "2", "--format", "json"]
+    realtime = {"surge_sil.mode": "realtime"}
+    late = _command_bag(tmp_path / "late", slice(10, None), custom_data=realtime)
+    assert main(["analyze", str(late), *options]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["bag"]["late"]["u2"] == pytest.approx(100.0**2 * (19.98 - 0.19))
+    assert (
+        "'/thrust' starts 0.200 s after the evaluation window: 0 N before its first message" in captured.err
+    )
