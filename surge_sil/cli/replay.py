@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -115,9 +116,10 @@ def _ros_arguments(remaps: list[str]) -> list[str]:
 
 #: Options of plain playback (against their defaults) and of the regression: each refused in the other mode.
 PLAYBACK_DEFAULTS = {
-    "rate": 1.0, "loop": False, "start_offset": 0.0, "topics": (), "remap": [], "clock": False,
+    **{field.name: field.default for field in dataclasses.fields(PlaybackOptions)},
+    "remap": [],
     "delay": DEFAULT_DELAY_S,
-}  # fmt: skip
+}
 REGRESSION_DEFAULTS = {"discretization": None, "tolerance": None, "timeout": TIMEOUT_S, "config": None}
 
 
