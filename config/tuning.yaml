@@ -1,6 +1,7 @@
 # Metaheuristic PID tuning and the MRC-R* retune (`surge-sil tune`), paper §IV.
-# ROS 2 parameter-file format; `tune --weights FILE` merges a file of the same shape over this one
-# key by key (e.g. only tuning.weights.du2).
+# ROS 2 parameter-file format; `tune --params-file FILE` (or `--weights FILE`, the same) merges a file of
+# the same shape over this one key by key (e.g. only tuning.weights.du2); `tune --config-dir DIR` reads
+# DIR/tuning.yaml in its place.
 #
 # J(θ) = Σ_s [ w_itae·ITAE_s + w_iae·IAE_s + w_u2·∫u_s² dt + w_du2·∫(du_s/dt)² dt
 #              + ρ·max(0, OS_s − OS_ref)² ]   over θ = [Kp, Ki, Kd, Tf] within the bounds,

@@ -13,6 +13,7 @@ contiguous pieces so callers can hand each worker a batch. ``fn`` and the items 
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
 import threading
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -27,6 +28,9 @@ R = TypeVar("R")
 
 #: Seconds to wait for a Dask scheduler to answer before giving up.
 CONNECT_TIMEOUT_S = 10.0
+#: Local workers allowed per CPU this process may run on: each is a process that computes (a spawned one
+#: imports numpy and scipy first), so beyond a few per CPU more only cost memory and start-up.
+WORKERS_PER_CPU = 4
 
 
 class ParallelError(SurgeSilError):
@@ -56,6 +60,13 @@ class ParallelMap:
     ) -> None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ParallelError(f"workers must be a whole number >= 1, got {workers!r}")
+        cpus = len(os.sched_getaffinity(0))
+        if workers > WORKERS_PER_CPU * cpus:
+            raise ParallelError(
+                f"workers must be <= {WORKERS_PER_CPU * cpus} here ({WORKERS_PER_CPU} per CPU, {cpus} CPUs "
+                f"usable), got {workers}: each is a process that computes, more only cost memory; for more, "
+                "use --scheduler (a Dask cluster)"
+            )
         self.workers = workers
         self.scheduler = scheduler
         self.timeout = timeout

@@ -21,6 +21,7 @@ from surge_sil.campaign.model import CampaignError, Plan, RunJob, RunResult
 from surge_sil.campaign.reports import (
     JUNIT_FILE,
     REPORT_FILE,
+    CampaignRecord,
     Summary,
     summarize_runs,
     write_campaign_json,
@@ -155,8 +156,9 @@ def run_campaign(
     order = {job.key.name: index for index, job in enumerate(jobs)}
     failures.sort(key=lambda f: (order.get(f.case, len(order)), f.case))
     mean_cases = baseline is not None or any(t.on_mean for t in thresholds)
-    write_campaign_json(plan.out / CAMPAIGN_FILE, plan, results, summary, failures, interrupted=interrupted)
+    record = CampaignRecord(plan, results, summary, failures, interrupted)
+    write_campaign_json(plan.out / CAMPAIGN_FILE, record)
     write_junit(plan.out / JUNIT_FILE, plan, results, failures, mean_cases=mean_cases)
     preloading.join()
-    write_report(plan.out / REPORT_FILE, plan, results, summary, failures, interrupted=interrupted)
+    write_report(plan.out / REPORT_FILE, record)
     return CampaignOutcome(plan, results, summary, failures, notes, interrupted, ran=len(ran))

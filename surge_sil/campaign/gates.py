@@ -35,7 +35,7 @@ _OPERATORS: dict[str, Callable[[float, float], bool]] = {
     "<": operator.lt,
     ">": operator.gt,
 }
-_THRESHOLD = re.compile(r"^\s*(mean:)?\s*([a-z0-9_]+)\s*(<=|>=|<|>)\s*([-+0-9.eE]+|inf)\s*$")
+_THRESHOLD = re.compile(r"^\s*(mean:)?\s*([a-z0-9_]+)\s*(<=|>=|<|>)\s*([-+0-9.eE]+|[-+]?inf)\s*$")
 _SLACK = 1e-12
 #: The plan fields a --baseline must share with the campaign for its metrics to be comparable: the runs'
 #: duration (which also bounds the metrics window) and their mode (lockstep or real time).
@@ -81,6 +81,11 @@ def parse_threshold(text: str) -> Threshold:
         value = float(number)
     except ValueError:
         raise CampaignError(f"--require '{text}': '{number}' is not a number") from None
+    if not math.isfinite(value):  # 'rise_s<=inf' looked like a gate and passed every run
+        raise CampaignError(
+            f"--require '{text}': the limit must be a finite number, got {value:g} (a gate at ±inf holds "
+            "for every value or for none)"
+        )
     return Threshold(metric, op, value, bool(prefix), text.strip())
 
 

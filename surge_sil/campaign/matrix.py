@@ -31,6 +31,7 @@ from surge_sil.core.config import (
     load_config,
     load_yaml_file,
     read_parameter_file,
+    read_parameter_files,
     read_yaml_text,
 )
 from surge_sil.core.config import short_repr as _shown  # a refusal quotes what it refuses, cut short
@@ -49,6 +50,8 @@ __all__ = ["build_jobs", "load_campaign_file", "parse_entries", "parse_seeds", "
 
 #: The dotted-name prefix of every preset's parameters in a parameter file.
 _PRESETS = "controllers."
+#: The node that runs an entry's preset (unless the entry gives a ``command`` of its own).
+CONTROLLER_NODE = "controller_node"
 ENTRY_KEYS = {"name", "preset", "params_file", "params_files", "params", "command", "determinism"}
 #: The type a plain campaign-file key must have, what that is in words, and its Plan value (ranges are
 #: build_jobs's, which checks flags and files alike).
@@ -322,13 +325,15 @@ def _base_files(plan: Plan) -> list[Path]:
 def _refuse_files_without_preset(entry: Entry, paths: Sequence[Path]) -> None:
     """An entry's params_file(s) (``paths``, its copies) must set its preset, or they ran the stock one.
 
-    An external controller (``command``) is exempt: its files may hold that node's own parameters only.
+    An external controller (``command``) is exempt: its files may hold that node's own parameters only; so
+    are files of nodes' sections only (``controller_node: …``), which set the entry's nodes, not its preset.
     """
     if not paths or entry.command:
         return
-    defined = sorted(
-        {key.split(".")[1] for path in paths for key in read_parameter_file(path) if key.startswith(_PRESETS)}
-    )
+    tables = [read_parameter_file(path) for path in paths]
+    if not any(tables):
+        return
+    defined = sorted({key.split(".")[1] for table in tables for key in table if key.startswith(_PRESETS)})
     if entry.preset in defined:
         return
     files = ", ".join(str(path) for path in entry.params_files)
@@ -342,34 +347,63 @@ def _refuse_files_without_preset(entry: Entry, paths: Sequence[Path]) -> None:
     )
 
 
+def _refuse_controller_node_parameters(paths: Sequence[Path]) -> None:
+    """Refuse a safety parameter (``u_min``, ``measurement_timeout``…) controller_node would refuse.
+
+    Its own check (``SafetySettings.from_parameters``), on what ``paths`` give it: every run would fail.
+    """
+    from surge_sil.core.safety import SAFETY_PARAMETERS, SafetySettings
+
+    table = read_parameter_files(paths, CONTROLLER_NODE)
+    try:
+        SafetySettings.from_parameters(
+            {name: table[name].value for name in SAFETY_PARAMETERS if name in table}
+        )
+    except ConfigError as error:
+        sources = sorted({table[name].source for name in (error.key or "").split("/") if name in table})
+        raise ConfigError(
+            f"{error} ({CONTROLLER_NODE} refuses it, so every run would fail)",
+            source=", ".join(sources) or None,
+        ) from None
+
+
 def entry_config(plan: Plan, entry: Entry) -> tuple[SilConfig, tuple[tuple[str, str], ...], int]:
-    """The entry's configuration (validated: names exist, its preset designs) and its files' texts."""
+    """The entry's configuration and its files' texts, validated (names, design, the node's safety values)."""
     from surge_sil.core.controllers import validate_spec
 
     base = _base_files(plan)
-    files = _texts([*base, *plan.params_files, *entry.params_files])
+    given = [*base, *plan.params_files, *entry.params_files]
+    files = _texts(given)
+    names = [str(path) for path in given]  # what a refusal calls each file: as given, not our copy of it
     if entry.params:
         files += (_inline_file(entry),)
-    try:
-        import tempfile
+        names.append(f"the params of controller entry '{entry.label}'")
+    import tempfile
 
-        with tempfile.TemporaryDirectory(prefix="surge_sil_campaign_") as scratch:
-            paths = []
-            for name, text in files:
-                (Path(scratch) / name).write_text(text)
-                paths.append(Path(scratch) / name)
+    with tempfile.TemporaryDirectory(prefix="surge_sil_campaign_") as scratch:
+        paths = [Path(scratch) / name for name, _ in files]
+        try:
+            for path, (_, text) in zip(paths, files, strict=True):
+                path.write_text(text)
             config = load_config(paths[: len(base)], extra=paths[len(base) :])
             own = len(base) + len(plan.params_files)
             _refuse_files_without_preset(entry, paths[own : own + len(entry.params_files)])
-        spec = config.controller(entry.preset)
-        for scenario in plan.scenarios:
-            config.scenario(scenario)
-        validate_spec(spec, config.plant)
-    except CampaignError:
-        raise
-    except SurgeSilError as error:
-        where = f"controller '{entry.label}': " if entry.label != entry.preset or entry.params_files else ""
-        raise CampaignError(f"{where}{error}") from None
+            if not entry.command:
+                _refuse_controller_node_parameters(paths)
+            spec = config.controller(entry.preset)
+            for scenario in plan.scenarios:
+                config.scenario(scenario)
+            validate_spec(spec, config.plant)
+        except CampaignError:
+            raise
+        except SurgeSilError as error:
+            where = (
+                f"controller '{entry.label}': " if entry.label != entry.preset or entry.params_files else ""
+            )
+            message = str(error)
+            for copy, name in zip(paths, names, strict=True):
+                message = message.replace(str(copy), name)
+            raise CampaignError(f"{where}{message}") from None
     return config, files, len(base)
 
 

@@ -8,6 +8,7 @@ import json
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
 __all__ = [
     "JUNIT_FILE",
     "REPORT_FILE",
+    "CampaignRecord",
     "summarize_runs",
     "write_campaign_json",
     "write_junit",
@@ -67,19 +69,31 @@ def _relative(path: Path, start: Path) -> str:
     return os.path.relpath(path, start)
 
 
-def write_campaign_json(
-    path: Path,
-    plan: Plan,
-    results: Sequence[RunResult],
-    summary: Summary,
-    failures: Sequence[Failure],
-    *,
-    interrupted: bool,
-) -> None:
+@dataclass(frozen=True)
+class CampaignRecord:
+    """What campaign.json and report.html are written from: the plan, its runs, their summary and verdict.
+
+    ``interrupted`` is the campaign's own (a Ctrl-C after the last run ended still stopped it: exit 130).
+    """
+
+    plan: Plan
+    results: Sequence[RunResult]
+    summary: Summary
+    failures: Sequence[Failure]
+    interrupted: bool
+
+    @property
+    def passed(self) -> bool:
+        """Every gate held and the campaign ran to its end (an interrupted one has not passed)."""
+        return not self.failures and not self.interrupted
+
+
+def write_campaign_json(path: Path, record: CampaignRecord) -> None:
     """Everything needed to gate a later campaign against this one (``--baseline``) and to audit it.
 
     An interrupted campaign has not passed, whatever its gates say: ``interrupted`` true, ``passed`` false.
     """
+    plan, results, summary, failures = record.plan, record.results, record.summary, record.failures
     data = {
         "version": __version__,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -112,8 +126,8 @@ def write_campaign_json(
         ],
         "summary": summary,
         "failures": [f.line() for f in failures],
-        "interrupted": interrupted,
-        "passed": not failures and not interrupted,
+        "interrupted": record.interrupted,
+        "passed": record.passed,
     }
     path.write_text(to_json(data) + "\n")
 
@@ -274,16 +288,10 @@ def _runs_table(
     )
 
 
-def write_report(
-    path: Path,
-    plan: Plan,
-    results: Sequence[RunResult],
-    summary: Summary,
-    failures: Sequence[Failure],
-    *,
-    interrupted: bool,
-) -> None:
+def write_report(path: Path, record: CampaignRecord) -> None:
     """One self-contained page: summary tables, the gates' verdict, plots per scenario, every run's bag."""
+    plan, results, summary, failures = record.plan, record.results, record.summary, record.failures
+    interrupted = record.interrupted
     unfinished = sum(r.status == "interrupted" for r in results)
     stopped = (
         f"<p class='fail'>Campaign interrupted: {unfinished} of {len(results)} run(s) "

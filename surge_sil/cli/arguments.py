@@ -28,13 +28,17 @@ __all__ = [
 ]
 
 
-def add_config_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--config-dir`` / ``--params-file``: where the plant, scenarios and presets come from."""
+def add_config_arguments(parser: argparse.ArgumentParser, *, also: str = "") -> None:
+    """``--config-dir`` / ``--params-file``: where the plant, scenarios and presets come from.
+
+    ``also``: one more file the command reads from ``--config-dir`` (tune's tuning.yaml).
+    """
+    files = ", ".join(("plant.yaml", "scenarios.yaml", "controllers.yaml", *([also] if also else [])))
     parser.add_argument(
         "--config-dir",
         type=Path,
         default=None,
-        help="directory with plant.yaml, scenarios.yaml, controllers.yaml (default: the package's)",
+        help=f"directory with {files} (default: the package's)",
     )
     parser.add_argument(
         "--params-file",

@@ -56,7 +56,7 @@ def _run(argv: Sequence[str] | None) -> int:
     chosen = words[0] if words and words[0] in SUBCOMMANDS else None
     name = f"surge-sil {chosen}" if chosen else "surge-sil"
     try:
-        args = build_parser(chosen).parse_args(words)
+        args = _parse(build_parser(chosen), words, chosen)
         return int(args.func(args) or ExitCode.OK)
     except SurgeSilError as error:  # StdoutError too
         print(f"{name}: error: {error}", file=sys.stderr)
@@ -71,6 +71,19 @@ def _run(argv: Sequence[str] | None) -> int:
         return ExitCode.USAGE
     except BrokenPipeError:
         return ExitCode.OK
+
+
+def _parse(parser: argparse.ArgumentParser, words: list[str], chosen: str | None) -> argparse.Namespace:
+    """``parser.parse_args(words)``, but the subcommand's own parser refuses what it does not know.
+
+    argparse leaves an unknown option of a subcommand to the top-level parser, whose usage names no
+    subcommand (``surge-sil run --out x`` printed ``usage: surge-sil [-h] COMMAND ...``).
+    """
+    args, extras = parser.parse_known_args(words)
+    if extras:
+        commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        (commands.choices[chosen] if chosen else parser).error(f"unrecognized arguments: {' '.join(extras)}")
+    return args
 
 
 class StdoutError(SurgeSilError):

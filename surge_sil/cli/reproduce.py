@@ -16,7 +16,7 @@ from surge_sil.cli.arguments import (
 from surge_sil.core.errors import SimulationError
 from surge_sil.core.laws import DISCRETIZATION_NAMES
 from surge_sil.core.metrics import METRIC_KEYS, METRIC_LABELS
-from surge_sil.errors import ExitCode
+from surge_sil.errors import ExitCode, exit_code_epilog
 from surge_sil.formatting import format_number, render_table, to_json
 from surge_sil.interface.ranges import SEED_RANGE
 from surge_sil.montecarlo import MAX_RUNS
@@ -26,6 +26,9 @@ from surge_sil.reproduction import findings, noise_wave_rows, nominal_rows, rela
 if TYPE_CHECKING:
     from surge_sil.core.config import SilConfig
 
+#: The codes ``surge-sil reproduce`` ends with (its --help lists them).
+EXIT_CODES = (ExitCode.OK, ExitCode.USAGE, ExitCode.INTERRUPTED)
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``reproduce`` subcommand."""
@@ -34,6 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="reproduce the paper's NOMINAL and NOISE+WAVE tables",
         description="Paper values beside ours (continuous = lsim, sampled = the ROS graph) with relative "
         "differences; noise+wave as Monte-Carlo mean ± std with each paper value's z-score.",
+        epilog=exit_code_epilog(EXIT_CODES),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
         "--runs", type=int, default=100, help="Monte-Carlo seeds for noise+wave (default 100)"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Any
 
@@ -21,12 +21,15 @@ from surge_sil.cli.arguments import (
 from surge_sil.core.errors import SimulationError
 from surge_sil.core.scenarios import MAX_BATCH_SAMPLES
 from surge_sil.core.simulate import MODES, sample_count, simulate
-from surge_sil.errors import ExitCode, OutputExistsError
+from surge_sil.errors import ExitCode, OutputExistsError, exit_code_epilog
 from surge_sil.formatting import render_results
 from surge_sil.interface.ranges import SEED_RANGE
 from surge_sil.montecarlo import MAX_RUNS, SEED_CHUNK, monte_carlo, summarise_runs
 from surge_sil.parallel import ParallelMap
 from surge_sil.paths import new_file_refused
+
+#: The codes ``surge-sil simulate`` ends with (its --help lists them).
+EXIT_CODES = (ExitCode.OK, ExitCode.USAGE, ExitCode.OUTPUT_EXISTS, ExitCode.INTERRUPTED)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -36,6 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="offline reference simulation of a scenario and controller preset(s)",
         description="Simulate scenario(s) with preset(s) offline and print the study's metrics. "
         "continuous = the paper's lsim; sampled = exactly what the ROS graph computes.",
+        epilog=exit_code_epilog(EXIT_CODES),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--scenario", default="noise_wave", help="scenario name, comma list or 'all'")
     parser.add_argument("--controller", default="all", help="preset name, comma list or 'all' (default)")
@@ -70,9 +75,13 @@ def _refuse_existing_save(path: Path) -> None:
 
 
 def _save(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write the .npz beside ``path`` and link it into place only when complete: a failure leaves nothing."""
+    """Write the .npz beside ``path`` and link it into place only when complete: a failure leaves nothing.
+
+    The file gets the mode the umask gives, as any file a user writes (mkstemp's would be 0600).
+    """
+    temporary = path.with_name(f".{path.name}.{secrets.token_hex(8)}.tmp")
     try:
-        descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
     except OSError as error:  # the directory went away or filled up while the runs went on
         raise SimulationError(f"--save {path}: {error.strerror or error}") from None
     try:

@@ -20,7 +20,7 @@ from surge_sil.cli.arguments import (
 from surge_sil.core.config import SilConfig, load_config
 from surge_sil.core.controllers import validate_designs
 from surge_sil.core.simulate import MODES
-from surge_sil.errors import ExitCode
+from surge_sil.errors import ExitCode, exit_code_epilog
 from surge_sil.formatting import format_number, render_results, render_table, to_json
 from surge_sil.parallel import ParallelMap
 from surge_sil.paths import name_refused
@@ -36,10 +36,12 @@ from surge_sil.tuning.retune import (
     step_grid,
 )
 from surge_sil.tuning.run import TuneResult, evaluate_presets, preset_names_in, tune, write_preset
-from surge_sil.tuning.settings import TuningSettings, load_settings
+from surge_sil.tuning.settings import SETTINGS_FILE, TuningSettings, load_settings
 
 RETUNE_LAWS = ("mrc",)
 COLUMNS = (*COST_METRICS, "J")
+#: The codes ``surge-sil tune`` ends with (its --help lists them).
+EXIT_CODES = (ExitCode.OK, ExitCode.USAGE, ExitCode.OUTPUT_EXISTS, ExitCode.INTERRUPTED)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,6 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "θ = [kp, ki, kd, tf] (weights, bounds, budget and seeds in config/tuning.yaml). "
         "--evaluate prints J of an existing preset; --retune mrc re-selects MRC (wn, tau_f) on the wave "
         "case.",
+        epilog=exit_code_epilog(EXIT_CODES),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--method", default=None, help=f"optimiser: {', '.join(METHODS)}")
     parser.add_argument("--budget", type=int, default=None, help="cost evaluations (default: tuning.budget)")
@@ -64,9 +68,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--weights",
         type=Path,
-        default=None,
+        action="append",
+        dest="params_file",
+        default=[],
         metavar="FILE",
-        help="ROS 2 parameter file merged over config/tuning.yaml (weights, rho, OS_ref, bounds…)",
+        help="the same as --params-file (a file of tuning.* values: weights, rho, OS_ref, bounds…)",
     )
     parser.add_argument(
         "--mode", choices=MODES, default=None, help="simulation mode of J (default: tuning.mode)"
@@ -103,14 +109,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="Dask distributed scheduler address (e.g. tcp://host:8786) to evaluate J on",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    add_config_arguments(parser)
+    add_config_arguments(parser, also=SETTINGS_FILE)
     add_format_argument(parser)
     parser.set_defaults(func=run)
 
 
 def settings_from_args(args: argparse.Namespace, config: SilConfig) -> TuningSettings:
-    """Settings file (+ --weights) with the command-line overrides applied and validated."""
-    settings = load_settings(extra=[args.weights] if args.weights else [])
+    """tuning.yaml (--config-dir's, else the package's), then --params-file, then the flags, validated."""
+    base = args.config_dir / SETTINGS_FILE if args.config_dir else None
+    if base is not None and not base.exists():
+        raise TuningError(f"--config-dir {args.config_dir}: no {SETTINGS_FILE} (copy the package's into it)")
+    settings = load_settings([base] if base else None, extra=args.params_file)
     scenarios = None
     if args.scenarios is not None:
         scenarios = tuple(s.strip() for s in args.scenarios.split(",") if s.strip())

@@ -145,18 +145,24 @@ def read_parameter_file(path: Path | str, node_name: str | None = None) -> Param
 
     Without ``node_name`` the file is read for the whole graph (the offline tools, the launcher and the
     bag's metadata), which has one configuration: a node's section may set that node's own parameters,
-    but a configuration value there is refused, since that node alone would run with it.
+    but a configuration value there is refused, since that node alone would run with it. A file of node
+    sections only (``controller_node:``) is read as rcl reads it: it gives the other nodes nothing.
     """
     source = str(path)
     document = load_yaml_file(path)
     if not isinstance(document, Mapping):
         raise ConfigError("expected a ROS 2 parameter file: a mapping of node names", source=source)
+    if not any(_holds_parameters(body) for body in document.values()):
+        raise ConfigError(
+            f"no 'ros__parameters' in any section (found: {short_repr(list(map(str, document)))}); a ROS 2 "
+            "parameter file sets them under '/**: ros__parameters:' (every node) or '<node name>: "
+            "ros__parameters:'",
+            source=source,
+        )
     if node_name is None:
         _refuse_node_configuration(document, source)
     table: ParameterTable = {}
     sections = [key for key in ("/**", node_name, f"/{node_name}") if key and key in document]
-    if not sections:
-        raise ConfigError(f"no '/**' section (found: {', '.join(map(str, document))})", source=source)
     for section in sections:
         body = document[section]
         if not isinstance(body, Mapping) or "ros__parameters" not in body:
@@ -165,6 +171,13 @@ def read_parameter_file(path: Path | str, node_name: str | None = None) -> Param
     if node_name is None:
         _refuse_misspelt_configuration(table, source)
     return table
+
+
+def _holds_parameters(section: Any) -> bool:
+    """Whether ``section`` is a node's section (``ros__parameters`` in it), or a namespace holding one."""
+    return isinstance(section, Mapping) and (
+        "ros__parameters" in section or any(_holds_parameters(body) for body in section.values())
+    )
 
 
 def _is_configuration_key(key: str) -> bool:
@@ -186,19 +199,40 @@ def _refuse_misspelt_configuration(table: ParameterTable, source: str) -> None:
         head, dot, rest = key.partition(".")
         close = [name for name in (namespaces if dot else CONFIG_NAMES) if _one_edit_apart(head, name)]
         if close:
-            meant = f"{close[0]}{dot}{rest}"
-            raise ConfigError(
-                f"unknown parameter; did you mean '{meant}'? (a node's own parameter goes in its section)",
-                source=source,
-                key=key,
-            )
+            raise _misspelt(key, f"{close[0]}{dot}{rest}", source)
 
 
-def _one_edit_apart(word: str, other: str) -> bool:
+def _misspelt(key: str, meant: str, source: str) -> ConfigError:
+    """The refusal of ``key``, the configuration key ``meant`` misspelt."""
+    return ConfigError(
+        f"unknown parameter; did you mean '{meant}'? (a node's own parameter goes in its section)",
+        source=source,
+        key=key,
+    )
+
+
+def _refuse_short_namespace_misses(table: ParameterTable) -> None:
+    """Refuse ``plnt.mass`` or ``wav.amplitude``: a short namespace a letter short or off, before its key.
+
+    ``_one_edit_apart`` lets such a name pass (``plan.file``, ``save.dir`` are a user's own); followed by a
+    key the configuration has (``plant.mass``, here from plant.yaml), it is a typo that would set nothing.
+    """
+    namespaces = [namespace.rstrip(".") for namespace in CONFIG_NAMESPACES]
+    for key, entry in table.items():
+        head, dot, rest = key.partition(".")
+        if not dot or _is_configuration_key(key):
+            continue
+        for namespace in namespaces:
+            meant = f"{namespace}.{rest}"
+            if meant in table and _one_edit_apart(head, namespace, short_too=True):
+                raise _misspelt(key, meant, entry.source)
+
+
+def _one_edit_apart(word: str, other: str, *, short_too: bool = False) -> bool:
     """Whether ``word`` is ``other`` misspelt: a letter extra, two neighbours swapped, one missing or changed.
 
-    The last two only for names of six letters or more: a short name one letter short or off is often a
-    word of its own (``plan``, ``save``, not ``plant``, ``wave``).
+    The last two only for names of six letters or more (unless ``short_too``): a short name one letter short
+    or off is often a word of its own (``plan``, ``save``, not ``plant``, ``wave``).
     """
     if word == other or abs(len(word) - len(other)) > 1:
         return False
@@ -206,7 +240,7 @@ def _one_edit_apart(word: str, other: str) -> bool:
     while start < min(len(word), len(other)) and word[start] == other[start]:
         start += 1
     a, b = word[start:], other[start:]
-    long = len(other) >= 6
+    long = short_too or len(other) >= 6
     return (
         a[1:] == b  # extra
         or (len(a) >= 2 and a[0] == b[1] and a[1] == b[0] and a[2:] == b[2:])  # swapped
@@ -631,4 +665,5 @@ def load_config(
         merged = merge_name_lists(tables, key)
         if merged:
             table[key] = Parameter(merged, table[key].source)
+    _refuse_short_namespace_misses(table)
     return config_from_table(table, files=[str(f) for f in files])

@@ -226,7 +226,7 @@ def _count(read: _Table, key: str, count: float) -> int:
 def load_settings(
     paths: Sequence[Path | str] | None = None, *, extra: Sequence[Path | str] = ()
 ) -> TuningSettings:
-    """Read config/tuning.yaml (or ``paths``), then ``extra`` files (``--weights``) merged key by key."""
+    """Read config/tuning.yaml (or ``paths``), then ``extra`` files (``--params-file``) merged key by key."""
     files = [Path(p) for p in (paths if paths is not None else [default_settings_file()])] + [
         Path(p) for p in extra
     ]

@@ -564,3 +564,67 @@ def test_a_baseline_of_another_duration_or_mode_is_refused_naming_the_field(
         refuse_incomparable(same, replace(plan, duration=2.0), "B")
     with pytest.raises(CampaignError, match="run with mode lockstep, this campaign with realtime"):
         refuse_incomparable(same, replace(plan, mode="realtime"), "B")
+
+
+@pytest.mark.parametrize(
+    ("section", "parameters", "message"),
+    [
+        ("/**", "measurement_timeout: -1.0", "key 'measurement_timeout': must be >= 0 (0 = off)"),
+        ("controller_node", "u_min: 5.0", "key 'u_min/u_max': need u_min <= 0 <= u_max"),
+        ("/controller_node", "antiwindup: sometimes", "antiwindup"),
+    ],
+)
+def test_a_controller_node_parameter_the_node_refuses_is_refused_before_any_run(
+    tmp_path: Path, section: str, parameters: str, message: str
+) -> None:
+    """Each run failed on it, twice (a retry): the node's own check now runs on the files up front."""
+    refused = tmp_path / "node.yaml"
+    refused.write_text(f"{section}:\n  ros__parameters:\n    {parameters}\n")
+    plan = Plan(entries=parse_entries(["mrc"]), scenarios=("nominal",), seeds=(0,), out=tmp_path / "out")
+    with pytest.raises(CampaignError) as error:
+        build_jobs(replace(plan, params_files=(refused,)))
+    assert str(error.value).startswith(f"{refused}: ") and message in str(error.value)
+    assert "controller_node refuses it, so every run would fail" in str(error.value)
+    (own,) = parse_entries([{"name": "mine", "preset": "mrc", "command": "x"}])  # not our controller_node
+    assert build_jobs(replace(plan, entries=(own,), params_files=(refused,)))[0].command == ("x",)
+    refused.write_text(f"{section}:\n  ros__parameters:\n    measurement_timeout: 0.2\n")
+    assert build_jobs(replace(plan, params_files=(refused,)))
+
+
+def test_a_refusal_names_the_parameter_file_given_not_the_campaigns_copy(tmp_path: Path) -> None:
+    """It named /tmp/surge_sil_campaign_…/03_bad.yaml, a copy gone by the time the user read it."""
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    plant: {mass: -2.0}\n")
+    plan = Plan(entries=parse_entries(["mrc"]), scenarios=("nominal",), seeds=(0,), out=tmp_path / "out")
+    with pytest.raises(CampaignError, match=f"^{bad}, key 'plant.mass': must be > 0"):
+        build_jobs(replace(plan, params_files=(bad,)))
+
+
+def test_campaign_json_and_the_report_are_written_from_one_record(tmp_path: Path) -> None:
+    """Both took the same five arguments and an ``interrupted`` flag each; one CampaignRecord now."""
+    from surge_sil.campaign.reports import REPORT_FILE, CampaignRecord, write_campaign_json, write_report
+
+    plan = Plan(entries=parse_entries(["mrc"]), scenarios=("nominal",), seeds=(0,), out=tmp_path)
+    results = [RunResult(RunKey("nominal", "mrc", 0), "failed", attempts=["attempt 1: died"])]
+    failures = run_failures(results)
+    record = CampaignRecord(plan, results, summarize_runs(plan, results), failures, interrupted=False)
+    write_campaign_json(tmp_path / "campaign.json", record)
+    write_report(tmp_path / REPORT_FILE, record)
+    written = json.loads((tmp_path / "campaign.json").read_text())
+    assert not record.passed and (written["passed"], written["interrupted"]) == (False, False)
+    assert written["failures"] == [failures[0].line()]
+    assert "1 gate failure(s)" in (tmp_path / REPORT_FILE).read_text()
+    assert replace(record, failures=[]).passed and not replace(record, failures=[], interrupted=True).passed
+
+
+def test_an_entrys_params_file_of_node_sections_only_sets_its_nodes(tmp_path: Path) -> None:
+    """It was refused (`no '/**' section`); it sets that entry's controller_node, its preset runs as is."""
+    own = tmp_path / "watchdog.yaml"
+    own.write_text("controller_node:\n  ros__parameters:\n    measurement_timeout: 0.5\n")
+    (entry,) = parse_entries([{"name": "mrc_watchdog", "preset": "mrc", "params_file": str(own)}])
+    plan = Plan(entries=(entry,), scenarios=("nominal",), seeds=(0,), out=tmp_path / "out")
+    (job,) = build_jobs(plan)
+    assert job.preset == "mrc" and "measurement_timeout: 0.5" in job.files[-1][1]
+    own.write_text("controller_node:\n  ros__parameters:\n    measurement_timeout: -0.5\n")
+    with pytest.raises(CampaignError, match=f"^controller 'mrc_watchdog': {own}: key 'measurement_timeout'"):
+        build_jobs(plan)

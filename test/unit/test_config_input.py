@@ -250,3 +250,43 @@ def test_an_offline_run_longer_than_memory_allows_is_refused(tmp_path):
     config = load_config(extra=[extra])
     with pytest.raises(SimulationError, match="more than an offline run holds"):
         exogenous(config.scenario("nominal"), config.plant.dt, [0])
+
+
+def test_a_file_of_node_sections_only_loads_and_one_of_no_parameters_says_how_to_write_it(tmp_path, capsys):
+    """A user's controller_node-only file was refused (`no '/**' section`), though rcl and the nodes read it.
+
+    A file of no section at all still is, saying how to write one.
+    """
+    path = tmp_path / "node_only.yaml"
+    sections = {"controller_node": {"ros__parameters": {"measurement_timeout": 0.2, "my_gain": 3.0}}}
+    path.write_text(yaml.safe_dump({**sections, "ns": {"plant_node": {"ros__parameters": {"x": 1}}}}))
+    assert load_config(extra=[path]).controller("mrc").params == load_config().controller("mrc").params
+    assert read_parameter_file(path, "controller_node")["my_gain"].value == 3.0
+    assert read_parameter_file(path, "sensor_node") == {}
+    sections["controller_node"]["ros__parameters"]["plant"] = {"mass": 3.0}
+    path.write_text(yaml.safe_dump(sections))
+    assert "in section 'controller_node'" in refusal(capsys, *SIMULATE, "--params-file", str(path))
+    path.write_text(yaml.safe_dump({"plant": {"mass": 3.0}}))  # the '/**: ros__parameters:' forgotten
+    assert (
+        f"{path}: no 'ros__parameters' in any section (found: ['plant']); a ROS 2 parameter file sets "
+        in (refusal(capsys, *SIMULATE, "--params-file", str(path)))
+    )
+
+
+@pytest.mark.parametrize(
+    ("parameters", "key", "meant"),
+    [
+        ({"plnt": {"mass": 3.0}}, "plnt.mass", "plant.mass"),
+        ({"wav": {"amplitude": 2.0}}, "wav.amplitude", "wave.amplitude"),
+        ({"nois": {"std": 0.1}}, "nois.std", "noise.std"),
+        ({"plamt": {"actuator": {"max_force": 9.0}}}, "plamt.actuator.max_force", "plant.actuator.max_force"),
+    ],
+)
+def test_a_short_namespace_a_letter_off_before_its_key_is_refused(tmp_path, capsys, parameters, key, meant):
+    """`plnt.mass` and `wav.amplitude` passed, setting nothing; `plan.file`, `wav.height` are no such miss."""
+    path = parameter_file(tmp_path / "typo.yaml", parameters)
+    assert f"{path}, key '{key}': unknown parameter; did you mean '{meant}'?" in refusal(
+        capsys, *SIMULATE, "--params-file", str(path)
+    )
+    own = {"plan": {"file": "a.yaml", "rate_hz_cap": 3.0}, "save": {"dir": "/tmp"}, "wav": {"height": 2.0}}
+    assert load_config(extra=[parameter_file(tmp_path / "own.yaml", own)]).plant == load_config().plant

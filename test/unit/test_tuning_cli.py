@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
 import yaml
 
 from surge_sil.cli import main
-from surge_sil.core.config import load_config
+from surge_sil.core.config import CONFIG_FILES, default_config_dir, load_config
 from surge_sil.tuning.cost import Cost
 from surge_sil.tuning.settings import load_settings
 
@@ -204,3 +205,34 @@ def test_weights_file_changes_j(capsys, tmp_path):
     assert code == 0
     # pid_de overshoots ~20 %: most of its J is the soft-limit penalty that ρ = 0 switches off
     assert json.loads(stdout)["evaluate"]["pid_de"]["J"] < default / 5
+
+
+def _tuning_in(option: str, tmp_path, **tuning) -> list[str]:
+    """The options that give ``tuning`` to tune: a parameter file, or a config directory's tuning.yaml."""
+    if option != "--config-dir":
+        return [option, weights_file(tmp_path, **tuning)]
+    directory = tmp_path / "config"
+    shutil.copytree(default_config_dir(), directory, dirs_exist_ok=True)
+    settings = yaml.safe_load((directory / "tuning.yaml").read_text())
+    settings["/**"]["ros__parameters"]["tuning"].update(tuning)
+    (directory / "tuning.yaml").write_text(yaml.safe_dump(settings))
+    return [option, str(directory)]
+
+
+@pytest.mark.parametrize("option", ["--params-file", "--weights", "--config-dir"])
+def test_tuning_settings_from_params_file_weights_and_config_dir(capsys, tmp_path, option):
+    # --params-file and --config-dir were ignored for tuning.*: only --weights reached the settings
+    code, stdout, _ = run_cli(capsys, "tune", "--evaluate", "pid_de", "--format", "json")
+    default = json.loads(stdout)["evaluate"]["pid_de"]["J"]
+    given = _tuning_in(option, tmp_path, overshoot_weight=0.0)
+    code, stdout, _ = run_cli(capsys, "tune", "--evaluate", "pid_de", *given, "--format", "json")
+    assert code == 0 and json.loads(stdout)["evaluate"]["pid_de"]["J"] < default / 5
+    code, _, err = run_cli(capsys, "tune", "--evaluate", "pid_de", *_tuning_in(option, tmp_path, budgt=7))
+    assert code == 2 and "key 'tuning.budgt': unknown parameter" in err
+
+
+def test_config_dir_without_tuning_yaml_is_refused(capsys, tmp_path):
+    for name in CONFIG_FILES:
+        shutil.copy(default_config_dir() / name, tmp_path)
+    code, _, err = run_cli(capsys, "tune", "--evaluate", "mrc", "--config-dir", str(tmp_path))
+    assert code == 2 and f"--config-dir {tmp_path}: no tuning.yaml" in err
