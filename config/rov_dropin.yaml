@@ -11,12 +11,13 @@
 #   ros2 lifecycle set /controller_node configure && ros2 lifecycle set /controller_node activate
 # and, active, DISARMED (0 N is published until armed):
 #   ros2 service call /controller_node/enable std_srvs/srv/SetBool "{data: true}"
-# and watch it with: ros2 topic echo /controller_node/status
+# and watch it with: ros2 topic echo /controller_node/status (from the start: 'unconfigured: not armed, ...',
+# with the reason of a refused configure as last_error)
 # plant.rate_hz (plant.yaml) is the controller's loop rate here: the law is discretised and stepped at it,
 # holding the latest valid measurement between sensor samples.
 /**:
   ros__parameters:
-    controller: imc
+    controller: imc                 # a preset; law and gains.* only with controller: custom (else refused)
     autostart: false                # managed: ros2 lifecycle set /controller_node configure, then activate
     start_armed: false              # SIL default true (so `surge-sil run` works); a robot arms explicitly
     expected_subscribers: 0         # inputs open at once; the SIL default 1 (lockstep readiness) ignores
@@ -32,7 +33,7 @@
     u_min: -39.9                    # T200 at 16 V, reverse [N]
     u_max: 51.5                     # T200 at 16 V, forward [N]
     slew_rate: 400.0                # [N/s]
-    deadband: 0.0                   # [N]
+    deadband: 0.0                   # [N] at most u_max and |u_min| (else refused: that way would be 0 N)
     antiwindup: back_calculation    # Hanus conditioning on the IMC realisation (see core/safety.py)
     tracking_time_constant: 0.0     # 0 = full conditioning
     measurement_timeout: 0.5        # [s] a DVL at 5-10 Hz may miss a few pings; longer -> 0 N, latched

@@ -33,6 +33,7 @@ from surge_sil.graph.launcher import (
 from surge_sil.graph.processes import ForkServer, process_start_monotonic
 from surge_sil.interface import TOPIC_CLOCK
 from surge_sil.interface.ranges import DURATION_RANGE_S, REAL_TIME_FACTOR_RANGE, SEED_RANGE, TIMEOUT_RANGE_S
+from surge_sil.interface.report import LATENCY_UNMEASURED
 from surge_sil.paths import name_refused
 
 #: Top-level key of ``--format json``'s output that holds each run's timing (every other key is a scenario):
@@ -174,11 +175,13 @@ def _timing_line(outcome: RunOutcome) -> str:
     )
     if outcome.placement:
         line += f"; {outcome.placement}"
-    if report.jitter_us is not None and report.latency_us is not None:
+    if report.jitter_us is not None:
         jitter, latency = report.jitter_us, report.latency_us
+        line += f"; step-period jitter p50 {jitter['p50']:.0f} us p99 {jitter['p99']:.0f} us; "
         line += (
-            f"; step-period jitter p50 {jitter['p50']:.0f} us p99 {jitter['p99']:.0f} us; "
             f"sensor-to-command latency p50 {latency['p50']:.0f} us p99 {latency['p99']:.0f} us"
+            if latency is not None
+            else f"sensor-to-command latency not measured ({LATENCY_UNMEASURED})"
         )
         if report.scheduling:
             line += f"; plant: {report.scheduling}"

@@ -84,6 +84,13 @@ class ActuatorLimits:
             if not math.isfinite(number) or number < 0.0:
                 raise ConfigError(f"must be finite and >= 0 (0 = off/default), got {number}", key=key)
             object.__setattr__(self, key, number)
+        for side, way, limit in (("u_max", "forward", u_max), ("u_min", "reverse", u_min)):
+            if limit != 0.0 and self.deadband > abs(limit):  # u_min = 0: a one-way thruster, nothing masked
+                raise ConfigError(
+                    f"{self.deadband:g} N is above |{side}| {abs(limit):g} N: every {way} command would be "
+                    f"sent as 0 N; need deadband <= |{side}|",
+                    key="deadband",
+                )
         if self.antiwindup not in ANTIWINDUP_STRATEGIES:
             raise ConfigError(
                 f"unknown strategy {self.antiwindup!r}; valid: {', '.join(ANTIWINDUP_STRATEGIES)}",

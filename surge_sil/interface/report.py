@@ -11,10 +11,13 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-__all__ = ["REPORT_STATUSES", "PlantReport"]
+__all__ = ["LATENCY_UNMEASURED", "REPORT_STATUSES", "PlantReport"]
 
 #: "running" from t = 0; "ok" or "failed" once the plant is done.
 REPORT_STATUSES = ("running", "ok", "failed")
+#: Why a real-time run has no sensor-to-command latency (``latency_us`` None): it is measured only on
+#: commands stamped with the sample time they answer.
+LATENCY_UNMEASURED = "no command carried the stamp of a sample it answers"
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,9 @@ deterministic in lockstep and trips in real time when references keep arriving b
 not; with ``sync: latest`` (a real stack) it is the steady clock the loop runs on, checked every loop
 period, so neither ``use_sim_time`` nor a step of the system clock can stop it (commands are stamped
 with ROS time). Its trips and recoveries are logged once each.
-Lifecycle: parameters, ``~/enable`` and ``~/status`` exist from the start; ``configure`` checks them and
-builds the supervisor, ``activate`` arms per ``start_armed``; ``~/enable`` refuses outside active.
+Lifecycle: parameters, ``~/enable`` and ``~/status`` exist from the start, and unconfigured the status says
+so (not armed, no command, why configure was refused); ``configure`` checks the parameters and builds the
+supervisor, ``activate`` arms per ``start_armed``; ``~/enable`` refuses outside active.
 """
 
 from __future__ import annotations
@@ -119,9 +120,11 @@ class ControllerIO:
             "command_scale", 1.0, "newtons -> command units (> 0; wiring)", (1e-9, 1e9), read_only=True
         )
         self.supervisor: SafetySupervisor | None = None
+        self.refusal = ""  # why the last configure was refused (the unconfigured status says it)
         self.watchdog_tripped = False  # as last logged
         self.published = 0
-        self.next_status_ns: int | None = None
+        self.status_period_ns = self._status_period(float(self._value("status_rate")))
+        self.next_status_ns = time.monotonic_ns()  # unconfigured too: an operator sees the node is there
         self.next_step_ns: int | None = None
         self.status_publisher = node.create_publisher(DiagnosticStatus, "~/status", 10)
         self.enable_service = node.create_service(SetBool, "~/enable", self._on_enable)
@@ -146,18 +149,19 @@ class ControllerIO:
             raise StartupParameterError(
                 "sync 'stamp' needs stamped inputs; a float64 measurement or reference needs sync 'latest'"
             )
+        try:  # before the options, whose check would say "old values kept" of a refused safety value
+            settings = SafetySettings.from_parameters({name: value(name) for name in SAFETY_PARAMETERS})
+            armed = bool(value("start_armed"))  # as built: a fresh law needs no reset on the first activate
+            supervisor = SafetySupervisor.from_settings(law, self.dt, settings, armed=armed)
+        except ConfigError as error:
+            raise StartupParameterError(f"safety parameters: {error}") from None
         options = [self.node.get_parameter(n) for n in ("command_sign", "command_scale", "status_rate")]
         reason = self._reason(options, None, check_limits=False)
         if reason:
             raise StartupParameterError(f"parameter {reason}")
+        self.supervisor = supervisor
         self.command_sign, self.command_scale = float(value("command_sign")), float(value("command_scale"))
-        self.status_period_ns = self._status_period(float(value("status_rate")))
-        try:
-            settings = SafetySettings.from_parameters({name: value(name) for name in SAFETY_PARAMETERS})
-            armed = bool(value("start_armed"))  # as built: a fresh law needs no reset on the first activate
-            self.supervisor = SafetySupervisor.from_settings(law, self.dt, settings, armed=armed)
-        except ConfigError as error:
-            raise StartupParameterError(f"safety parameters: {error}") from None
+        self.refusal = ""
         self.input_qos = (
             BENCH_QOS
             if value("input_reliability") == "reliable"
@@ -178,10 +182,12 @@ class ControllerIO:
         self.next_step_ns = None
         self.supervisor.set_armed(False)
 
-    def release(self) -> None:
-        """Drop the supervisor (and with it the law): back to unconfigured."""
+    def release(self, refusal: str = "") -> None:
+        """Drop the supervisor and law: back to unconfigured (``refusal``: why configure was refused)."""
         self.supervisor = None
-        self.next_status_ns = self.next_step_ns = None
+        self.refusal = refusal
+        self.next_step_ns = None
+        self.next_status_ns = time.monotonic_ns()  # the unconfigured status at once
 
     def _value(self, name: str) -> Any:
         return self.node.get_parameter(name).value
@@ -240,13 +246,12 @@ class ControllerIO:
         self.supervisor.controller.replace(law)
 
     def apply(self, parameters: list[Parameter]) -> None:
-        """Apply an accepted change (configured only; configure reads them all): limits, ranges, options."""
-        if self.supervisor is None:
-            return
-        self.supervisor.apply(self._settings(parameters), None)
+        """Apply an accepted change: the status rate; configured, limits and ranges (configure reads all)."""
         for parameter in parameters:
             if parameter.name == "status_rate":
                 self.status_period_ns = self._status_period(float(parameter.value))
+        if self.supervisor is not None:
+            self.supervisor.apply(self._settings(parameters), None)
 
     def _settings(self, parameters: list[Parameter]) -> SafetySettings:
         values = {name: self.node.get_parameter(name).value for name in SAFETY_PARAMETERS}
@@ -377,14 +382,15 @@ class ControllerIO:
         return response
 
     def publish_status(self) -> None:
-        """Publish ~/status (configured only): lifecycle state, armed, law, saturation, watchdog, drops."""
-        level, message, values = self.supervisor.status()
-        values = {
-            "lifecycle_state": self.lifecycle_state(),
-            "law": self._law_name(),
-            **values,
-            "published_commands": str(self.published),
-        }
+        """Publish ~/status: lifecycle state, armed, law, saturation, watchdog, drops (unconfigured: why)."""
+        state = self.lifecycle_state()
+        if self.supervisor is None:
+            level, message = LEVEL_WARN, f"{state}: not armed, no command published"
+            values = {"armed": "false", "last_error": self.refusal}
+        else:
+            level, message, values = self.supervisor.status()
+            values = {"law": self._law_name(), **values}
+        values = {"lifecycle_state": state, **values, "published_commands": str(self.published)}
         self.status_publisher.publish(
             DiagnosticStatus(
                 level=_LEVELS[level],
@@ -399,16 +405,16 @@ class ControllerIO:
         law = self.supervisor.controller.controller
         return f"{law.name or 'custom'} ({law.law}, {law.method})"
 
-    def deadline_ns(self) -> int | None:
+    def deadline_ns(self) -> int:
         """Next status publication or, in sync 'latest' while active, the next loop period (monotonic ns)."""
-        due = [t for t in (self.next_status_ns, self.next_step_ns) if t is not None]
-        return min(due) if due else None
+        step = self.next_step_ns
+        return self.next_status_ns if step is None else min(self.next_status_ns, step)
 
     def on_deadline(self, now_ns: int, publisher: Any) -> None:
         """Publish the status when due; in sync 'latest', step the law once per period (watchdog included)."""
         if self.next_step_ns is not None and now_ns >= self.next_step_ns:
             self.next_step_ns += self.dt_ns * max(1, (now_ns - self.next_step_ns) // self.dt_ns + 1)
             self.publish(publisher, self.now_ns(), self.supervisor.step(now_ns))  # watchdog: the loop's clock
-        if self.next_status_ns is not None and now_ns >= self.next_status_ns:
+        if now_ns >= self.next_status_ns:
             self.next_status_ns = now_ns + self.status_period_ns
             self.publish_status()

@@ -87,13 +87,17 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         )
         self.laws = list(available_laws())
         start = presets.get(name)
+        default_law = start.law if start else "pid"
         declare(
             self,
             "law",
-            start.law if start else "pid",
-            f"law used when controller is '{CUSTOM}' (one of: {', '.join(self.laws)})",
+            default_law,
+            f"law used when controller is '{CUSTOM}', refused with a preset (one of: {', '.join(self.laws)})",
         )
         self.gain_defaults = self._declare_gains(start)
+        #: what ``law`` and ``gains.*`` start with when not given: the start preset's
+        self.law_defaults = {"law": default_law}
+        self.law_defaults.update({GAINS_PREFIX + k: v for k, v in self.gain_defaults.items()})
         declare(
             self, "discretization", "tustin", f"continuous -> discrete mapping (one of: {', '.join(METHODS)})"
         )
@@ -136,6 +140,10 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         self.add_post_set_parameters_callback(self._apply_parameters)
         refuse_unknown_command_line_parameters(self, command_line)
         self.command_line_checked = True
+        given = [n for n in self._law_choices() if self.get_parameter(n).value != self.law_defaults[n]]
+        reason = self._ignored(given, name, self.get_parameter("law").value)
+        if reason:
+            raise StartupParameterError(f"parameter {reason}; give -p controller:={CUSTOM} or drop it")
         self.autostarting = bool(autostart)
         if self.autostarting:
             if self.trigger_configure() != SUCCESS:
@@ -181,7 +189,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
             self.io.configure(self.law)
         except SurgeSilError as error:
             self.law = None
-            self.io.release()
+            self.io.release(f"configure refused: {error}")
             return self._refuse("configure", error)
         if not self.reference_lookahead:
             # On wall-clock pacing a live change of law (a new preset or gains) must take milliseconds,
@@ -306,7 +314,7 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
                 if key in declared:
                     continue
                 declared[key] = float(defaults.get(key, 0.0))
-                description = f"{law}: {text} (controller '{CUSTOM}'; checked against every law using it)"
+                description = f"{law}: {text} (controller '{CUSTOM}' with a law using it, else refused)"
                 descriptor = ParameterDescriptor(name=name, description=description, dynamic_typing=True)
                 self.declare_parameter(name, declared[key], descriptor)
         return declared
@@ -340,6 +348,26 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
             design(ControllerSpec(name=CUSTOM, law=law, params=params), self.config.plant)
         except SurgeSilError as error:
             return str(error)
+        return None
+
+    def _law_choices(self) -> list[str]:
+        """``law`` and every ``gains.*``: the parameters only controller ``custom`` uses."""
+        return ["law", *self.list_parameters([GAINS_PREFIX.rstrip(".")], 1).names]
+
+    def _ignored(self, names: list[str], controller: str, law: str) -> str | None:
+        """Why setting ``names`` (``law``, ``gains.*``) would change nothing with ``controller`` and ``law``.
+
+        None when each is used (or a name is unknown, refused for itself). Only controller ``custom`` reads
+        them, and of the gains only its law's.
+        """
+        if not names or controller not in (*self.config.controllers, CUSTOM) or law not in self.laws:
+            return None
+        if controller != CUSTOM:
+            return f"{', '.join(names)}: ignored unless controller is '{CUSTOM}' (it is '{controller}')"
+        used = {GAINS_PREFIX + key for key in law_parameters(law)}
+        unused = [n for n in names if n != "law" and n not in used]
+        if unused:
+            return f"{', '.join(unused)}: ignored by law '{law}' (its gains: {', '.join(sorted(used))})"
         return None
 
     def _check_names(self, values: dict[str, Any]) -> None:
@@ -396,7 +424,6 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         there is no law to swap (configure designs it).
         """
         changed = {p.name: p.value for p in parameters}
-        self._check_names(changed)
         if self.law is None or not (
             {"controller", "law", "discretization"} & changed.keys()
             or any(n.startswith(GAINS_PREFIX) for n in changed)
@@ -413,7 +440,20 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
 
     @guarded_check
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """The one check of a change: finite gains good for their laws, a law that designs, fitting limits."""
+        """The one check of a change: nothing ignored, finite gains good for their laws, fitting limits."""
+        changed = {p.name: p.value for p in parameters}
+        try:
+            self._check_names(changed)
+        except SurgeSilError as error:
+            return refuse(str(error))
+        controller = changed.get("controller", self.get_parameter("controller").value)
+        law = changed.get("law", self.get_parameter("law").value)
+        edited = [
+            n for n in self._law_choices() if n in changed and changed[n] != self.get_parameter(n).value
+        ]
+        reason = self._ignored(edited, controller, law)
+        if reason:
+            return refuse(f"{reason}; set controller and law first, or in the same call")
         gains = {}
         for parameter in parameters:
             if parameter.name.startswith(GAINS_PREFIX):

@@ -27,9 +27,12 @@ from surge_sil.core.config import (
 )
 from surge_sil.core.errors import ConfigError, SurgeSilError
 from surge_sil.core.laws import law_parameters
+from surge_sil.core.safety import SAFETY_PARAMETERS
 from surge_sil.errors import ExitCode
+from surge_sil.interface import RunMetadata
 
 __all__ = [
+    "GRAPH_PARAMETERS",
     "NodeFailure",
     "StartupParameterError",
     "accept",
@@ -278,18 +281,46 @@ def command_line_parameters(argv: Sequence[str], node_name: str) -> list[str]:
     return names
 
 
+#: Every parameter a node of the graph (plant, wave, sensor, reference, controller, recorder) declares beside
+#: the configuration and ``gains.*`` (test_node_parameters checks it against the nodes): one user gives the
+#: same ``-p`` to every node, so none is a typo on another. Not replay_node's (``bag``, ``rate``, …): it
+#: plays a bag instead of a graph, and its ``bag`` on the recorder means ``bag_path``.
+GRAPH_PARAMETERS = frozenset(
+    {
+        *("scenario", "mode", "duration", "step_timeout", "connect_timeout", "real_time_factor"),
+        *("expected_subscribers", "expected_clock_subscribers", "expected_tick_subscribers", "tick_period"),
+        *("realtime_scheduling", "report_file", "seed", "lookahead", "tick_topic", "exit_after_sample"),
+        *("start_when_acked", "fault_nan_rate", "fault_nan_length", "fault_dropout_rate"),
+        *("fault_dropout_length", "fault_seed", "controller", "law", "discretization", "reference_lookahead"),
+        *("autostart", "measurement_type", "reference_type", "command_type", "sync", "input_reliability"),
+        *("frame_id", "start_armed", "status_rate", "command_sign", "command_scale", *SAFETY_PARAMETERS),
+        *("topics", "topic_types", "bag_path", "compression", "chunk_messages", "chunk_period"),
+        *("drain_quiet", "drain_timeout", "expected_samples", "wait_for_publishers", *RunMetadata.names()),
+    }
+)
+#: Families of parameters: the controller's gains and the configuration's sections (a node that has none
+#: of a family takes a name in it as another node's).
+_FAMILIES = ("gains.", "scenarios.", "controllers.")
+#: rclpy's own parameters of every node (no near miss of a user's name).
+_RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
 def refuse_unknown_command_line_parameters(node: Node, argv: Sequence[str]) -> None:
     """Refuse a ``-p`` name that misspells one of ``node``'s: rclpy ignores it, the run used the default.
 
     Only the command line's overrides are held to the node's names (a parameter file's ``/**`` reaches
-    every node), and of those only a near miss (``rate_hz`` for ``plant.rate_hz``, ``controler``): a
-    name another node has, such as ``scenario`` given to every node, passes as rclpy lets it.
+    every node), and of those only a near miss (``rate_hz`` for ``plant.rate_hz``, ``controler``, ``bag``
+    for ``bag_path``): a name of the graph's (another node's, or the configuration's), such as ``scenario``
+    given to every node, passes as rclpy lets it.
     """
-    declared = node.list_parameters([], 0).names
+    declared = [n for n in node.list_parameters([], 0).names if n not in _RCLPY_PARAMETERS]
     for name in command_line_parameters(argv, node.get_name()):
-        if node.has_parameter(name):
+        if node.has_parameter(name) or name in GRAPH_PARAMETERS or name in _CONFIG_DESCRIPTIONS:
             continue
-        nearest = [n for n in declared if n.endswith("." + name)]
+        family = next((f for f in _FAMILIES if name.startswith(f)), None)
+        if family and not any(n.startswith(family) for n in declared):
+            continue  # another node's family (the controller's gains to the plant)
+        nearest = [n for n in declared if n.endswith("." + name) or n.startswith(name + "_")]
         nearest = nearest or difflib.get_close_matches(name, declared, cutoff=0.8)
         if nearest:
             raise StartupParameterError(

@@ -59,7 +59,7 @@ from surge_sil.interface.ranges import (
     REAL_TIME_FACTOR_RANGE,
     TIMEOUT_RANGE_S,
 )
-from surge_sil.interface.report import PlantReport
+from surge_sil.interface.report import LATENCY_UNMEASURED, PlantReport
 from surge_sil.nodes._rclpy_compat import raw_take
 from surge_sil.nodes.base import BenchNode, SampleGrid, StampJoin, run_node
 from surge_sil.nodes.parameters import accept, check_finite, declare, declare_config, guarded_check, refuse
@@ -431,13 +431,16 @@ class PlantNode(BenchNode):
     def end_run(self) -> None:
         """Log the summary and write it to ``report_file``."""
         summary = self.report()
-        if summary.jitter_us is not None and summary.latency_us is not None:
+        if summary.jitter_us is not None:
             jitter, latency = summary.jitter_us, summary.latency_us
             self.get_logger().info(
                 f"step-period jitter p50 {jitter['p50']:.1f} us, p99 {jitter['p99']:.1f} us; "
-                f"sensor-to-command "
-                f"latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us; "
-                f"{summary.late_steps} steps held an older command"
+                + (
+                    f"sensor-to-command latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us; "
+                    if latency is not None
+                    else f"sensor-to-command latency not measured ({LATENCY_UNMEASURED}); "
+                )
+                + f"{summary.late_steps} steps held an older command"
                 + (
                     f"; {summary.off_grid_commands} commands stamped off the sample grid (applied by arrival)"
                     if summary.off_grid_commands
@@ -662,11 +665,12 @@ class RealTimeStepper:
         if steps_done <= 1:
             return summary
         periods = np.diff(node.publish_ns[:steps_done]).astype(float)
+        latencies = node.command_latency_ns[node.command_latency_ns >= 0]
         return replace(
             summary,
             period_us=percentiles_us(periods),
             jitter_us=percentiles_us(np.abs(periods - node.grid.dt_ns)),
-            latency_us=percentiles_us(node.command_latency_ns[node.command_latency_ns >= 0]),
+            latency_us=percentiles_us(latencies) if latencies.size else None,
             late_steps=self.late_steps,
             off_grid_commands=self.off_grid_commands,
             scheduling=node.scheduling,

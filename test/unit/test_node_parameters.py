@@ -387,3 +387,168 @@ def test_a_controller_that_waits_for_a_reader_of_its_command_says_so_once(
     told = "waiting for 1 matched reader(s) of /surge/thrust_cmd before subscribing to /surge/measured_speed "
     told += "and /surge/reference (expected_subscribers; 0 = subscribe at once)"
     assert capfd.readouterr().err.count(told) == 1
+
+
+@pytest.mark.parametrize(
+    ("overrides", "reason"),
+    [
+        (
+            {"controller": "pid_pso", "gains.kp": 50.0},
+            "parameter gains.kp: ignored unless controller is 'custom' (it is 'pid_pso'); "
+            "give -p controller:=custom or drop it",
+        ),
+        (
+            {"controller": "imc", "law": "pid"},
+            "parameter law: ignored unless controller is 'custom' (it is 'imc'); "
+            "give -p controller:=custom or drop it",
+        ),
+        (
+            {"controller": "custom", "law": "pid", "gains.lambda": 0.3},
+            "parameter gains.lambda: ignored by law 'pid' (its gains: gains.kd, gains.ki, gains.kp, "
+            "gains.tf); give -p controller:=custom or drop it",
+        ),
+    ],
+)
+def test_a_law_or_gain_the_controller_would_ignore_is_refused_at_start(
+    context: Context, overrides: dict, reason: str
+) -> None:
+    """``-p gains.kp:=50.0`` with a preset ran the preset's kp = 108.8, silently (autostart off too)."""
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    given = [Parameter("autostart", value=False), *(Parameter(k, value=v) for k, v in overrides.items())]
+    with pytest.raises(StartupParameterError) as refused:
+        ControllerNode(context=context, parameter_overrides=given)
+    assert str(refused.value) == reason
+    assert refused.value.exit_code == 2
+
+
+def test_a_law_or_gain_the_controller_would_ignore_is_refused_live(context: Context) -> None:
+    """A live ``gains.kp`` under a preset was accepted and changed nothing; the way to it is custom first."""
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    node = ControllerNode(context=context, parameter_overrides=[Parameter("controller", value="pid_pso")])
+    try:
+        [result] = node.set_parameters([Parameter("gains.kp", value=50.0)])
+        assert not result.successful
+        assert result.reason == (
+            "gains.kp: ignored unless controller is 'custom' (it is 'pid_pso'); "
+            "set controller and law first, or in the same call"
+        )
+        [result] = node.set_parameters([Parameter("gains.kp", value=node.get_parameter("gains.kp").value)])
+        assert result.successful  # no change (a `ros2 param load` of a dump): nothing to ignore
+        change = [Parameter("controller", value="custom"), Parameter("gains.kp", value=50.0)]
+        assert node.set_parameters_atomically(change).successful
+        assert (node.law.law, node.law.params["kp"]) == ("pid", 50.0)
+        [result] = node.set_parameters([Parameter("gains.lambda", value=0.3)])
+        assert not result.successful and result.reason.startswith("gains.lambda: ignored by law 'pid'")
+        assert node.set_parameters([Parameter("controller", value="mrc")])[0].successful  # back to a preset
+    finally:
+        node.destroy_node()
+
+
+def test_a_deadband_above_u_max_is_refused_at_start_and_live(context: Context) -> None:
+    """Every forward command would have gone out as 0 N; it was accepted at start and live."""
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    told = "key 'deadband': 60 N is above |u_max| 50 N: every forward command would be sent as 0 N"
+    u_max, deadband = Parameter("u_max", value=50.0), Parameter("deadband", value=60.0)
+    with pytest.raises(StartupParameterError) as refused:
+        ControllerNode(context=context, parameter_overrides=[u_max, deadband])  # autostart: configure
+    assert str(refused.value).startswith(f"safety parameters: {told}")
+    node = ControllerNode(context=context, parameter_overrides=[u_max])
+    try:
+        [result] = node.set_parameters([deadband])
+        assert not result.successful and told in result.reason, result.reason
+        assert node.get_parameter("deadband").value == 0.0
+        assert node.io.supervisor.controller.limits.deadband == 0.0
+    finally:
+        node.destroy_node()
+
+
+def test_an_unconfigured_controller_says_so_on_its_status(context: Context) -> None:
+    """``ros2 topic echo /controller_node/status`` printed nothing until configure (autostart off)."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from surge_sil.nodes.controller_node import ControllerNode
+
+    overrides = [Parameter("autostart", value=False), Parameter("controller", value="bogus")]
+    node = ControllerNode(context=context, parameter_overrides=overrides)
+    sent: list[DiagnosticStatus] = []
+    node.io.status_publisher.publish = sent.append
+    try:
+        node.on_deadline(node.deadline_ns())
+        [status] = sent
+        values = {v.key: v.value for v in status.values}
+        assert (status.level, status.message) == (
+            DiagnosticStatus.WARN,
+            "unconfigured: not armed, no command published",
+        )
+        assert (values["lifecycle_state"], values["armed"], values["last_error"]) == (
+            "unconfigured",
+            "false",
+            "",
+        )
+        assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+        node.on_deadline(node.deadline_ns())
+        values = {v.key: v.value for v in sent[-1].values}
+        assert values["last_error"].startswith("configure refused: unknown controller 'bogus'; valid: ")
+        assert node.set_parameters([Parameter("controller", value="imc")])[0].successful
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        node.on_deadline(node.deadline_ns())
+        values = {v.key: v.value for v in sent[-1].values}
+        assert (values["lifecycle_state"], values["law"], values["last_error"]) == (
+            "inactive",
+            "imc (imc, tustin)",
+            "",
+        )
+    finally:
+        node.destroy_node()
+
+
+@pytest.fixture()
+def graph_nodes(context: Context, tmp_path: Path) -> Iterator[list[Node]]:
+    """The six nodes of a graph, built with the package's configuration (the recorder's bag in tmp_path)."""
+    from surge_sil.nodes.controller_node import ControllerNode
+    from surge_sil.nodes.plant_node import PlantNode
+    from surge_sil.nodes.recorder_node import RecorderNode
+    from surge_sil.nodes.reference_node import ReferenceNode
+    from surge_sil.nodes.sensor_node import SensorNode
+    from surge_sil.nodes.wave_node import WaveNode
+
+    bag = [Parameter("bag_path", value=str(tmp_path / "bag"))]
+    nodes = [
+        kind(context=context) for kind in (PlantNode, WaveNode, SensorNode, ReferenceNode, ControllerNode)
+    ]
+    nodes.append(RecorderNode(context=context, parameter_overrides=bag))
+    yield nodes
+    for node in nodes:
+        node.destroy_node()
+
+
+def test_a_name_of_any_graph_node_given_to_every_node_passes_and_bag_is_refused(graph_nodes) -> None:
+    """``-p bag:=/x`` on the recorder (its name is bag_path) recorded to rosbag2_<date> silently.
+
+    A name another node of the graph declares is no typo (one ``-p`` goes to every node): ``deadband``
+    (the controller's) was refused on the plant as ``plant.actuator.deadband``, ``duration`` on the
+    sensor, ``reference`` on the controller. GRAPH_PARAMETERS is every name the graph's nodes declare.
+    """
+    built_in = {"use_sim_time", "start_type_description_service"}
+    names = {node.get_name(): set(node.list_parameters([], 0).names) - built_in for node in graph_nodes}
+    config = set(parameters._CONFIG_DESCRIPTIONS)
+    own = {n for declared in names.values() for n in declared if n not in config and "." not in n}
+    assert own == parameters.GRAPH_PARAMETERS
+    every = sorted(set().union(*names.values()))
+    for node in graph_nodes:
+        argv = ["node", "--ros-args", *(a for name in every for a in ("-p", f"{name}:=1"))]
+        refuse_unknown_command_line_parameters(node, argv)  # passes
+    recorder = graph_nodes[-1]
+    with pytest.raises(StartupParameterError) as refused:
+        refuse_unknown_command_line_parameters(recorder, ["recorder_node", "--ros-args", "-p", "bag:=/x"])
+    assert str(refused.value) == (
+        "-p bag: recorder_node has no parameter 'bag'; did you mean 'bag_path'? "
+        "(`ros2 param list /recorder_node` lists them)"
+    )
+    controller = graph_nodes[-2]
+    for typo in ("gains.kpp", "controllers.mrc.wm"):  # the controller's own families are still checked
+        with pytest.raises(StartupParameterError, match=f"-p {typo}: controller_node has no parameter"):
+            refuse_unknown_command_line_parameters(controller, ["c", "--ros-args", "-p", f"{typo}:=1.0"])

@@ -85,6 +85,26 @@ def test_bad_limits_are_refused_naming_the_key(values: dict, key: str) -> None:
         ActuatorLimits(**values)
 
 
+@pytest.mark.parametrize(
+    ("values", "side"),
+    [
+        ({"u_max": 50.0, "deadband": 60.0}, "u_max"),
+        ({"u_min": -39.9, "u_max": 51.5, "deadband": 45.0}, "u_min"),
+    ],
+)
+def test_a_deadband_no_command_of_one_direction_can_pass_is_refused(values: dict, side: str) -> None:
+    """Above u_max every forward command would go out as 0 N: impossible, refused, never clamped."""
+    refused = rf"key 'deadband': .* N is above \|{side}\| .* N: every \w+ command would be sent as 0 N"
+    with pytest.raises(ConfigError, match=refused):
+        ActuatorLimits(**values)
+
+
+def test_a_deadband_up_to_the_limits_or_on_a_one_way_thruster_is_kept() -> None:
+    assert ActuatorLimits(u_min=-39.9, u_max=51.5, deadband=39.9).deadband == 39.9
+    assert ActuatorLimits(u_min=0.0, u_max=51.5, deadband=5.0).deadband == 5.0  # no reverse to mask
+    assert ActuatorLimits(deadband=5.0).deadband == 5.0  # no saturation
+
+
 def test_unknown_limit_parameter_is_refused() -> None:
     with pytest.raises(ConfigError, match="u_maxx"):
         ActuatorLimits.from_mapping({"u_maxx": 5.0})
