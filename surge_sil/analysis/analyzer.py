@@ -43,6 +43,7 @@ __all__ = [
     "analyze_bag",
     "analyze_bags",
     "best_entries",
+    "mixed_source_note",
     "results_table",
 ]
 
@@ -80,6 +81,7 @@ class Run:
     scenario: str
     label: str
     custom_data: dict[str, str]
+    metadata: RunMetadata  # the run metadata the bag recorded (every field None for a foreign bag)
     t: np.ndarray
     y: np.ndarray
     u: np.ndarray
@@ -98,9 +100,11 @@ class Run:
     gaps: str = "none"  # how gaps in the window were filled: none (there were none) or the --gaps mode
 
     @property
-    def metadata(self) -> RunMetadata:
-        """The run metadata the bag recorded (every field None for a foreign bag)."""
-        return RunMetadata.from_custom_data(self.custom_data)
+    def source(self) -> str:
+        """The kind of run the bag holds: this bench's, in its recorded mode (its clock), or a foreign one."""
+        if self.metadata == RunMetadata():
+            return "not a surge_sil run (no surge_sil metadata; e.g. a real vehicle)"
+        return f"surge_sil run, mode {self.metadata.mode or 'not recorded'}"
 
 
 def _hold(stamps_ns: np.ndarray, values: np.ndarray, grid_ns: np.ndarray, before: float = 0.0) -> np.ndarray:
@@ -119,7 +123,9 @@ def _speed_topic(bag: Bag, options: AnalysisOptions) -> str:
     return TOPIC_TRUE_SPEED if options.error == "true" else TOPIC_MEASURED_SPEED
 
 
-def _reference_plan(bag: Bag, options: AnalysisOptions) -> tuple[float | None, str | None, str]:
+def _reference_plan(
+    bag: Bag, recorded: RunMetadata, options: AnalysisOptions
+) -> tuple[float | None, str | None, str]:
     """(constant level or None, reference topic or None, description for the report)."""
     if options.reference is not None:
         level = parse_number(options.reference)
@@ -128,7 +134,7 @@ def _reference_plan(bag: Bag, options: AnalysisOptions) -> tuple[float | None, s
         return None, options.reference, f"topic {options.reference}"
     if TOPIC_REFERENCE in bag.topics and bag.topics[TOPIC_REFERENCE].count:
         return None, TOPIC_REFERENCE, f"topic {TOPIC_REFERENCE}"
-    level = RunMetadata.from_custom_data(bag.custom_data).reference_level
+    level = recorded.reference_level
     key = RunMetadata.key("reference")
     if level is not None:
         return level, None, f"{level:g} (recorded {key})"
@@ -168,7 +174,9 @@ def _in_gaps(grid_ns: np.ndarray, gaps: list[Gap]) -> np.ndarray:
     return inside
 
 
-def _window(bag: Bag, options: AnalysisOptions, t_end: float, dt: float, notes: list[str]) -> float:
+def _window(
+    bag: Bag, recorded: RunMetadata, options: AnalysisOptions, t_end: float, dt: float, notes: list[str]
+) -> float:
     """The evaluation window: --window, else the recorded surge_sil.window, else the rest of the run."""
     step_time = options.step_time
     if not 0 <= step_time < t_end:
@@ -179,7 +187,7 @@ def _window(bag: Bag, options: AnalysisOptions, t_end: float, dt: float, notes: 
         if reason := out_of_range("--window", window, (0.0, math.inf), above_low=True, unit=" s"):
             raise AnalysisError(reason)
     else:
-        text = RunMetadata.from_custom_data(bag.custom_data).window
+        text = recorded.window
         window = parse_number(text)
         if text is not None and (window is None or window <= 0):
             raise AnalysisError(
@@ -210,9 +218,9 @@ def _describe_gaps(gaps: list[Gap], topic: str, origin: int, step_time: float) -
 
 
 def _uncovered(
-    bag: Bag, topic: str, item: Timed, window_ns: tuple[int, int], origin: int, notes: list[str]
-) -> tuple[Gap | None, str | None]:
-    """(the end of the window ``item`` does not reach, as a gap; why its values are unknown in the window).
+    bag: Bag, recorded: RunMetadata, topic: str, item: Timed, window_ns: tuple[int, int], origin: int
+) -> tuple[Gap | None, str | None, str | None]:
+    """(the end of the window ``item`` does not reach, as a gap; why its values are unknown; a note).
 
     Missing for longer than a gap (``GAP_FACTOR`` periods) counts. Before its first message there is
     nothing to hold, so with a late start, or stamps on another clock than the speed's (a controller
@@ -226,28 +234,26 @@ def _uncovered(
         return f"t = {(ns - origin) / 1e9:.3f} s"
 
     if first >= window_ns[1] or last <= window_ns[0]:
-        return None, (
+        unknown = (
             f"{bag.path}: '{topic}' ({seconds(first)} to {seconds(last)}) does not overlap the evaluation "
             f"window ({seconds(window_ns[0])} to {seconds(window_ns[1])}, t from the speed's start; are its "
             f"stamps on another clock?): {', '.join(COMMAND_METRICS)} not computed"
         )
-    if first - window_ns[0] > limit and _zero_before_first_command(bag):
-        notes.append(
+        return None, unknown, None
+    note = None
+    if first - window_ns[0] > limit and recorded.mode == "realtime":  # its plant held 0 N until then
+        note = (
             f"{bag.path}: '{topic}' starts {(first - window_ns[0]) / 1e9:.3f} s after the evaluation window: "
             "0 N before its first message, as this real-time run's plant applied"
         )
     elif first - window_ns[0] > limit:
-        return None, (
+        unknown = (
             f"{bag.path}: '{topic}' starts {(first - window_ns[0]) / 1e9:.3f} s after the evaluation window "
             f"(first message at {seconds(first)}, t from the speed's start): its values before are unknown, "
             f"so {', '.join(COMMAND_METRICS)} are not computed"
         )
-    return (Gap(last, window_ns[1] - last) if window_ns[1] - last > limit else None), None
-
-
-def _zero_before_first_command(bag: Bag) -> bool:
-    """Whether the bag says its plant held 0 N until the first command: a real-time run of this bench."""
-    return RunMetadata.from_custom_data(bag.custom_data).mode == "realtime"
+        return None, unknown, None
+    return (Gap(last, window_ns[1] - last) if window_ns[1] - last > limit else None), None, note
 
 
 def _integrity_notes(bag: Bag, used: set[str]) -> list[str]:
@@ -284,9 +290,10 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
     if not (math.isfinite(options.step_time) and options.step_time >= 0):  # the grid divides by it
         raise AnalysisError(f"--step-time must be a finite number of seconds >= 0, got {options.step_time:g}")
     bag, notes = open_bag_with_notes(path, damaged=options.damaged)
+    recorded = RunMetadata.from_custom_data(bag.custom_data)
     speed_topic = _speed_topic(bag, options)
     command_topic = options.command_topic or TOPIC_THRUST_CMD
-    level, reference_topic, reference_source = _reference_plan(bag, options)
+    level, reference_topic, reference_source = _reference_plan(bag, recorded, options)
     requests: dict[str, tuple[str, str | None]] = {
         "y": (speed_topic, options.speed_field),
         "u": (command_topic, options.command_field),
@@ -325,15 +332,17 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
     step_time = options.step_time
     t, grid_ns, resampled = _grid(speed, step_time, limit=4 * speed.stamps_ns.size + 1000)
     dt = float(t[1] - t[0])
-    window = _window(bag, options, float(t[-1]), dt, notes)
+    window = _window(bag, recorded, options, float(t[-1]), dt, notes)
     window_ns = (origin + round(step_time * 1e9), origin + round((step_time + window) * 1e9))
     across = {
         topic: [g for g in item.gaps if g.start_ns < window_ns[1] and g.start_ns + g.length_ns > window_ns[0]]
         for topic, item in ((speed_topic, speed), (command_topic, command))
     }
-    tail, unknown = _uncovered(bag, command_topic, command, window_ns, origin, notes)
+    tail, unknown, note = _uncovered(bag, recorded, command_topic, command, window_ns, origin)
     if tail is not None:
         across[command_topic].append(tail)
+    if note is not None:
+        notes.append(note)
     if unknown is not None:
         notes.append(unknown)
         across[command_topic] = []  # no value of it is used
@@ -387,10 +396,22 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
     if reference_topic is not None:
         checked[reference_topic] = r
     _require_finite(bag, t, step_time, window, checked)
-    metrics = compute_metrics(t, y, np.zeros(t.size) if unknown else u, r, window, step_time=step_time)
+    with np.errstate(over="ignore", invalid="ignore"):  # a sum past float64's range: inf, said in a note
+        metrics = compute_metrics(t, y, np.zeros(t.size) if unknown else u, r, window, step_time=step_time)
     if unknown is not None:  # the speed's metrics stand; the command's are unknown, not 0
         metrics = {**metrics, **dict.fromkeys(COMMAND_METRICS, math.nan)}
-    recorded = RunMetadata.from_custom_data(bag.custom_data)
+    overflowed = [  # sums of finite signals past float64's range (rise_s alone is NaN by rule: never risen)
+        key
+        for key in METRIC_KEYS
+        if key != "rise_s" and not math.isfinite(metrics[key]) and not (unknown and key in COMMAND_METRICS)
+    ]
+    if overflowed:
+        metrics = {**metrics, **dict.fromkeys(overflowed, math.inf)}
+        peaks = ", ".join(
+            f"|{topic}| up to {np.abs(values[np.isfinite(values)]).max():.3g}"
+            for topic, values in checked.items()
+        )
+        notes.append(f"{bag.path}: {', '.join(overflowed)} exceed the float64 range ({peaks}): shown as inf")
     scenario = recorded.scenario or FALLBACK_SCENARIO
     label = recorded.controller or bag.name
     if resampled:
@@ -403,6 +424,7 @@ def _analyze_bag(path: Path | str, options: AnalysisOptions) -> Run:
         scenario=scenario,
         label=label,
         custom_data=dict(bag.custom_data),
+        metadata=recorded,
         t=t,
         y=y,
         u=u,
@@ -499,6 +521,20 @@ def results_table(runs: Sequence[Run]) -> dict[str, dict[str, dict[str, float]]]
     for run in runs:
         table.setdefault(run.scenario, {})[run.label] = dict(run.metrics)
     return table
+
+
+def mixed_source_note(runs: Sequence[Run]) -> str | None:
+    """A line saying which rows come from which kind of source when they differ (None when all agree).
+
+    It holds labels and modes read from the bags: escape it for the output it goes into.
+    """
+    labels: dict[str, list[str]] = {}
+    for run in runs:
+        labels.setdefault(run.source, []).append(run.label)
+    if len(labels) < 2:
+        return None
+    sources = "; ".join(f"{', '.join(rows)}: {source}" for source, rows in labels.items())
+    return f"the rows come from different kinds of source, whose clocks and timing may differ: {sources}"
 
 
 def best_entries(table: dict[str, dict[str, dict[str, float]]]) -> dict[str, dict[str, set[str]]]:

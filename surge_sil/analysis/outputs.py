@@ -1,9 +1,13 @@
 """Output files of ``analyze`` (--plots DIR, --report FILE): checked before any work, written atomically.
 
 Every problem with an output path is one line naming it: a directory where a file goes, a file where a
-directory goes (or above one), two outputs on one path, an existing output without --force. A file is
-written to a temporary name beside it and renamed over the target, so a symlink (dangling or not) is
-replaced, never written through, and a failed write leaves nothing half-written behind.
+directory goes (or above one), two outputs on one path, an existing output without --force, a --plots
+directory holding anything but figures. A file is written to a temporary name beside it and renamed over
+the target, so a symlink (dangling or not) is replaced, never written through, and a failed write leaves
+nothing half-written behind. --plots DIR holds one analysis's figures, never a mix of two: the figures
+are all staged before any is renamed in, and figures of an earlier analysis that this one does not draw
+are removed (only with --force, as any replacement). Directories made for outputs of an analysis that
+then fails are removed again (``created_directories``, ``remove_empty``).
 """
 
 from __future__ import annotations
@@ -17,7 +21,15 @@ from surge_sil.core.errors import SurgeSilError
 from surge_sil.errors import ExitCode, OutputExistsError
 from surge_sil.paths import creation_refused
 
-__all__ = ["OutputExistsError", "OutputPathError", "check_outputs", "write_atomic"]
+__all__ = [
+    "OutputExistsError",
+    "OutputPathError",
+    "check_outputs",
+    "created_directories",
+    "remove_empty",
+    "write_atomic",
+    "write_figures",
+]
 
 
 class OutputPathError(SurgeSilError):
@@ -60,6 +72,7 @@ def check_outputs(plots: Path | None, report: Path | None, figure_names: Sequenc
         _require_directory_possible(plots, "--plots")
         if os.path.lexists(plots) and not plots.is_dir():
             raise OutputPathError(f"--plots {plots}: exists and is not a directory")
+        _refuse_foreign_files(plots, figure_names)
         refused = creation_refused(plots)
         if refused:
             raise OutputPathError(f"--plots {plots}: {refused}")
@@ -69,10 +82,70 @@ def check_outputs(plots: Path | None, report: Path | None, figure_names: Sequenc
                 raise OutputPathError(f"--report {report} is a figure that --plots writes; choose another")
 
 
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file and a rename (a symlink is replaced, not followed)."""
+def _refuse_foreign_files(plots: Path, figure_names: Sequence[str]) -> None:
+    """Refuse a --plots directory holding anything but figures: a reader would take it all for one set."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        held = sorted(p.name for p in plots.iterdir()) if plots.is_dir() else []
+    except OSError:
+        return  # unreadable: creation_refused says why
+    foreign = [name for name in held if name not in {f"{figure}.png" for figure in figure_names}]
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (", …" if len(foreign) > 3 else "")
+        raise OutputExistsError(
+            f"--plots {plots}: holds {shown}, not figures of an analysis; choose a new or empty directory "
+            "(a set of figures is never mixed with other files)"
+        )
+
+
+def created_directories(plots: Path | None, report: Path | None) -> list[Path]:
+    """The outermost directories that outputs at ``plots`` and ``report`` would create (absent now)."""
+    tops = []
+    for directory in (plots, report.parent if report is not None else None):
+        top = None
+        while directory is not None and not os.path.lexists(directory):
+            top, directory = directory, (directory.parent if directory.parent != directory else None)
+        if top is not None:
+            tops.append(top)
+    return tops
+
+
+def remove_empty(directories: Sequence[Path]) -> None:
+    """Remove the directories that hold nothing but empty directories (rmdir never deletes a file)."""
+    for top in directories:
+        for root, _, _ in sorted(os.walk(top), key=lambda entry: -len(entry[0])):
+            try:
+                os.rmdir(root)
+            except OSError:
+                pass  # not empty, or gone: left as it is
+
+
+def write_figures(directory: Path, figures: dict[str, bytes], figure_names: Sequence[str]) -> None:
+    """Make ``directory`` hold just ``figures`` (name -> PNG): all staged, renamed in, earlier ones removed.
+
+    A failure while staging leaves the directory as it was.
+    """
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise OutputPathError(f"--plots {directory}: {error.strerror or error}") from None
+    staged: list[tuple[str, Path]] = []
+    try:
+        for name, png in figures.items():
+            staged.append((name, _stage(directory / f"{name}.png", png)))
+    except BaseException:  # a write refused, a Ctrl-C: nothing staged stays behind
+        for _, temporary in staged:
+            temporary.unlink(missing_ok=True)
+        raise
+    for name, temporary in staged:
+        _rename_in(temporary, directory / f"{name}.png")
+    for name in figure_names:
+        if name not in figures:
+            (directory / f"{name}.png").unlink(missing_ok=True)  # an earlier analysis's: not this one's
+
+
+def _stage(path: Path, data: bytes) -> Path:
+    """``data`` in a new temporary file beside ``path`` (mode 0644), to be renamed over it."""
+    try:
         descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     except OSError as error:
         raise OutputPathError(f"cannot write {path}: {error.strerror or error}") from None
@@ -80,7 +153,27 @@ def write_atomic(path: Path, data: bytes) -> None:
         with os.fdopen(descriptor, "wb") as stream:
             stream.write(data)
         os.chmod(temporary, 0o644)
+    except BaseException as error:
+        Path(temporary).unlink(missing_ok=True)
+        if isinstance(error, OSError):
+            raise OutputPathError(f"cannot write {path}: {error.strerror or error}") from None
+        raise
+    return Path(temporary)
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file and a rename (a symlink is replaced, not followed)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise OutputPathError(f"cannot write {path}: {error.strerror or error}") from None
+    _rename_in(_stage(path, data), path)
+
+
+def _rename_in(temporary: Path, path: Path) -> None:
+    """Rename a staged file over ``path``; on failure it is removed."""
+    try:
         os.replace(temporary, path)
     except OSError as error:
-        Path(temporary).unlink(missing_ok=True)
+        temporary.unlink(missing_ok=True)
         raise OutputPathError(f"cannot write {path}: {error.strerror or error}") from None

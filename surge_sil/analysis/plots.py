@@ -26,6 +26,8 @@ LINE_STYLES = ("-", "--", "-.")
 #: label read from a bag took 18 s (3 MB: over a minute and 868 MB).
 MAX_TEXT_CHARS = 120
 FIGURE_NAMES = ("speed", "error", "command", "disturbance")
+#: Largest |value| drawn: matplotlib's axis scaling overflows float64 on values near 1e308.
+MAX_DRAWN = 1e300
 #: Panel heights and margins (fractions of the figure). Fixed, not constrained layout, which measured every
 #: label of every figure again and cost ~0.15 s a figure: a third of a campaign report's figures.
 FIXED_LAYOUT = {
@@ -135,6 +137,7 @@ def make_figures(runs: Sequence[Run], workers: int = 1) -> dict[str, bytes]:
     from surge_sil.parallel import forked_map
 
     names = [name for name in FIGURE_NAMES if name != "disturbance" or any(r.d is not None for r in runs)]
+    _require_drawable(runs)
     try:
         return dict(zip(names, forked_map(partial(_draw, runs), names, workers), strict=True))
     except Exception as error:  # noqa: BLE001 - a font, backend or layout failure of matplotlib
@@ -143,6 +146,23 @@ def make_figures(runs: Sequence[Run], workers: int = 1) -> dict[str, bytes]:
 
 class PlotError(SurgeSilError):
     """Matplotlib could not draw a figure; no partial output is written."""
+
+
+def _require_drawable(runs: Sequence[Run]) -> None:
+    """Refuse, in one line, a signal too large for a figure's axes (matplotlib would warn, then fail)."""
+    for run in runs:
+        for what, values in (
+            ("speed", run.y),
+            ("command", run.u),
+            ("reference", run.r),
+            ("disturbance", run.d),
+        ):
+            finite = np.abs(values[np.isfinite(values)]) if values is not None else np.empty(0)
+            if finite.size and finite.max() > MAX_DRAWN:
+                raise PlotError(
+                    f"cannot draw the figures: {run.path}: its {what} reaches {finite.max():.3g}, beyond "
+                    f"what a figure's axes can scale ({MAX_DRAWN:g}); analyse it without --plots and --report"
+                )
 
 
 def _draw(runs: Sequence[Run], name: str) -> bytes:

@@ -9,7 +9,7 @@ from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 
 from surge_sil import __version__
-from surge_sil.analysis.analyzer import Run, best_entries, results_table
+from surge_sil.analysis.analyzer import Run, best_entries, mixed_source_note, results_table
 from surge_sil.core.metrics import METRIC_KEYS, METRIC_LABELS
 from surge_sil.formatting import format_number
 
@@ -69,6 +69,12 @@ def _metrics_tables(runs: Sequence[Run]) -> str:
     return "".join(parts)
 
 
+def _mixed_sources(runs: Sequence[Run]) -> str:
+    """A paragraph saying which rows come from which kind of source, when they differ."""
+    note = mixed_source_note(runs)
+    return f"<p>{html.escape(note[0].upper() + note[1:])}.</p>" if note else ""
+
+
 def _pretty_params(text: str) -> str:
     try:
         return ", ".join(f"{k} = {v}" for k, v in json.loads(text).items())
@@ -77,7 +83,10 @@ def _pretty_params(text: str) -> str:
 
 
 def _run_section(run: Run) -> str:
-    rows = [("bag", f"<code>{html.escape(str(run.path.resolve()))}</code>")]
+    rows = [
+        ("bag", f"<code>{html.escape(str(run.path.resolve()))}</code>"),
+        ("source", html.escape(run.source)),
+    ]
     metadata = run.metadata
     for name, title in _METADATA_TITLES:
         value = getattr(metadata, name)
@@ -114,6 +123,6 @@ def build_report(runs: Sequence[Run], figures: Mapping[str, bytes]) -> str:
         f"<title>surge_sil analysis of {len(runs)} bag(s)</title><style>{_STYLE}</style></head><body>"
         f"<h1>surge_sil analysis</h1><p>{len(runs)} bag(s), generated {generated} "
         f"by surge_sil {__version__}.</p>"
-        f"<h2>Metrics</h2>{_metrics_tables(runs)}<h2>Plots</h2>{images}"
+        f"<h2>Metrics</h2>{_metrics_tables(runs)}{_mixed_sources(runs)}<h2>Plots</h2>{images}"
         f"<h2>Runs</h2>{''.join(_run_section(run) for run in runs)}</body></html>\n"
     )

@@ -63,14 +63,27 @@ class Channel:
     schema_text: str = ""
 
 
+#: What the records that can end a cut-short data section are called in a warning.
+_RECORD_NAMES = {0x01: "header", CHUNK: "chunk", MESSAGE: "message", MESSAGE_INDEX: "message index",
+                 SCHEMA: "schema", CHANNEL: "channel", METADATA: "metadata"}  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Truncation:
-    """How much of a cut-short .mcap was lost."""
+    """How much of a cut-short .mcap was lost: the record it ends in, and the messages that record held."""
 
     file_bytes: int
-    lost_bytes: int
+    lost_bytes: int  # the bytes of the incomplete last record
     recovered_messages: int
-    estimated_lost_messages: int
+    record: int | None = None  # the incomplete record's opcode (None: not even its header is complete)
+    record_bytes: int = 0  # its length as its header declares it
+    held_messages: int | None = None  # messages it held (for a chunk an estimate; None: not known)
+    read_from_it: int = 0  # of those, read from its readable part (a chunk's)
+
+    @property
+    def estimated_lost_messages(self) -> int | None:
+        """Messages of the incomplete record that were not read (None: not known)."""
+        return None if self.held_messages is None else max(0, self.held_messages - self.read_from_it)
 
     def describe(self, path: Path) -> str:
         """One line for the user."""
@@ -80,10 +93,24 @@ class Truncation:
         )
         if self.lost_bytes == 0:
             return f"{head}; it ends on a record boundary, so only messages never flushed to disk are lost"
-        return (
-            f"{head}; the last {self.lost_bytes} of {self.file_bytes} bytes were an incomplete record "
-            f"(about {self.estimated_lost_messages} messages lost)"
-        )
+        cut = f"{head}; the last {self.lost_bytes} of {self.file_bytes} bytes are the start of a "
+        after = "what the file held after it is not known"
+        if self.record is None:
+            return f"{cut}record's header, so what that record held is not known; {after}"
+        name = _RECORD_NAMES.get(self.record, f"0x{self.record:02x}")
+        if self.record == CHUNK and self.held_messages is None:
+            held = "whose messages are lost (how many is not known)"
+        elif self.record == CHUNK:
+            held = (
+                f"of about {self.held_messages} messages, {self.read_from_it} of them read: "
+                f"about {self.estimated_lost_messages} messages lost"
+            )
+        elif self.record == MESSAGE:
+            held = "1 message lost"
+        else:
+            held = "which holds no messages (0 messages lost)"
+        size = f"{9 + self.record_bytes}-byte " if self.record == CHUNK else ""
+        return f"{cut}{size}{name} record, {held}; {after}"
 
 
 def _string(data: bytes, offset: int, end: int) -> tuple[str, int]:
@@ -159,9 +186,10 @@ class _Pass:
     messages: int = 0
     complete_messages: int = 0
     tail_messages: int = 0
+    tail_held: int | None = None  # the messages a cut-short last chunk held, estimated from its readable part
     message_bytes: int = 0
     end: int = len(MCAP_MAGIC)
-    tail_holds_messages: bool = False
+    tail_record: tuple[int, int] | None = None  # (opcode, declared length) of a cut-short last record
     counts: dict[int, int] = field(default_factory=dict)
     last_damage: Damage | None = None
 
@@ -327,7 +355,7 @@ class McapFile:
                 opcode, length = _HEADER.unpack_from(head, 0)
                 body_start = position + 9
                 if length > size - body_start:
-                    state.tail_holds_messages = opcode in (MESSAGE, CHUNK)
+                    state.tail_record = (opcode, length)
                     if opcode == CHUNK and not self.has_summary:
                         yield from self._partial_chunk(stream.read(), state, position)
                     elif self.has_summary:
@@ -384,16 +412,18 @@ class McapFile:
         if count_all:
             self._counts = state.counts
         if not data_end_seen and not self.has_summary:
-            lost = size - state.end
-            per_byte = (
-                state.complete_messages / max(1, state.message_bytes) if state.tail_holds_messages else 0.0
-            )
-            self.truncation = Truncation(
-                file_bytes=size,
-                lost_bytes=lost,
-                recovered_messages=state.messages,
-                estimated_lost_messages=max(0, round(lost * per_byte) - state.tail_messages),
-            )
+            self.truncation = self._truncation(state, size)
+
+    @staticmethod
+    def _truncation(state: _Pass, size: int) -> Truncation:
+        """What a pass that found no DataEnd record says was cut off, and what the cut record held."""
+        if state.tail_record is None:
+            return Truncation(size, size - state.end, state.messages)
+        opcode, length = state.tail_record
+        held = {MESSAGE: 1, CHUNK: state.tail_held}.get(opcode, 0)
+        if opcode == CHUNK and held is None and state.message_bytes:  # as dense as the complete chunks
+            held = round((9 + length) * state.complete_messages / state.message_bytes)
+        return Truncation(size, size - state.end, state.messages, opcode, length, held, state.tail_messages)
 
     def channel_counts(self) -> dict[int, int]:
         """Messages per channel: the summary's statistics, else what the opening scan counted."""
@@ -434,11 +464,14 @@ class McapFile:
             return
         before = state.messages
         found: list[tuple[int, int, bytes]] = []
+        walked = 0
         try:
-            self._walk(records, state, found, partial=True)
+            walked = self._walk(records, state, found, partial=True)
         except _MalformedError:
             pass
         state.tail_messages += state.messages - before
+        if state.tail_messages and walked:  # its messages as dense in the rest as in what was read
+            state.tail_held = round(state.tail_messages * _CHUNK_HEAD.unpack_from(body, 0)[2] / walked)
         yield from found
 
     def _inflate(self, body: bytes, state: _Pass, *, partial: bool) -> bytes:
@@ -474,8 +507,11 @@ class McapFile:
             return
         yield from found
 
-    def _walk(self, data: bytes, state: _Pass, found: list, *, partial: bool) -> None:
-        """Parse the records of a chunk (or one top-level message) into ``found``; the hot loop."""
+    def _walk(self, data: bytes, state: _Pass, found: list, *, partial: bool) -> int:
+        """Parse the records of a chunk (or one top-level message) into ``found``; the bytes parsed.
+
+        The hot loop.
+        """
         wanted, count_all = state.wanted, state.count_all
         counts: dict[int, int] = {}
         channels = self.channels
@@ -513,3 +549,4 @@ class McapFile:
         state.messages += messages
         for channel_id, count in counts.items():
             state.counts[channel_id] = state.counts.get(channel_id, 0) + count
+        return offset

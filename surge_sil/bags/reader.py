@@ -307,6 +307,7 @@ class Bag:
         self._rosbags_path: Path | None = None
         self._schemas: dict[str, str] = {}
         self.topics: dict[str, TopicInfo] = {}
+        self.mixed_types: dict[str, dict[str, int]] = {}  # topic -> messages per type, if it has several
         try:
             self._open()
         except BagError:
@@ -356,22 +357,20 @@ class Bag:
         self._open_mcap(mcaps)
 
     def _open_mcap(self, paths: list[Path]) -> None:
-        counts: dict[str, int] = {}
-        types: dict[str, str] = {}
+        per_type: dict[str, dict[str, int]] = {}
         statistics: dict[str, int] = {}
         for mcap_path in paths:
             mcap = McapFile(mcap_path, self.damaged)
             self._files.append(mcap)
+            for channel in mcap.channels.values():
+                per_type.setdefault(channel.topic, {}).setdefault(channel.msgtype, 0)
+                self._schemas.setdefault(channel.msgtype, channel.schema_text)
             for channel_id, count in mcap.channel_counts().items():
                 channel = mcap.channels.get(channel_id)
                 if channel is not None:
-                    counts[channel.topic] = counts.get(channel.topic, 0) + count
+                    per_type[channel.topic][channel.msgtype] += count
                     if mcap.has_summary:
                         statistics[channel.topic] = statistics.get(channel.topic, 0) + count
-            for channel in mcap.channels.values():
-                types.setdefault(channel.topic, channel.msgtype)
-                counts.setdefault(channel.topic, 0)
-                self._schemas.setdefault(channel.msgtype, channel.schema_text)
             if not self.custom_data:
                 self.custom_data = _custom_from_serialized_metadata(mcap.serialized_metadata, str(mcap_path))
             if mcap.truncation is not None:
@@ -380,10 +379,19 @@ class Bag:
             self.integrity.damage.extend(mcap.integrity.damage)
         if not self.integrity.declared and statistics:
             self.integrity.declared = statistics
-        self.topics = {topic: TopicInfo(topic, types[topic], counts[topic]) for topic in types}
+        self._set_topics(per_type)
         self._raise_if_refused()
         if not any(info.count for info in self.topics.values()):
             raise EmptyBagError(f"{self.path}: the bag holds no messages")
+
+    def _set_topics(self, per_type: dict[str, dict[str, int]]) -> None:
+        """``topics`` and ``mixed_types`` from each topic's messages per type (a type without any aside)."""
+        self.topics, self.mixed_types = {}, {}
+        for topic, counts in per_type.items():
+            held = {msgtype: count for msgtype, count in counts.items() if count}
+            self.topics[topic] = TopicInfo(topic, next(iter(held or counts)), sum(counts.values()))
+            if len(held) > 1:
+                self.mixed_types[topic] = held
 
     def _raise_if_refused(self) -> None:
         for mcap in self._files:
@@ -396,13 +404,12 @@ class Bag:
             open_regular(path)[0].close()  # FIFO, device: refused before sqlite can block on it
         try:
             with Reader(path) as reader:
-                counts: dict[str, int] = {}
+                per_type: dict[str, dict[str, int]] = {}
                 for connection in reader.connections:
-                    counts[connection.topic] = counts.get(connection.topic, 0) + connection.msgcount
+                    counts = per_type.setdefault(connection.topic, {})
+                    counts[connection.msgtype] = counts.get(connection.msgtype, 0) + connection.msgcount
                     self._schemas[connection.msgtype] = connection.msgdef.data
-                self.topics = {
-                    c.topic: TopicInfo(c.topic, c.msgtype, counts[c.topic]) for c in reader.connections
-                }
+                self._set_topics(per_type)
         except Exception as error:  # noqa: BLE001 - ReaderError, sqlite3.DatabaseError, ...: not readable
             raise NotABagError(f"{path}: cannot read bag: {type(error).__name__}: {error}") from None
         self._rosbags_path = path
@@ -434,8 +441,23 @@ class Bag:
         return self.path.stem if self.path.is_file() else self.path.name
 
     def describe_topics(self) -> str:
-        """'topic (type, N msgs), ...' for error messages."""
-        return ", ".join(f"{t.name} ({t.msgtype}, {t.count})" for t in self.topics.values()) or "none"
+        """'topic (type, N msgs), ...' for error messages; a topic of several types lists each."""
+        described = []
+        for info in self.topics.values():
+            counts = self.mixed_types.get(info.name, {info.msgtype: info.count})
+            described.append(f"{info.name} ({'; '.join(f'{m}, {n}' for m, n in counts.items())})")
+        return ", ".join(described) or "none"
+
+    def refuse_mixed_types(self, topics: Iterable[str]) -> None:
+        """Refuse a topic recorded under several message types: read as one of them, the rest is misread."""
+        for topic in topics:
+            if topic in self.mixed_types:
+                counts = " and ".join(f"{n} {msgtype}" for msgtype, n in self.mixed_types[topic].items())
+                raise MissingTopicError(
+                    f"{self.path}: topic '{topic}' changes message type within the bag ({counts} "
+                    "messages, on separate connections); read as one type the others would be misread, "
+                    "so it is not read"
+                )
 
     # --- raw messages ----------------------------------------------------------------------------
     def raw_messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
@@ -444,6 +466,7 @@ class Bag:
         Damaged chunks are refused (``CorruptBagError`` once the pass is over) or skipped per ``damaged``.
         """
         wanted_topics = set(self.topics) if topics is None else set(topics)
+        self.refuse_mixed_types(sorted(wanted_topics))
         if self._rosbags_path is not None:
             yield from self._rosbags_messages(wanted_topics)
             return
@@ -490,6 +513,7 @@ class Bag:
             raise MissingTopicError(f"{self.path}: no topic '{topic}'; the bag has: {self.describe_topics()}")
         if info.count == 0:
             raise EmptyBagError(f"{self.path}: topic '{topic}' has no messages")
+        self.refuse_mixed_types([topic])
         return info
 
     def _resolve_field(self, info: TopicInfo, field_path: str | None) -> str:

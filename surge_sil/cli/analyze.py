@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -12,9 +13,16 @@ from surge_sil.analysis.analyzer import (
     Run,
     analyze_bags,
     best_entries,
+    mixed_source_note,
     results_table,
 )
-from surge_sil.analysis.outputs import OutputPathError, check_outputs, write_atomic
+from surge_sil.analysis.outputs import (
+    check_outputs,
+    created_directories,
+    remove_empty,
+    write_atomic,
+    write_figures,
+)
 from surge_sil.analysis.timing import GAP_FACTOR, GAP_MODES
 from surge_sil.bags.reader import MCAP_MAGIC
 from surge_sil.cli.arguments import add_format_argument
@@ -50,6 +58,25 @@ README.md that `bags/*` matches) are skipped with a note; every other bad BAG is
 
 BEST_MARK = "*"
 BAG_SUFFIXES = (".mcap", ".db3")
+#: What would end a table cell, start a new row or be read as Markdown in a label from a bag: punctuation
+#: CommonMark and GitHub act on (an ``_`` between letters or digits starts no emphasis), control characters.
+_MARKDOWN_SPECIAL = re.compile(r"[\\`*|\[\]<>~$&#\x00-\x1f\x7f]|(?<![0-9A-Za-z])_|_(?![0-9A-Za-z])")
+_TEXT_SPECIAL = re.compile(r"[\\\x00-\x1f\x7f]")
+
+
+def _cell(label: str, fmt: str) -> str:
+    """A bag's label as one cell, unlike any other's: escaped, control characters as Python escapes.
+
+    In Markdown a line break is <br>, and the punctuation of ``_MARKDOWN_SPECIAL`` gets a backslash.
+    """
+
+    def escape(match: re.Match[str]) -> str:
+        char = match[0]
+        if fmt == "markdown" and char == "\n":
+            return "<br>"
+        return char.encode("unicode_escape").decode() if char < " " or char == "\x7f" else "\\" + char
+
+    return (_MARKDOWN_SPECIAL if fmt == "markdown" else _TEXT_SPECIAL).sub(escape, label)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -135,8 +162,8 @@ def render_marked(runs: Sequence[Run], fmt: str) -> str:
         return render_results(table, fmt)
     best = best_entries(table)
     marked = {
-        scenario: {
-            label: {
+        _cell(scenario, fmt): {
+            _cell(label, fmt): {
                 key: (f"**{format_number(v)}**" if fmt == "markdown" else f"{format_number(v)}{BEST_MARK}")
                 if label in best[scenario].get(key, set())
                 else format_number(v)
@@ -153,6 +180,8 @@ def render_marked(runs: Sequence[Run], fmt: str) -> str:
         f"best (lowest) entry of each column in {mark}; window {', '.join(windows)} s; "
         f"dt = {', '.join(dts)} s (du2 scales as 1/dt²)"
     )
+    if mixed := mixed_source_note(runs):
+        note += f"\n{_cell(mixed, fmt)}"
     return render_results(marked, fmt) + "\n\n" + note
 
 
@@ -181,7 +210,16 @@ def _bag_arguments(paths: list[str]) -> list[str]:
 
 
 def run_analyze(args: argparse.Namespace) -> int:
-    """Handler of ``surge-sil analyze``."""
+    """Handler of ``surge-sil analyze``: on any failure, the directories it made for outputs are removed."""
+    made = created_directories(args.plots, args.report)
+    try:
+        return _analyze(args)
+    except BaseException:
+        remove_empty(made)
+        raise
+
+
+def _analyze(args: argparse.Namespace) -> int:
     from surge_sil.analysis.plots import FIGURE_NAMES
 
     check_outputs(args.plots, args.report, FIGURE_NAMES, args.force)
@@ -201,21 +239,21 @@ def run_analyze(args: argparse.Namespace) -> int:
     for run in runs:
         for note in run.warnings:
             print(f"surge-sil analyze: warning: {note}", file=sys.stderr)
+    if args.format in ("json", "csv") and (mixed := mixed_source_note(runs)):  # text, markdown: in the table
+        print(f"surge-sil analyze: warning: {_cell(mixed, 'text')}", file=sys.stderr)
     figures: dict[str, bytes] = {}
     if args.plots or args.report:
         from surge_sil.analysis.plots import make_figures
 
         figures = make_figures(runs)
-    if args.plots:
-        try:
-            args.plots.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            raise OutputPathError(f"--plots {args.plots}: {error.strerror or error}") from None
-        for name, png in figures.items():
-            write_atomic(args.plots / f"{name}.png", png)
+    page = None
     if args.report:
         from surge_sil.analysis.report import build_report
 
-        write_atomic(args.report, build_report(runs, figures).encode("utf-8"))
+        page = build_report(runs, figures).encode("utf-8")  # before any output is written
+    if args.plots:
+        write_figures(args.plots, figures, FIGURE_NAMES)
+    if page is not None:
+        write_atomic(args.report, page)
     print(render_marked(runs, args.format))
     return ExitCode.OK

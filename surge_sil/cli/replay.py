@@ -151,7 +151,7 @@ def run_replay(args: argparse.Namespace) -> int:
     for note in notes:
         print(f"surge-sil replay: warning: {note}", file=sys.stderr)
     options = PlaybackOptions(args.rate, args.loop, args.start_offset, tuple(args.topics), args.clock)
-    options.validate(bag)
+    bag.refuse_mixed_types(options.validate(bag))  # before any node: such a topic is never published
     with stop_requests() as stops:  # the loop stops before its next publish; then the context ends
         context = rclpy.Context()
         try:

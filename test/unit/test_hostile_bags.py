@@ -14,21 +14,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.stream_reader import StreamReader
+from rosbags.rosbag2 import StoragePlugin, Writer
 
 from surge_sil.analysis.analyzer import AnalysisOptions, analyze_bag
 from surge_sil.analysis.synthetic import payloads, write_signal_bag
 from surge_sil.bags import mcap_scan
 from surge_sil.bags._compat import write_data_section_crc
-from surge_sil.bags.errors import UnknownMessageTypeError
+from surge_sil.bags.errors import MissingTopicError, UnknownMessageTypeError
 from surge_sil.bags.reader import open_bag
+from surge_sil.bags.schemas import typestore
 from surge_sil.bags.writer import BagWriter
 from surge_sil.cli import main
 from surge_sil.core.metrics import compute_metrics
 from surge_sil.errors import ExitCode
+from surge_sil.interface import RunMetadata
 
 REPO = Path(__file__).resolve().parents[2]
 COMMITTED = REPO / "bags" / "mrc"
 ODOMETRY, FLOAT64 = "nav_msgs/msg/Odometry", "std_msgs/msg/Float64"
+TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 
 
 def _copy_committed(tmp_path: Path, name: str = "mrc") -> Path:
@@ -625,3 +629,51 @@ def test_a_late_first_command_in_a_real_time_sil_bag_is_zero_before_it_as_its_pl
     assert (
         "'/thrust' starts 0.200 s after the evaluation window: 0 N before its first message" in captured.err
     )
+
+
+def test_a_bags_run_metadata_is_parsed_once_per_analysis(tmp_path: Path, monkeypatch) -> None:
+    custom = {"surge_sil.mode": "realtime", "surge_sil.controller": "mrc", "surge_sil.window": "15"}
+    late = _command_bag(tmp_path / "late", slice(10, None), custom_data=custom)
+    parse, parsed = RunMetadata.from_custom_data.__func__, []
+
+    def counted(cls: type[RunMetadata], custom_data: dict[str, str]) -> RunMetadata:
+        parsed.append(custom_data)
+        return parse(cls, custom_data)
+
+    monkeypatch.setattr(RunMetadata, "from_custom_data", classmethod(counted))
+    run = analyze_bag(late, AnalysisOptions(speed_topic="/odom", command_topic="/thrust", reference="2"))
+    assert run.label == run.metadata.controller == "mrc" and run.window == 15
+    assert any("0 N before its first message" in note for note in run.warnings)
+    assert len(parsed) == 1  # was 4: for the window, the late command, the label, and run.metadata
+
+
+@pytest.mark.parametrize("storage", [StoragePlugin.MCAP, StoragePlugin.SQLITE3], ids=["mcap", "sqlite"])
+def test_a_topic_that_changes_type_mid_bag_is_refused_not_read_as_one_type(
+    tmp_path: Path, storage: StoragePlugin, capsys
+) -> None:
+    stamps = np.arange(200, dtype=np.int64) * 20_000_000
+    speeds = payloads(TWIST_STAMPED, stamps, _step_response(stamps / 1e9))
+    accels = payloads(TWIST_STAMPED, stamps, np.full(200, 5.0))  # AccelStamped has TwistStamped's layout
+    floats = payloads(FLOAT64, stamps, np.full(200, 20.0))
+    with Writer(tmp_path / "b", version=9, storage_plugin=storage) as writer:
+        store = typestore()
+        first = writer.add_connection("/speed", TWIST_STAMPED, typestore=store)
+        then = writer.add_connection("/speed", "geometry_msgs/msg/AccelStamped", typestore=store)
+        cmd = writer.add_connection("/cmd", FLOAT64, typestore=store)
+        for k, stamp in enumerate(stamps.tolist()):
+            writer.write(first if k < 100 else then, stamp, (speeds if k < 100 else accels)[k].tobytes())
+            writer.write(cmd, stamp, floats[k].tobytes())
+    argv = ["analyze", str(tmp_path / "b"), "--speed-topic", "/speed", "--command-topic", "/cmd"]
+    assert main([*argv, "--reference", "1"]) == ExitCode.MISSING_TOPIC  # was: AccelStamped read as speed
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert (
+        "topic '/speed' changes message type within the bag (100 geometry_msgs/msg/TwistStamped and 100 "
+        "geometry_msgs/msg/AccelStamped messages" in err
+    )
+    bag = open_bag(tmp_path / "b")
+    assert bag.series({"u": ("/cmd", None)})["u"].values.size == 200  # the other topics stay readable
+    with pytest.raises(MissingTopicError, match="changes message type"):
+        next(bag.raw_messages(["/speed"]))  # nor is it played back under one type
+    assert main(["replay", str(tmp_path / "b"), "--delay", "0"]) == ExitCode.MISSING_TOPIC  # before any node
+    assert "topic '/speed' changes message type" in capsys.readouterr().err

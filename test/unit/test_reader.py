@@ -186,6 +186,17 @@ def test_not_a_bag_empty_bag_and_missing_topic_name_the_file(tmp_path: Path, sil
         open_bag(path).series({"y": ("/surge/true_speed", "twist.linear.q")})
 
 
+def _chunks(data: bytes) -> list[tuple[int, int]]:
+    """(offset, bytes) of each chunk record of an .mcap."""
+    chunks, offset = [], 8
+    while offset + 9 <= len(data):
+        length = 9 + int.from_bytes(data[offset + 1 : offset + 9], "little")
+        if data[offset] == 0x06:
+            chunks.append((offset, length))
+        offset += length
+    return chunks
+
+
 @pytest.mark.parametrize("compression", ["zstd", "none"])
 @pytest.mark.parametrize("keep", [0.35, 0.8])
 def test_cut_short_mcap_reads_up_to_the_last_complete_message(
@@ -194,10 +205,11 @@ def test_cut_short_mcap_reads_up_to_the_last_complete_message(
     stamps, values = signals(6000)
     write_signal_bag(tmp_path / "full", stamps, values, compression=compression)
     data = (tmp_path / "full" / "full.mcap").read_bytes()
+    start, length = next(chunk for chunk in _chunks(data) if chunk[0] >= len(data) * keep)
     cut = tmp_path / "cut.mcap"  # no metadata.yaml, no summary, no footer: a recorder killed with SIGKILL
-    cut.write_bytes(data[: int(len(data) * keep)])
+    cut.write_bytes(data[: start + int(length * 0.6)])  # 60 % into a chunk
     with pytest.warns(
-        TruncatedBagWarning, match=r"cut short.*read \d+ complete messages.*bytes.*messages lost"
+        TruncatedBagWarning, match=r"cut short.*read \d+ complete messages.*bytes.*chunk.*messages lost"
     ):
         bag = open_bag(cut)
     assert bag.truncation is not None and 0 < bag.truncation.lost_bytes < len(data)
@@ -208,9 +220,14 @@ def test_cut_short_mcap_reads_up_to_the_last_complete_message(
     assert 0.2 * keep * 6000 < recovered < 6000
     np.testing.assert_array_equal(speed.values, values["/surge/true_speed"][:recovered])
     np.testing.assert_array_equal(speed.stamps_ns, stamps[:recovered])
-    total_recovered = sum(info.count for info in bag.topics.values())
-    estimate = total_recovered + bag.truncation.estimated_lost_messages
-    assert abs(estimate - 6 * 6000 * keep) < 0.1 * 6 * 6000 * keep
+    truncation = bag.truncation
+    assert truncation.recovered_messages == sum(info.count for info in bag.topics.values())
+    assert truncation.record == 0x06 and truncation.recovered_messages % 1000 == truncation.read_from_it
+    lost = 1000 - truncation.read_from_it  # the writer's chunks hold 1000 messages: the truth
+    assert abs(truncation.estimated_lost_messages - lost) <= 0.05 * 1000  # was 0 to 0.6 of it
+    cut.write_bytes(data[: start + length + 20])  # into the chunk's message indexes: nothing of it lost
+    with pytest.warns(TruncatedBagWarning, match="message index record, which holds no messages"):
+        assert open_bag(cut).truncation.estimated_lost_messages == 0
 
 
 def test_sqlite3_bags_open_as_a_directory_and_as_a_bare_db3(tmp_path: Path) -> None:
