@@ -6,8 +6,10 @@ command, first with --jobs 1 and then with --jobs 2 (alternating, --repeats time
 the load average before and after, since a busy machine takes the second core away. It also prints
 how many cores the machine kept busy and the CPU time a run took under each setting (/proc/stat, the
 whole machine, medians): the ratio is the product of the cores gained and the CPU a run saved, which
-tells a run that already keeps both cores busy alone from a run that costs more side by side.
-Also checks that both give the same metrics (lockstep runs are deterministic).
+tells a run that already keeps both cores busy alone from a run that costs more side by side. Then the
+same ratio once every slot is warm (the campaign's head and tail left out), what a longer matrix tends
+to, and the ratio two cores allow at equal CPU a run (2 / the cores a lone run keeps busy). Also checks
+that both give the same metrics (lockstep runs are deterministic).
 
 Usage: python bench/bench_campaign.py [--seeds 0:4] [--duration 10] [--repeats 1] [--domains 175-189]
 (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST is set for everything it starts)
@@ -33,8 +35,8 @@ def busy_cpu_seconds() -> float:
     return (sum(jiffies) - idle) / os.sysconf("SC_CLK_TCK")
 
 
-def campaign(out: Path, jobs: int, args: argparse.Namespace) -> tuple[float, float, dict[str, dict]]:
-    """Wall seconds and busy CPU seconds of one whole `surge-sil campaign` command, its metrics by name."""
+def campaign(out: Path, jobs: int, args: argparse.Namespace) -> tuple[float, float, dict[str, dict], float]:
+    """Wall seconds, busy CPU seconds, metrics by name and steady runs/min of one `surge-sil campaign`."""
     command = [sys.executable, "-m", "surge_sil.cli", "campaign", "--controller", args.controller]
     command += ["--scenario", args.scenario, "--seeds", args.seeds, "--duration", str(args.duration)]
     command += ["--jobs", str(jobs), "--out", str(out), "--domains", args.domains, "--progress", "lines"]
@@ -45,7 +47,19 @@ def campaign(out: Path, jobs: int, args: argparse.Namespace) -> tuple[float, flo
     if result.returncode != 0:
         sys.exit(f"campaign --jobs {jobs} failed ({result.returncode}):\n{result.stderr}")
     runs = json.loads((out / "campaign.json").read_text())["runs"]
-    return wall, busy, {run["name"]: run["metrics"] for run in runs}
+    return wall, busy, {run["name"]: run["metrics"] for run in runs}, steady_rate(runs)
+
+
+def steady_rate(runs: list[dict]) -> float:
+    """Runs per minute once every slot is warm: each slot's (domain's) runs after its first, slots summed.
+
+    Leaves out the campaign's head (each worker's imports and cold first run) and tail (report.html),
+    which a longer matrix spreads thinner: what the ratio tends to as the matrix grows.
+    """
+    by_slot: dict[int, list[float]] = {}
+    for run in runs:
+        by_slot.setdefault(run["domain"], []).append(run["wall_s"])
+    return sum(60.0 * (len(walls) - 1) / sum(walls[1:]) for walls in by_slot.values() if len(walls) > 1)
 
 
 def main() -> None:
@@ -62,12 +76,14 @@ def main() -> None:
     walls: dict[int, list[float]] = {1: [], 2: []}
     busy: dict[int, list[float]] = {1: [], 2: []}
     metrics: dict[int, dict[str, dict]] = {}
+    steady: dict[int, list[float]] = {1: [], 2: []}
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bench_campaign_") as scratch:
         for repeat in range(args.repeats):
             for jobs in (1, 2):
-                wall, cpu, metrics[jobs] = campaign(Path(scratch) / f"jobs{jobs}-{repeat}", jobs, args)
+                wall, cpu, metrics[jobs], warm = campaign(Path(scratch) / f"jobs{jobs}-{repeat}", jobs, args)
                 walls[jobs].append(wall)
+                steady[jobs].append(warm)
                 busy[jobs].append(cpu)
                 done = f"{len(metrics[jobs])} runs in {wall:.1f} s, {cpu:.1f} CPU s"
                 print(f"--jobs {jobs}: {done}", file=sys.stderr)
@@ -91,6 +107,12 @@ def main() -> None:
     print(
         f"  = {cores[2] / cores[1]:.2f} (cores busy, --jobs 2 / --jobs 1) "
         f"x {cpu_a_run[1] / cpu_a_run[2]:.2f} (CPU a run, --jobs 1 / --jobs 2)"
+    )
+    warm = {jobs: statistics.median(rates) for jobs, rates in steady.items()}
+    print(
+        f"once every slot is warm (each slot's runs after its first): --jobs 1 {warm[1]:.1f}, --jobs 2 "
+        f"{warm[2]:.1f} runs/min: {warm[2] / warm[1]:.2f}x; two cores allow about 2 / {cores[1]:.2f} cores "
+        f"busy = {2 / cores[1]:.2f}x at equal CPU a run"
     )
     print(f"metrics identical: {metrics[1] == metrics[2]}")
 
