@@ -41,7 +41,14 @@ from surge_sil.nodes.parameters import (
     refuse_unknown_command_line_parameters,
 )
 from surge_sil.nodes.sim_time import set_stamp, stamp_clock
-from surge_sil.nodes.spinning import STOP_WATCHDOG_S, Spinner, arm_stop_watchdog, exit_process, init_ros
+from surge_sil.nodes.spinning import (
+    STOP_WATCHDOG_S,
+    Spinner,
+    arm_stop_watchdog,
+    exit_process,
+    init_ros,
+    tear_down,
+)
 from surge_sil.nodes.wire import BENCH_QOS, STALL_QOS
 
 __all__ = [
@@ -505,6 +512,5 @@ def run_node(factory: Callable[[], BenchNode], args: Sequence[str] | None = None
             node.wait_for_acks(STOP_ACK_TIMEOUT_S if stalled or not node.finished else ACK_TIMEOUT_S)
     finally:
         spinner.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+        tear_down(node)
     exit_process(node.exit_code)

@@ -46,7 +46,7 @@ from surge_sil.core.errors import SurgeSilError
 from surge_sil.interface import METADATA_PREFIX, TOPIC_CLOCK, TOPIC_TYPES, RunMetadata, cdr_stamp_ns
 from surge_sil.nodes.parameters import refuse_unknown_command_line_parameters
 from surge_sil.nodes.sim_time import set_stamp, stamp_clock
-from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process, init_ros
+from surge_sil.nodes.spinning import Spinner, StopRequests, exit_process, init_ros, tear_down
 from surge_sil.nodes.wire import RECORDER_QOS, message_class
 
 #: Seconds the recorder lets messages accumulate between wake-ups.
@@ -356,8 +356,7 @@ def main(args: list[str] | None = None) -> int:
     finally:
         node.finish()
         spinner.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+        tear_down(node)
     exit_process(0)  # the bag is closed: skip the interpreter's teardown
 
 

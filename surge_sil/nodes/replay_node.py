@@ -27,7 +27,7 @@ from surge_sil.interface import CLOCK, TOPIC_CLOCK, encode_clock
 from surge_sil.nodes._rclpy_compat import rcl_error, rcl_message
 from surge_sil.nodes.parameters import refuse_unknown_command_line_parameters
 from surge_sil.nodes.playback import DEFAULT_DELAY_S, PlaybackOptions, ReplayError, playback
-from surge_sil.nodes.spinning import exit_process, init_ros
+from surge_sil.nodes.spinning import exit_process, init_ros, tear_down
 from surge_sil.nodes.wire import REPLAY_QOS, message_class
 
 ACK_TIMEOUT_S = 5.0
@@ -180,7 +180,7 @@ def main(args: list[str] | None = None) -> int:
         return getattr(error, "exit_code", SurgeSilError.exit_code)
     finally:
         if node is not None:
-            node.destroy_node()
+            tear_down(node)
         rclpy.try_shutdown()
     exit_process(0)  # delivered (or given up on after a stop) and shut down: skip the interpreter's teardown
 

@@ -12,6 +12,7 @@ import faulthandler
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -32,6 +33,7 @@ __all__ = [
     "FULL_POLL_NS",
     "SLOW_POLL_NS",
     "STOP_WATCHDOG_S",
+    "TEARDOWN_TIMEOUT_S",
     "WAIT_LIMIT_NS",
     "RosArgumentsError",
     "Spinner",
@@ -40,6 +42,7 @@ __all__ = [
     "exit_process",
     "init_ros",
     "stop_requests",
+    "tear_down",
 ]
 
 #: How often the slow path looks for a service request (parameters, lifecycle, arming): a request waits
@@ -57,6 +60,10 @@ IN_PROCESS_CHECK_EVERY = 64
 #: thread's stack goes to stderr and the process exits 1 instead of hanging (CI once: a node alive 30 s
 #: after SIGINT, with nothing in its log).
 STOP_WATCHDOG_S = 10.0
+#: Longest a node's DDS teardown (destroying it deletes its participant) may take once its run is over;
+#: past it the process exits without it (a launch once saw a complete run's sensor hang there > 10 s
+#: beside an outside reader, and the stop watchdog ended it with 1).
+TEARDOWN_TIMEOUT_S = 4.0
 
 
 class RosArgumentsError(SurgeSilError):
@@ -349,6 +356,37 @@ def arm_stop_watchdog(timeout_s: float = STOP_WATCHDOG_S) -> None:
     faulthandler's timer is a C thread: it fires even when the main thread is stuck in a DDS call.
     """
     faulthandler.dump_traceback_later(timeout_s, exit=True)
+
+
+def tear_down(node: Node, timeout_s: float = TEARDOWN_TIMEOUT_S) -> bool:
+    """Destroy ``node`` and shut rclpy down, waiting at most ``timeout_s``; False when DDS did not finish.
+
+    The teardown runs on a thread of its own so that a participant deletion stuck in Fast DDS cannot hold a
+    finished node past its exit (``exit_process`` then ends the process; its /dev/shm segment may stay).
+    An exception of the teardown is raised here.
+    """
+    logger = node.get_logger()
+    failure: list[BaseException] = []
+
+    def destroy() -> None:
+        try:
+            node.destroy_node()
+            rclpy.try_shutdown()
+        except BaseException as error:  # noqa: BLE001 - handed to the caller's thread
+            failure.append(error)
+
+    thread = threading.Thread(target=destroy, name="teardown", daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if thread.is_alive():
+        logger.warning(
+            f"destroying the node's DDS participant did not finish in {timeout_s:g} s; exiting without it "
+            "(what the run published was already acknowledged or given up on)"
+        )
+        return False
+    if failure:
+        raise failure[0]
+    return True
 
 
 def exit_process(code: int) -> NoReturn:
