@@ -1,12 +1,14 @@
 """Offline-core speed: the 600-run noise+wave Monte Carlo, and one run against python-control.
 
-Run: python bench/bench_core.py. Prints wall times and ratios measured in this run.
+Run: python bench/bench_core.py (no options; python-control comes with the `test` extra). Prints wall
+times and ratios measured in this run.
 Targets (issue 2): Monte Carlo (100 seeds × 6 presets × 10,001 samples) ≤ 10 s; one simulation
 ≥ 20× faster than python-control's forced_response on the same closed loop.
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
 
@@ -32,6 +34,7 @@ def best_of(fn, repeats: int) -> float:
 
 def main() -> None:
     """Measure and print."""
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # --help, and no options
     config = load_config()
     presets = list(config.controllers)
     simulate(config, "noise_wave", "mrc", mode="continuous", runs=2)  # warm caches/imports

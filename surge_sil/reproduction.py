@@ -128,6 +128,6 @@ def findings(config: SilConfig, nominal: dict, noise_wave: dict) -> list[str]:
         + " (not a target).",
         "The PID gains are not optima of the stated cost under any weights we tried, and MRC-R*'s "
         "(3.36, 0.09) is the coarse-grid answer, not the fine-grid optimum: see "
-        "`surge-sil tune --evaluate` and `surge-sil tune --retune mrc`.",
+        "`surge-sil tune --evaluate pid_woa` and `surge-sil tune --retune mrc`.",
     ]
     return lines
