@@ -72,7 +72,7 @@ def check_outputs(plots: Path | None, report: Path | None, figure_names: Sequenc
         _require_directory_possible(plots, "--plots")
         if os.path.lexists(plots) and not plots.is_dir():
             raise OutputPathError(f"--plots {plots}: exists and is not a directory")
-        _refuse_foreign_files(plots, figure_names)
+        _refuse_foreign_files(plots, figure_names, report)
         refused = creation_refused(plots)
         if refused:
             raise OutputPathError(f"--plots {plots}: {refused}")
@@ -82,13 +82,19 @@ def check_outputs(plots: Path | None, report: Path | None, figure_names: Sequenc
                 raise OutputPathError(f"--report {report} is a figure that --plots writes; choose another")
 
 
-def _refuse_foreign_files(plots: Path, figure_names: Sequence[str]) -> None:
-    """Refuse a --plots directory holding anything but figures: a reader would take it all for one set."""
+def _refuse_foreign_files(plots: Path, figure_names: Sequence[str], report: Path | None) -> None:
+    """Refuse a --plots directory holding anything but figures (and this command's --report in it).
+
+    A reader would take it all for one set; the same command run again (``--force``) is not refused.
+    """
     try:
         held = sorted(p.name for p in plots.iterdir()) if plots.is_dir() else []
     except OSError:
         return  # unreadable: creation_refused says why
-    foreign = [name for name in held if name not in {f"{figure}.png" for figure in figure_names}]
+    ours = {f"{figure}.png" for figure in figure_names}
+    if report is not None and report.parent.resolve() == plots.resolve():
+        ours.add(report.name)
+    foreign = [name for name in held if name not in ours]
     if foreign:
         shown = ", ".join(foreign[:3]) + (", …" if len(foreign) > 3 else "")
         raise OutputExistsError(

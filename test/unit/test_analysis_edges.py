@@ -149,3 +149,12 @@ def test_plots_dir_holds_one_analysiss_figures_and_a_failed_one_leaves_nothing(
     new = ["--plots", str(tmp_path / "new" / "plots"), "--report", str(tmp_path / "pages" / "r.html")]
     assert main(["analyze", str(calm), *new, "--window", "100"]) == ExitCode.USAGE
     assert not (tmp_path / "new").exists() and not (tmp_path / "pages").exists()  # was: left, empty
+
+
+def test_the_same_command_with_its_report_among_the_figures_runs_again_with_force(tmp_path: Path) -> None:
+    """``--plots out --report out/report.html`` typed again with ``--force``: its report is no stranger."""
+    plots, bag = tmp_path / "out", _bag(tmp_path / "calm")
+    command = ["analyze", str(bag), "--plots", str(plots), "--report", str(plots / "report.html")]
+    assert main(command) == 0
+    assert main([*command, "--force"]) == 0
+    assert sorted(p.name for p in plots.iterdir()) == ["command.png", "error.png", "report.html", "speed.png"]
