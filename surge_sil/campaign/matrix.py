@@ -31,7 +31,6 @@ from surge_sil.core.config import (
     load_config,
     load_yaml_file,
     read_parameter_file,
-    read_parameter_files,
     read_yaml_text,
 )
 from surge_sil.core.config import short_repr as _shown  # a refusal quotes what it refuses, cut short
@@ -347,26 +346,6 @@ def _refuse_files_without_preset(entry: Entry, paths: Sequence[Path]) -> None:
     )
 
 
-def _refuse_controller_node_parameters(paths: Sequence[Path]) -> None:
-    """Refuse a safety parameter (``u_min``, ``measurement_timeout``…) controller_node would refuse.
-
-    Its own check (``SafetySettings.from_parameters``), on what ``paths`` give it: every run would fail.
-    """
-    from surge_sil.core.safety import SAFETY_PARAMETERS, SafetySettings
-
-    table = read_parameter_files(paths, CONTROLLER_NODE)
-    try:
-        SafetySettings.from_parameters(
-            {name: table[name].value for name in SAFETY_PARAMETERS if name in table}
-        )
-    except ConfigError as error:
-        sources = sorted({table[name].source for name in (error.key or "").split("/") if name in table})
-        raise ConfigError(
-            f"{error} ({CONTROLLER_NODE} refuses it, so every run would fail)",
-            source=", ".join(sources) or None,
-        ) from None
-
-
 def entry_config(plan: Plan, entry: Entry) -> tuple[SilConfig, tuple[tuple[str, str], ...], int]:
     """The entry's configuration and its files' texts, validated (names, design, the node's safety values)."""
     from surge_sil.core.controllers import validate_spec
@@ -389,7 +368,9 @@ def entry_config(plan: Plan, entry: Entry) -> tuple[SilConfig, tuple[tuple[str, 
             own = len(base) + len(plan.params_files)
             _refuse_files_without_preset(entry, paths[own : own + len(entry.params_files)])
             if not entry.command:
-                _refuse_controller_node_parameters(paths)
+                from surge_sil.core.safety import check_safety_files
+
+                check_safety_files(paths, CONTROLLER_NODE, "so every run would fail")
             spec = config.controller(entry.preset)
             for scenario in plan.scenarios:
                 config.scenario(scenario)

@@ -217,6 +217,10 @@ def _run_all(args: argparse.Namespace, server: ForkServer | None) -> int:
     config = load_from_args(args, validate_controllers=False)
     config.scenario(args.scenario)
     external = "controller_node" in args.no_node
+    if not external:  # a value the node refuses at start, refused before any process or directory
+        from surge_sil.core.safety import check_safety_files  # numpy: after the fork server started
+
+        check_safety_files(_config_files(args), "controller_node", "so the run would fail")
     if external and (reason := name_refused(args.controller_label, "--controller-label")):
         raise SurgeSilError(reason)
     presets = [args.controller_label] if external else list(presets_to_run(config, args.controller))

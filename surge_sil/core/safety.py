@@ -33,8 +33,9 @@ control_toolbox's names:
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -568,3 +569,24 @@ class SafetySupervisor:
         if self.last.limited:
             return LEVEL_WARN, f"command limited ({self.last.limited})", values
         return LEVEL_OK, "ok", values
+
+
+def check_safety_files(paths: Sequence[Path | str], node_name: str, consequence: str) -> None:
+    """Refuse a safety value (``u_min``, ``measurement_timeout``…) that ``node_name`` would refuse at start.
+
+    Its own check (``SafetySettings.from_parameters``) on what ``paths`` give that node (``/**`` and its
+    own section, as rcl merges them), so a command refuses it before any process starts (``consequence``
+    says what would have happened, e.g. "so every run would fail").
+    """
+    from surge_sil.core.config import read_parameter_files
+
+    table = read_parameter_files(paths, node_name)
+    try:
+        SafetySettings.from_parameters(
+            {name: table[name].value for name in SAFETY_PARAMETERS if name in table}
+        )
+    except ConfigError as error:
+        sources = sorted({table[name].source for name in (error.key or "").split("/") if name in table})
+        raise ConfigError(
+            f"{error} ({node_name} refuses it, {consequence})", source=", ".join(sources) or None
+        ) from None

@@ -67,3 +67,19 @@ def test_simulate_save_writes_a_file_with_the_umask_mode(tmp_path, capsys) -> No
     assert code == 0, capsys.readouterr().err
     assert stat.S_IMODE(saved.stat().st_mode) == 0o640
     assert [path.name for path in tmp_path.iterdir()] == ["run.npz"]
+
+
+def test_run_refuses_a_controller_safety_value_the_node_would_refuse_before_any_process(
+    tmp_path, capsys, monkeypatch
+) -> None:
+    # it started the graph and failed after ~1.4 s with exit 7: controller_node exited with code 2
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/controller_node:\n  ros__parameters:\n    measurement_timeout: -1.0\n")
+    bag = tmp_path / "bag"
+    command = ["run", "--scenario", "nominal", "--duration", "1", "--params-file", str(bad)]
+    assert main([*command, "--bag", str(bag), "--node-start", "exec"]) == 2
+    err = capsys.readouterr().err
+    assert "key 'measurement_timeout': must be >= 0" in err
+    assert "(controller_node refuses it, so the run would fail)" in err and str(bad) in err
+    assert not bag.exists()
