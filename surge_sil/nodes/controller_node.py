@@ -95,9 +95,6 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
             f"law used when controller is '{CUSTOM}', refused with a preset (one of: {', '.join(self.laws)})",
         )
         self.gain_defaults = self._declare_gains(start)
-        #: what ``law`` and ``gains.*`` start with when not given: the start preset's
-        self.law_defaults = {"law": default_law}
-        self.law_defaults.update({GAINS_PREFIX + k: v for k, v in self.gain_defaults.items()})
         declare(
             self, "discretization", "tustin", f"continuous -> discrete mapping (one of: {', '.join(METHODS)})"
         )
@@ -140,7 +137,9 @@ class ControllerNode(LifecycleNodeMixin, BenchNode):
         self.add_post_set_parameters_callback(self._apply_parameters)
         refuse_unknown_command_line_parameters(self, command_line)
         self.command_line_checked = True
-        given = [n for n in self._law_choices() if self.get_parameter(n).value != self.law_defaults[n]]
+        # law and gains.* as given, where they differ from the start preset's (which they start with)
+        defaults = {"law": default_law, **{GAINS_PREFIX + k: v for k, v in self.gain_defaults.items()}}
+        given = [n for n in self._law_choices() if self.get_parameter(n).value != defaults[n]]
         reason = self._ignored(given, name, self.get_parameter("law").value)
         if reason:
             raise StartupParameterError(f"parameter {reason}; give -p controller:={CUSTOM} or drop it")
